@@ -1,0 +1,1 @@
+"""Subcommands of the `cyboracket` CLI, one module each with `register(subparsers)`."""

@@ -1,0 +1,1 @@
+"""CyboRacket's method: perception, estimation, planning and the SONIC interface (pure numpy core)."""

@@ -1,0 +1,1 @@
+"""Ball state estimation (paper IV-C) and short-horizon prediction (IV-D)."""

@@ -1,0 +1,1 @@
+"""G1 kinematics through Pinocchio: forward kinematics, camera pose and arm reachability."""

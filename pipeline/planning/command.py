@@ -1,0 +1,58 @@
+"""The task-space command u_plan (paper eq. planner_command) handed from the planner to the SONIC mapping."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+
+class LocomotionMode(IntEnum):
+    """SONIC's locomotion modes used by this project (the `mode` field of the planner topic)."""
+
+    IDLE = 0
+    SLOW_WALK = 1
+    WALK = 2
+    RUN = 3
+
+
+@dataclass(frozen=True, kw_only=True)
+class NavCommand:
+    """Planar navigation command u_nav, world (odom) frame, x forward / y left / z up.
+
+    movement_world: desired planar movement direction (3,), unit or zero when standing [-]
+    facing_world: desired facing direction (3,), unit, z = 0 [-]
+    speed_mps: commanded planar speed [m/s], >= 0
+    mode: locomotion mode chosen from the needed speed
+    """
+
+    movement_world: np.ndarray
+    facing_world: np.ndarray
+    speed_mps: float
+    mode: LocomotionMode
+
+
+@dataclass(frozen=True, kw_only=True)
+class TaskSpaceCommand:
+    """u_plan = (T_head, T_wrist^L, T_wrist^R, h_base, u_nav).
+
+    The three poses are SONIC's VR 3-point targets expressed in the current pelvis (root)
+    frame, as homogeneous transforms (4, 4): the "head" point is torso_link + (0, 0, 0.35)
+    and the wrist points are the wrist_yaw_link bodies + (0.18, -/+0.025, 0) (SONIC's offsets).
+
+    T_pelvis_head: head (torso) target pose (4, 4)
+    T_pelvis_left_wrist: left wrist target pose (4, 4)
+    T_pelvis_right_wrist: right (racket) wrist target pose (4, 4)
+    base_height_m: desired pelvis height h_base [m]
+    nav: navigation command u_nav
+    compliance: VR compliance for left arm, right arm, head (3,) [-]
+    t_s: time the command refers to [s]
+    """
+
+    T_pelvis_head: np.ndarray
+    T_pelvis_left_wrist: np.ndarray
+    T_pelvis_right_wrist: np.ndarray
+    base_height_m: float
+    nav: NavCommand
+    compliance: tuple[float, float, float] = (0.5, 0.5, 0.0)
+    t_s: float = 0.0

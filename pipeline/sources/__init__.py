@@ -1,0 +1,1 @@
+"""Camera sources behind one protocol (RealSense D455, recordings, test fakes)."""
