@@ -1,0 +1,215 @@
+"""Short-horizon trajectory prediction (paper IV-D): rollout, hit-plane crossings, landing, export gate."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.estimation.dynamics import BallModel
+
+
+@dataclass(frozen=True, kw_only=True)
+class PredictionConfig:
+    """Rollout and export-gate parameters.
+
+    hit_height_m: height z0 of the hit plane [m]
+    horizon_s: how far ahead the rollout runs [s]
+    dt_s: rollout step Delta t_pred [s]
+    max_pos_sigma_m: export only when sqrt(max eig(P_pos)) is below this [m]
+    reaction_window_s: (min, max) time from now to t_hit that can still be acted on [s]
+    workspace_min_base / workspace_max_base: box, in the robot's heading frame centred on the
+        pelvis ground point, that a contact must lie in to be exported [m]
+    """
+
+    hit_height_m: float = 0.95
+    horizon_s: float = 2.0
+    dt_s: float = 0.02
+    max_pos_sigma_m: float = 0.15
+    reaction_window_s: tuple[float, float] = (0.08, 1.6)
+    workspace_min_base: tuple[float, float, float] = (-2.0, -4.5, 0.3)
+    workspace_max_base: tuple[float, float, float] = (4.0, 4.5, 1.8)
+
+    def __post_init__(self) -> None:
+        if self.dt_s <= 0 or self.horizon_s <= 0:
+            raise ValueError(f"dt_s and horizon_s must be positive, got {self.dt_s}, {self.horizon_s}")
+        lo, hi = self.reaction_window_s
+        if not 0 <= lo < hi:
+            raise ValueError(f"reaction_window_s must satisfy 0 <= min < max, got {self.reaction_window_s}")
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """One crossing of the hit plane z = z0: time [s, absolute], position and velocity (world)."""
+
+    t_s: float
+    p_world: np.ndarray
+    v_world: np.ndarray
+    after_bounce: bool
+    descending: bool
+
+
+@dataclass(frozen=True)
+class Landing:
+    """First ground contact of the ball centre (z = bounce height) within the horizon."""
+
+    t_s: float
+    p_world: np.ndarray
+    v_world_before: np.ndarray
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Rollout T = {p(tau_i), v(tau_i)}: samples (N, 3) at absolute times (N,), plus derived events."""
+
+    t0_s: float
+    times_s: np.ndarray
+    p_world: np.ndarray
+    v_world: np.ndarray
+    crossings: tuple[Crossing, ...]
+    landing: Landing | None
+    bounce_times_s: tuple[float, ...] = field(default=())
+
+
+@dataclass(frozen=True)
+class ExportDecision:
+    """Whether a candidate interception is exported to the planner, and why not when it is not."""
+
+    ok: bool
+    reasons: tuple[str, ...]
+    crossing: Crossing | None
+    pos_sigma_m: float
+
+
+def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionConfig) -> Prediction:
+    """Roll the flight model forward from (t0, x0) over the horizon, bounce included.
+
+    Crossings of z0 and the ground contact are located inside each step by solving the step's
+    own polynomial p_z(tau) = p_z + v_z tau + a_z tau^2 / 2, so times are not snapped to samples.
+    Plain float arithmetic: this runs every planning cycle.
+    """
+    px, py, pz, vx, vy, vz = (float(c) for c in x0)
+    g, k1, k2 = model.gravity_mps2, model.k1_per_s, model.k2_per_m
+    e, mu, grip, zb = model.restitution, model.bounce_friction, model.grip_ratio, model.bounce_height_m
+    z0 = config.hit_height_m
+    dt = config.dt_s
+    n = int(math.ceil(config.horizon_s / dt))
+    times = np.empty(n + 1)
+    P = np.empty((n + 1, 3))
+    V = np.empty((n + 1, 3))
+    times[0] = t0_s
+    P[0] = (px, py, pz)
+    V[0] = (vx, vy, vz)
+    crossings: list[Crossing] = []
+    bounces: list[float] = []
+    landing: Landing | None = None
+    t = t0_s
+    for i in range(1, n + 1):
+        remaining = dt
+        while remaining > 1e-12:
+            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+            c = k1 + k2 * speed
+            ax, ay, az = -c * vx, -c * vy, -c * vz - g
+            # Ground contact inside this (sub)step?
+            tau_b = _first_root(pz - zb, vz, 0.5 * az, remaining) if (vz < 0 or az < 0) else None
+            if tau_b is not None and vz + az * tau_b >= 0.0:
+                tau_b = None
+            h = tau_b if tau_b is not None else remaining
+            # Hit-plane crossings inside [0, h].
+            for tau_c in _roots_in(pz - z0, vz, 0.5 * az, h):
+                vzc = vz + az * tau_c
+                crossings.append(
+                    Crossing(
+                        t + tau_c,
+                        np.array([px + vx * tau_c + 0.5 * ax * tau_c**2, py + vy * tau_c + 0.5 * ay * tau_c**2, z0]),
+                        np.array([vx + ax * tau_c, vy + ay * tau_c, vzc]),
+                        bool(bounces),
+                        vzc < 0.0,
+                    )
+                )
+            px += vx * h + 0.5 * ax * h * h
+            py += vy * h + 0.5 * ay * h * h
+            pz += vz * h + 0.5 * az * h * h
+            vx += ax * h
+            vy += ay * h
+            vz += az * h
+            t += h
+            remaining -= h
+            if tau_b is not None:
+                pz = zb
+                if landing is None:
+                    landing = Landing(t, np.array([px, py, pz]), np.array([vx, vy, vz]))
+                bounces.append(t)
+                vt = math.hypot(vx, vy)
+                if vt > 1e-9:
+                    scale = max(vt - mu * (1.0 + e) * abs(vz), grip * vt) / vt
+                    vx *= scale
+                    vy *= scale
+                vz = -e * vz
+        times[i] = t
+        P[i] = (px, py, pz)
+        V[i] = (vx, vy, vz)
+    return Prediction(t0_s, times, P, V, tuple(crossings), landing, tuple(bounces))
+
+
+def export_gate(
+    prediction: Prediction,
+    P_pos: np.ndarray,
+    now_s: float,
+    T_world_base: np.ndarray,
+    config: PredictionConfig,
+) -> ExportDecision:
+    """Export the earliest crossing that passes covariance, reaction-window and workspace checks.
+
+    When none passes, the reasons of the earliest failing crossing are reported.
+    """
+    pos_sigma = float(math.sqrt(max(np.linalg.eigvalsh(0.5 * (P_pos + P_pos.T))[-1], 0.0)))
+    global_reasons: list[str] = []
+    if not math.isfinite(pos_sigma) or pos_sigma > config.max_pos_sigma_m:
+        global_reasons.append(f"covariance: position sigma {pos_sigma:.3f} m > {config.max_pos_sigma_m:.3f} m")
+    if not prediction.crossings:
+        return ExportDecision(False, tuple(global_reasons + ["no crossing of the hit plane within the horizon"]), None, pos_sigma)
+    R_wb, t_wb = T_world_base[:3, :3], T_world_base[:3, 3]
+    yaw = math.atan2(R_wb[1, 0], R_wb[0, 0])
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    lo_w, hi_w = config.reaction_window_s
+    lo_b, hi_b = np.asarray(config.workspace_min_base), np.asarray(config.workspace_max_base)
+    first_reasons: list[str] | None = None
+    for crossing in prediction.crossings:
+        reasons: list[str] = []
+        dt = crossing.t_s - now_s
+        if not lo_w <= dt <= hi_w:
+            reasons.append(f"timing: t_hit - now = {dt:.3f} s outside [{lo_w:.2f}, {hi_w:.2f}] s")
+        d = crossing.p_world - np.array([t_wb[0], t_wb[1], 0.0])
+        p_heading = np.array([cy * d[0] + sy * d[1], -sy * d[0] + cy * d[1], d[2]])
+        if np.any(p_heading < lo_b) or np.any(p_heading > hi_b):
+            reasons.append(f"workspace: contact at {np.round(p_heading, 2).tolist()} m (heading frame) outside the box")
+        if not reasons and not global_reasons:
+            return ExportDecision(True, (), crossing, pos_sigma)
+        if first_reasons is None:
+            first_reasons = reasons
+    return ExportDecision(False, tuple(global_reasons + (first_reasons or [])), None, pos_sigma)
+
+
+def _roots_in(c: float, b: float, a: float, h: float) -> list[float]:
+    """Roots of a tau^2 + b tau + c = 0 in (0, h], sorted."""
+    roots: list[float] = []
+    if abs(a) < 1e-12:
+        if abs(b) > 1e-12:
+            roots.append(-c / b)
+    else:
+        disc = b * b - 4.0 * a * c
+        if disc < 0.0:
+            return []
+        sq = math.sqrt(disc)
+        q = -0.5 * (b + math.copysign(sq, b))
+        if q != 0.0:
+            roots.extend((q / a, c / q))
+        else:
+            roots.append(-b / (2.0 * a))
+    return sorted(r for r in roots if 1e-12 < r <= h + 1e-12)
+
+
+def _first_root(c: float, b: float, a: float, h: float) -> float | None:
+    roots = _roots_in(c, b, a, h)
+    return roots[0] if roots else None
