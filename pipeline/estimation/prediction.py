@@ -23,8 +23,8 @@ class PredictionConfig:
     """
 
     hit_height_m: float = 0.95
-    horizon_s: float = 2.0
-    dt_s: float = 0.02
+    horizon_s: float = 1.5
+    dt_s: float = 0.01
     max_pos_sigma_m: float = 0.15
     reaction_window_s: tuple[float, float] = (0.08, 1.6)
     workspace_min_base: tuple[float, float, float] = (-2.0, -4.5, 0.3)
