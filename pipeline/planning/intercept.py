@@ -1,0 +1,340 @@
+"""Interception planner (paper V-A): pick the contact crossing, place the base, check feasibility, keep plan + fallback.
+
+Per planning cycle the planner scans the predicted crossings of the hit plane z0 in time
+order and accepts the earliest one (post-bounce crossings first when ``prefer_after_bounce``)
+that passes
+
+* the temporal constraint: t_hit - now inside the reaction window [t_min, t_max];
+* the incoming constraint: the ball moves towards the robot (v_x < 0);
+* the workspace constraint: the base can translate and rotate into
+  p_base_des = p_hit - R_z(psi_des) r_hit (paper eq. base_des) in the time left
+  (trapezoidal profiles, base_motion.py), and the contact lies inside the right arm's
+  reachable region (an injected, Pinocchio-derived ReachRegion) measured from the pelvis
+  pose the base actually reaches; when the base arrives short, the arm may still cover it.
+
+Desired yaw rule: face along the bisector of the reversed incoming ball direction and the
+return direction (the mirror direction a flat racket face needs when e_A ~ k_t), clipped to a
+band of +/- yaw_band_rad around facing the net (+x). Base height: the pelvis drops below its
+nominal height so the template's contact height matches a low hit plane, down to a minimum.
+
+Hysteresis: the crossing matching the current plan (same side of the bounce, t_hit within
+match_time_tolerance_s) is re-evaluated first; the plan is replaced only when that crossing
+moved by more than replan thresholds, and another crossing is taken only when the current
+one became infeasible. The most recent valid plan serves as the fallback for a short while.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Protocol
+
+import numpy as np
+
+from pipeline.court import Court
+from pipeline.frames import rot_z, wrap_angle
+from pipeline.planning.base_motion import BaseMotionLimits, BasePose, check_base_motion, reachable_pose
+from pipeline.planning.impact import ImpactConfig, ImpactModelError, plan_return, racket_orientation
+from pipeline.planning.swing import SwingPhase
+
+log = logging.getLogger(__name__)
+
+# Right-arm contact posture [rad] (forehand, racket face towards +x, shaft pointing to the right).
+CONTACT_ARM_POSTURE: MappingProxyType[str, float] = MappingProxyType(
+    {
+        "right_shoulder_pitch_joint": -0.83,
+        "right_shoulder_roll_joint": -0.31,
+        "right_shoulder_yaw_joint": -0.53,
+        "right_elbow_joint": 0.67,
+        "right_wrist_roll_joint": -0.02,
+        "right_wrist_pitch_joint": 0.24,
+        "right_wrist_yaw_joint": -1.17,
+    }
+)
+# Centre of the string bed in right_wrist_yaw_link [m]: sim.racket.RacketConfig's default
+# grip_offset + handle_length + head_length / 2 (checked in tests/test_intercept.py).
+RACKET_CENTRE_IN_WRIST_M: tuple[float, float, float] = (0.44, 0.0, 0.0)
+# r_hit: racket centre in the pelvis frame at CONTACT_ARM_POSTURE (other joints at the ready
+# stance), from G1Kinematics forward kinematics of Unitree's MJCF (checked in the tests).
+CONTACT_TEMPLATE_M: tuple[float, float, float] = (0.3359, -0.6976, 0.1647)
+NOMINAL_PELVIS_HEIGHT_M = 0.793
+
+
+class ReachRegion(Protocol):
+    """Reachable region of the racket contact point, points given in the pelvis frame [m]."""
+
+    def contains(self, p_pelvis: np.ndarray) -> bool: ...
+
+    def distance_outside(self, p_pelvis: np.ndarray) -> float: ...
+
+
+class CrossingLike(Protocol):
+    """A hit-plane crossing from the rollout (pipeline.estimation.prediction.Crossing)."""
+
+    t_s: float
+    p_world: np.ndarray
+    v_world: np.ndarray
+    after_bounce: bool
+
+
+def contact_template_from_kinematics(
+    kinematics, q_joints: np.ndarray, p_wrist_contact_m=RACKET_CENTRE_IN_WRIST_M, wrist_frame: str = "right_wrist_yaw_link"
+) -> np.ndarray:
+    """Contact point (3,) in the pelvis frame for a joint vector, from ``kinematics.frame_pose`` (G1Kinematics)."""
+    T_pelvis_wrist = np.asarray(kinematics.frame_pose(q_joints, wrist_frame))
+    return T_pelvis_wrist[:3, :3] @ np.asarray(p_wrist_contact_m, dtype=float) + T_pelvis_wrist[:3, 3]
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlannerConfig:
+    """Interception planner parameters.
+
+    reaction_window_s: (t_min, t_max) for t_hit - now of a new candidate [s]
+    keep_min_lead_s: t_min for the crossing of the current plan (lets a committed swing keep refining) [s]
+    r_hit_m: contact template r_hit, contact point from the pelvis in the heading frame (3,) [m]
+    nominal_pelvis_height_m / min_pelvis_height_m: standing and lowest allowed pelvis height [m]
+    net_yaw_rad: heading that faces the net [rad]; yaw_band_rad: allowed deviation from it [rad]
+    prefer_after_bounce: try post-bounce crossings before pre-bounce ones [-]
+    allow_pre_bounce: consider pre-bounce (volley) crossings at all [-]
+    base_court_margin_m: the base target must lie in the robot's half widened by this [m]
+    replan_position_m / replan_time_s: a matched crossing replaces the plan only beyond these [m, s]
+    match_time_tolerance_s: a crossing within this of the plan's t_hit is the same contact [s]
+    fallback_max_age_s: how long after the last valid cycle the fallback plan may be used [s]
+    limits: base motion limits; impact: racket model and return target; court: court geometry
+    """
+
+    reaction_window_s: tuple[float, float] = (0.25, 1.6)
+    keep_min_lead_s: float = 0.0
+    r_hit_m: tuple[float, float, float] = CONTACT_TEMPLATE_M
+    nominal_pelvis_height_m: float = NOMINAL_PELVIS_HEIGHT_M
+    min_pelvis_height_m: float = 0.60
+    net_yaw_rad: float = 0.0
+    yaw_band_rad: float = 0.6
+    prefer_after_bounce: bool = True
+    allow_pre_bounce: bool = True
+    base_court_margin_m: float = 3.0
+    replan_position_m: float = 0.05
+    replan_time_s: float = 0.02
+    match_time_tolerance_s: float = 0.15
+    fallback_max_age_s: float = 0.3
+    limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
+    impact: ImpactConfig = field(default_factory=ImpactConfig)
+    court: Court = field(default_factory=Court)
+
+    def __post_init__(self) -> None:
+        t_min, t_max = self.reaction_window_s
+        if not 0.0 <= t_min < t_max:
+            raise ValueError(f"PlannerConfig.reaction_window_s must satisfy 0 <= t_min < t_max, got {self.reaction_window_s!r}")
+        if not 0.0 < self.min_pelvis_height_m <= self.nominal_pelvis_height_m:
+            raise ValueError("PlannerConfig needs 0 < min_pelvis_height_m <= nominal_pelvis_height_m")
+
+
+_NAN3 = np.full(3, np.nan)
+
+
+@dataclass(frozen=True, kw_only=True)
+class InterceptPlan:
+    """Pi_t = (t_hit, p_hit, p_base_des, psi_des, d_swing, m_t, valid) plus what the later stages need.
+
+    t_plan_s: planning time [s]; t_hit_s: contact time [s]
+    p_world_hit, v_world_hit: ball position and velocity at contact (3,) [m, m/s]
+    p_world_base_des: base (pelvis) target on the ground, z = 0 (3,) [m]; psi_des_rad: target heading [rad]
+    base_height_m: pelvis height for the contact [m]
+    d_swing_world: unit racket-velocity direction at contact (3,)
+    n_world_racket: unit string normal at contact (3,); R_world_racket: racket frame, x = n (3, 3)
+    racket_speed_mps: racket speed at contact [m/s]; v_world_out: intended outgoing ball velocity (3,) [m/s]
+    mode: swing phase the plan was made in (m_t); valid: dynamically feasible
+    reasons: why invalid (or, for a fallback, why the fresh candidates failed)
+    crossing_index: index in the crossing list (-1 if none); after_bounce: contact after the bounce
+    required_base_speed_mps: smallest peak base speed that arrives in time [m/s]
+    t_base_required_s: time the base move needs, latency included [s]
+    is_fallback: this is the most recent valid plan re-issued while no fresh candidate is valid
+    """
+
+    t_plan_s: float
+    t_hit_s: float
+    p_world_hit: np.ndarray
+    v_world_hit: np.ndarray
+    p_world_base_des: np.ndarray
+    psi_des_rad: float
+    base_height_m: float
+    d_swing_world: np.ndarray
+    n_world_racket: np.ndarray
+    R_world_racket: np.ndarray
+    racket_speed_mps: float
+    v_world_out: np.ndarray
+    mode: SwingPhase
+    valid: bool
+    reasons: tuple[str, ...] = ()
+    crossing_index: int = -1
+    after_bounce: bool = False
+    required_base_speed_mps: float = math.nan
+    t_base_required_s: float = math.nan
+    is_fallback: bool = False
+
+    @classmethod
+    def invalid(cls, t_plan_s: float, reasons: Sequence[str], mode: SwingPhase = SwingPhase.READY) -> InterceptPlan:
+        """A plan that says there is nothing to intercept, with the reasons."""
+        return cls(
+            t_plan_s=t_plan_s, t_hit_s=math.nan, p_world_hit=_NAN3, v_world_hit=_NAN3, p_world_base_des=_NAN3,
+            psi_des_rad=math.nan, base_height_m=math.nan, d_swing_world=_NAN3, n_world_racket=_NAN3,
+            R_world_racket=np.full((3, 3), np.nan), racket_speed_mps=math.nan, v_world_out=_NAN3,
+            mode=mode, valid=False, reasons=tuple(reasons),
+        )  # fmt: skip
+
+
+def desired_yaw(p_world_hit: np.ndarray, v_world_hit: np.ndarray, config: PlannerConfig) -> float:
+    """psi_des [rad]: bisector of -v_hit and the direction to the return target, within the band around the net."""
+    u_in = -np.asarray(v_world_hit[:2], dtype=float)
+    u_out = np.asarray(config.impact.p_world_target[:2], dtype=float) - np.asarray(p_world_hit[:2], dtype=float)
+    n_in, n_out = float(np.hypot(*u_in)), float(np.hypot(*u_out))
+    bisector = (u_in / n_in if n_in > 1e-9 else 0.0) + (u_out / n_out if n_out > 1e-9 else 0.0)
+    if float(np.hypot(*bisector)) < 1e-6:
+        bisector = u_out if n_out > 1e-9 else np.array([math.cos(config.net_yaw_rad), math.sin(config.net_yaw_rad)])
+    psi = math.atan2(bisector[1], bisector[0])
+    offset = float(np.clip(wrap_angle(psi - config.net_yaw_rad), -config.yaw_band_rad, config.yaw_band_rad))
+    return wrap_angle(config.net_yaw_rad + offset)
+
+
+def base_placement(p_world_hit: np.ndarray, psi_des_rad: float, config: PlannerConfig) -> tuple[np.ndarray, float]:
+    """(p_world_base_des (3,) with z = 0, pelvis height [m]) putting the contact template on p_world_hit."""
+    r_hit = np.asarray(config.r_hit_m, dtype=float)
+    p_base = np.asarray(p_world_hit, dtype=float) - rot_z(psi_des_rad) @ r_hit
+    height = float(np.clip(p_world_hit[2] - r_hit[2], config.min_pelvis_height_m, config.nominal_pelvis_height_m))
+    return np.array([p_base[0], p_base[1], 0.0]), height
+
+
+class InterceptPlanner:
+    """Stateful planner: holds the current valid plan and the most recent valid fallback."""
+
+    def __init__(self, reach: ReachRegion, config: PlannerConfig = PlannerConfig()) -> None:
+        self.reach = reach
+        self.config = config
+        self.current: InterceptPlan | None = None
+        self.fallback: InterceptPlan | None = None
+        self._t_last_valid = -math.inf
+
+    def reset(self) -> None:
+        """Forget the current and fallback plans."""
+        self.current = None
+        self.fallback = None
+        self._t_last_valid = -math.inf
+
+    def update(
+        self, t_s: float, crossings: Sequence[CrossingLike], base_pose: BasePose, phase: SwingPhase = SwingPhase.READY
+    ) -> InterceptPlan:
+        """Plan for this cycle at time t_s [s] from the rollout's crossings and the current base pose."""
+        reasons: list[str] = []
+        cur = self.current
+        if cur is not None:
+            match = self._match(cur, crossings)
+            if match is not None:
+                plan, why = self._evaluate(t_s, match, crossings[match], base_pose, phase, keep=True)
+                if plan is not None:
+                    moved = float(np.linalg.norm(plan.p_world_hit - cur.p_world_hit))
+                    if moved > self.config.replan_position_m or abs(plan.t_hit_s - cur.t_hit_s) > self.config.replan_time_s:
+                        cur = self._accept(t_s, self._finish(plan), replaced=False)
+                    else:
+                        cur = self._accept(t_s, dataclasses.replace(cur, mode=phase, crossing_index=match), replaced=False)
+                    return cur
+                reasons.extend(why)
+            else:
+                reasons.append("crossing of the current plan no longer predicted")
+        for index in self._order(crossings):
+            plan, why = self._evaluate(t_s, index, crossings[index], base_pose, phase, keep=False)
+            if plan is not None:
+                return self._accept(t_s, self._finish(plan), replaced=cur is not None)
+            reasons.extend(why)
+        if not crossings:
+            reasons.append(f"no crossing of the hit plane z0 in the horizon")
+        if self.current is not None:
+            self.fallback = self.current
+            self.current = None
+        fb = self.fallback
+        if fb is not None and t_s - self._t_last_valid <= self.config.fallback_max_age_s and fb.t_hit_s > t_s:
+            return dataclasses.replace(fb, mode=phase, is_fallback=True, reasons=tuple(reasons))
+        return InterceptPlan.invalid(t_s, reasons, phase)
+
+    # --- internals -----------------------------------------------------------------------------------
+    def _accept(self, t_s: float, plan: InterceptPlan, replaced: bool) -> InterceptPlan:
+        if replaced and self.current is not None:
+            log.debug("plan replaced: t_hit %.3f -> %.3f", self.current.t_hit_s, plan.t_hit_s)
+            self.fallback = self.current
+        self.current = plan
+        self._t_last_valid = t_s
+        return plan
+
+    def _match(self, cur: InterceptPlan, crossings: Sequence[CrossingLike]) -> int | None:
+        best, best_dt = None, self.config.match_time_tolerance_s
+        for i, c in enumerate(crossings):
+            dt = abs(float(c.t_s) - cur.t_hit_s)
+            if bool(c.after_bounce) == cur.after_bounce and dt <= best_dt:
+                best, best_dt = i, dt
+        return best
+
+    def _order(self, crossings: Sequence[CrossingLike]) -> list[int]:
+        idx = [i for i, c in enumerate(crossings) if self.config.allow_pre_bounce or c.after_bounce]
+        if self.config.prefer_after_bounce:
+            idx.sort(key=lambda i: (not crossings[i].after_bounce, float(crossings[i].t_s)))
+        else:
+            idx.sort(key=lambda i: float(crossings[i].t_s))
+        return idx
+
+    def _evaluate(
+        self, t_s: float, index: int, c: CrossingLike, pose: BasePose, phase: SwingPhase, keep: bool
+    ) -> tuple[InterceptPlan | None, list[str]]:
+        cfg = self.config
+        tag = f"crossing {index} ({'after' if c.after_bounce else 'before'} bounce)"
+        lead = float(c.t_s) - t_s
+        t_min = cfg.keep_min_lead_s if keep else cfg.reaction_window_s[0]
+        t_max = cfg.reaction_window_s[1]
+        if not t_min <= lead <= t_max:
+            return None, [f"{tag}: t_hit - now = {lead:.3f} s outside the reaction window [{t_min:.2f}, {t_max:.2f}] s"]
+        p_hit = np.asarray(c.p_world, dtype=float)
+        v_hit = np.asarray(c.v_world, dtype=float)
+        if v_hit[0] >= 0.0:
+            return None, [f"{tag}: ball moving away from the robot (v_x = {v_hit[0]:.2f} m/s)"]
+        psi = desired_yaw(p_hit, v_hit, cfg)
+        p_base, height = base_placement(p_hit, psi, cfg)
+        if not cfg.court.in_robot_half(float(p_base[0]), float(p_base[1]), margin_m=cfg.base_court_margin_m):
+            return None, [f"{tag}: base target ({p_base[0]:.2f}, {p_base[1]:.2f}) m outside the robot's half + margin"]
+        motion = check_base_motion(pose, p_base[:2], psi, lead, cfg.limits)
+        at = BasePose(float(p_base[0]), float(p_base[1]), psi)
+        if not motion.feasible:
+            at = reachable_pose(pose, p_base[:2], psi, lead, cfg.limits)
+        p_pelvis_hit = rot_z(at.yaw_rad).T @ (p_hit - np.array([at.x_m, at.y_m, height]))
+        if not self.reach.contains(p_pelvis_hit):
+            outside = float(self.reach.distance_outside(p_pelvis_hit))
+            why = f"{tag}: contact {outside:.2f} m outside the arm's reach from the pelvis pose reachable in time"
+            if not motion.feasible:
+                why += f" (base needs {motion.t_required_s:.2f} s for {motion.distance_m:.2f} m, {lead:.2f} s left)"
+            return None, [why]
+        plan = InterceptPlan(
+            t_plan_s=t_s, t_hit_s=float(c.t_s), p_world_hit=p_hit.copy(), v_world_hit=v_hit.copy(),
+            p_world_base_des=p_base, psi_des_rad=psi, base_height_m=height, d_swing_world=_NAN3,
+            n_world_racket=_NAN3, R_world_racket=np.full((3, 3), np.nan), racket_speed_mps=math.nan,
+            v_world_out=_NAN3, mode=phase, valid=True, crossing_index=index, after_bounce=bool(c.after_bounce),
+            required_base_speed_mps=motion.required_peak_speed_mps, t_base_required_s=motion.t_required_s,
+        )  # fmt: skip
+        return plan, []
+
+    def _finish(self, plan: InterceptPlan) -> InterceptPlan:
+        """Add the racket geometry (impact model) to an accepted candidate."""
+        try:
+            sol = plan_return(plan.p_world_hit, plan.v_world_hit, self.config.impact, self.config.court)
+        except ImpactModelError as exc:
+            log.warning("return aiming failed (%s); swinging along the heading instead", exc)
+            n = rot_z(plan.psi_des_rad) @ np.array([1.0, 0.0, 0.0])
+            return dataclasses.replace(
+                plan, d_swing_world=n, n_world_racket=n, R_world_racket=racket_orientation(n), racket_speed_mps=0.0,
+                v_world_out=np.full(3, np.nan), reasons=(f"return aiming failed: {exc}",),
+            )  # fmt: skip
+        reasons = () if sol.feasible else (f"return not achievable: {sol.reason}",)
+        return dataclasses.replace(
+            plan, d_swing_world=sol.n_world.copy(), n_world_racket=sol.n_world.copy(),
+            R_world_racket=racket_orientation(sol.n_world), racket_speed_mps=sol.racket_speed_mps,
+            v_world_out=sol.v_world_out, reasons=reasons,
+        )  # fmt: skip

@@ -1,0 +1,240 @@
+"""Task-space targets (paper V-C): the plan and swing phase become u_plan = (T_head, T_wrist^L, T_wrist^R, h_base, u_nav).
+
+Right (racket) wrist: SONIC's right VR point follows SE(3) keyframes interpolated on the
+manifold with Pinocchio (pin.SE3.Interpolate, i.e. A exp(s log(A^-1 B))):
+
+    ready --(COCK, minimum-jerk)--> cock --(ease-in s = tau^2)--> contact at t_hit
+          --(ease-out)--> follow at the end of FOLLOW_THROUGH --(RECOVER, minimum-jerk)--> ready
+
+The contact keyframe puts the racket's string-bed centre on p_hit with the face normal on
+the impact model's n and the shaft along the contact template's shaft direction. Cock and
+follow are the contact pose moved back / forward along d_swing by the distances a
+constant-acceleration stroke needs to reach, then shed, the planned racket speed V at
+contact: L = V T / 2 (clipped), so the ease-in/ease-out keyframes give velocity V d_swing
+at t_hit from both sides. Ready and the left-wrist support pose are the VR points of the
+kinematics' READY_ARM_POSTURE. The head (torso) target turns its forward axis towards the
+ball within yaw / pitch limits. All poses are in the current pelvis frame.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from pipeline.frames import invert_transform, make_transform, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
+from pipeline.planning.base_motion import BaseMotionLimits
+from pipeline.planning.command import LocomotionMode, NavCommand, TaskSpaceCommand
+from pipeline.planning.intercept import NOMINAL_PELVIS_HEIGHT_M, RACKET_CENTRE_IN_WRIST_M, InterceptPlan
+from pipeline.planning.swing import SwingConfig, SwingPhase, SwingStatus
+
+SONIC_RIGHT_WRIST_OFFSET_M = (0.18, 0.025, 0.0)
+# SONIC's speed bands [m/s] (SONIC_INTERFACE.md): slow walk to 0.8, walk to 2.5, run above.
+_SLOW_WALK_MAX_MPS, _WALK_MAX_MPS = 0.8, 2.5
+
+
+@dataclass(frozen=True, kw_only=True)
+class TargetConfig:
+    """Task-space target generation parameters (poses are SONIC VR points in the pelvis frame).
+
+    p_pelvis_ready_m / q_pelvis_ready_wxyz: right wrist ready pose [m, -] (READY_ARM_POSTURE FK)
+    p_pelvis_left_support_m / q_pelvis_left_support_wxyz: left wrist support pose [m, -]
+    p_pelvis_head_m: head point, torso_link + (0, 0, 0.35) at zero waist [m]
+    p_pelvis_torso_m: torso_link origin, the head target's pivot [m]
+    head_yaw_limit_rad / head_pitch_limit_rad: head (torso) orientation limits [rad]
+    racket_centre_in_wrist_m: string-bed centre in right_wrist_yaw_link [m]
+    face_axis_wrist / shaft_axis_wrist: racket face normal and shaft in the wrist frame [-]
+    shaft_heading_frame: preferred shaft direction at contact in the base heading frame [-]
+        (from CONTACT_ARM_POSTURE: pointing to the robot's right)
+    backswing_range_m / follow_range_m: (min, max) cock and follow distances along d_swing [m]
+    arrive_tolerance_m / yaw_tolerance_rad: nav stops inside these [m, rad]
+    turn_speed_mps: speed sent with SLOW_WALK while only turning in place [m/s]
+    limits: speed and acceleration saturation of u_nav; swing: template timing (shared with swing.py)
+    compliance: VR compliance for left arm, right arm, head [-]
+    """
+
+    p_pelvis_ready_m: tuple[float, float, float] = (0.4506, -0.2580, 0.1110)
+    q_pelvis_ready_wxyz: tuple[float, float, float, float] = (0.9692, -0.2364, 0.0425, -0.0543)
+    p_pelvis_left_support_m: tuple[float, float, float] = (0.1326, 0.2519, -0.2109)
+    q_pelvis_left_support_wxyz: tuple[float, float, float, float] = (0.8460, 0.1051, 0.5183, 0.0677)
+    p_pelvis_head_m: tuple[float, float, float] = (-0.0039635, 0.0, 0.404)
+    p_pelvis_torso_m: tuple[float, float, float] = (-0.0039635, 0.0, 0.054)
+    head_yaw_limit_rad: float = 0.6
+    head_pitch_limit_rad: float = 0.45
+    racket_centre_in_wrist_m: tuple[float, float, float] = RACKET_CENTRE_IN_WRIST_M
+    face_axis_wrist: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    shaft_axis_wrist: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    shaft_heading_frame: tuple[float, float, float] = (0.027, -0.995, -0.092)
+    backswing_range_m: tuple[float, float] = (0.15, 0.50)
+    follow_range_m: tuple[float, float] = (0.15, 0.45)
+    arrive_tolerance_m: float = 0.05
+    yaw_tolerance_rad: float = 0.08
+    turn_speed_mps: float = 0.1
+    limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
+    swing: SwingConfig = field(default_factory=SwingConfig)
+    compliance: tuple[float, float, float] = (0.5, 0.5, 0.0)
+
+
+def _se3(T: np.ndarray) -> pin.SE3:
+    return pin.SE3(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+
+
+def interpolate_pose(T_a: np.ndarray, T_b: np.ndarray, s: float) -> np.ndarray:
+    """Pose (4, 4) a fraction s in [0, 1] along the SE(3) geodesic from T_a to T_b (pin.SE3.Interpolate)."""
+    s = min(max(float(s), 0.0), 1.0)
+    return pin.SE3.Interpolate(_se3(T_a), _se3(T_b), s).homogeneous
+
+
+def minimum_jerk(tau: float) -> float:
+    """10 t^3 - 15 t^4 + 6 t^5: rest-to-rest time scaling on [0, 1]."""
+    t = min(max(tau, 0.0), 1.0)
+    return t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+
+
+def _frac(t: float, t0: float, t1: float) -> float:
+    return 1.0 if t1 <= t0 else min(max((t - t0) / (t1 - t0), 0.0), 1.0)
+
+
+class SwingKeyframes:
+    """The right-wrist keyframe poses (4, 4), pelvis frame, for one plan and pelvis pose."""
+
+    def __init__(self, plan: InterceptPlan, T_pelvis_world: np.ndarray, config: TargetConfig) -> None:
+        R_pw = T_pelvis_world[:3, :3]
+        n = R_pw @ plan.n_world_racket
+        d_swing = R_pw @ plan.d_swing_world
+        shaft = R_pw @ (rot_z(plan.psi_des_rad) @ np.asarray(config.shaft_heading_frame))
+        # Racket-centre frame in wrist axes: face axis -> n, shaft axis -> shaft made orthogonal to n.
+        shaft = shaft - (shaft @ n) * n
+        shaft /= np.linalg.norm(shaft)
+        face_w, shaft_w = np.asarray(config.face_axis_wrist), np.asarray(config.shaft_axis_wrist)
+        third_w = np.cross(shaft_w, face_w)
+        R_pelvis_wrist = np.column_stack([shaft, n, np.cross(shaft, n)]) @ np.column_stack([shaft_w, face_w, third_w]).T
+        p_centre = T_pelvis_world[:3, :3] @ plan.p_world_hit + T_pelvis_world[:3, 3]
+        p_vr_from_centre = np.asarray(SONIC_RIGHT_WRIST_OFFSET_M) - np.asarray(config.racket_centre_in_wrist_m)
+        self.contact = make_transform(R_pelvis_wrist, p_centre + R_pelvis_wrist @ p_vr_from_centre)
+        speed = plan.racket_speed_mps if np.isfinite(plan.racket_speed_mps) else 0.0
+        sw = config.swing
+        back = float(np.clip(0.5 * speed * sw.forward_swing_s, *config.backswing_range_m))
+        follow = float(np.clip(0.5 * speed * (sw.forward_swing_s + sw.follow_through_s), *config.follow_range_m))
+        self.cock = self.contact.copy()
+        self.cock[:3, 3] -= back * d_swing
+        self.follow = self.contact.copy()
+        self.follow[:3, 3] += follow * d_swing
+        self.ready = make_transform(quat_wxyz_to_matrix(np.asarray(config.q_pelvis_ready_wxyz)), np.asarray(config.p_pelvis_ready_m))
+
+
+def right_wrist_target(
+    status: SwingStatus, T_world_pelvis: np.ndarray, config: TargetConfig
+) -> np.ndarray:
+    """Right VR wrist target (4, 4) in the pelvis frame for the swing status (ready pose when idle)."""
+    ready = make_transform(quat_wxyz_to_matrix(np.asarray(config.q_pelvis_ready_wxyz)), np.asarray(config.p_pelvis_ready_m))
+    plan, tl, t = status.committed_plan, status.timeline, status.t_s
+    if plan is None or tl is None or not (status.phase.is_swinging or status.phase == SwingPhase.RECOVER):
+        return ready
+    k = SwingKeyframes(plan, invert_transform(T_world_pelvis), config)
+    if t < tl.t_cock_s:
+        return interpolate_pose(k.ready, k.cock, minimum_jerk(_frac(t, tl.t_start_s, tl.t_cock_s)))
+    if t < tl.t_contact_s:
+        tau = _frac(t, tl.t_cock_s, tl.t_contact_s)
+        return interpolate_pose(k.cock, k.contact, tau * tau)
+    if t < tl.t_follow_end_s:
+        tau = _frac(t, tl.t_contact_s, tl.t_follow_end_s)
+        return interpolate_pose(k.contact, k.follow, 1.0 - (1.0 - tau) ** 2)
+    return interpolate_pose(k.follow, k.ready, minimum_jerk(_frac(t, tl.t_follow_end_s, tl.t_recover_end_s)))
+
+
+def head_target(p_pelvis_look: np.ndarray | None, config: TargetConfig) -> np.ndarray:
+    """Head (torso + 0.35 m) target (4, 4): forward axis towards a pelvis-frame point, within the limits."""
+    p_torso = np.asarray(config.p_pelvis_torso_m)
+    head_offset = np.asarray(config.p_pelvis_head_m) - p_torso
+    yaw = pitch = 0.0
+    if p_pelvis_look is not None:
+        d = np.asarray(p_pelvis_look, dtype=float) - np.asarray(config.p_pelvis_head_m)
+        yaw = float(np.clip(math.atan2(d[1], d[0]), -config.head_yaw_limit_rad, config.head_yaw_limit_rad))
+        pitch = float(np.clip(math.atan2(-d[2], math.hypot(d[0], d[1])), -config.head_pitch_limit_rad, config.head_pitch_limit_rad))
+    c, s = math.cos(pitch), math.sin(pitch)
+    R = rot_z(yaw) @ np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return make_transform(R, p_torso + R @ head_offset)
+
+
+def mode_for_speed(speed_mps: float) -> LocomotionMode:
+    """SONIC locomotion band for a commanded planar speed [m/s] (IDLE only at zero)."""
+    if speed_mps <= 0.0:
+        return LocomotionMode.IDLE
+    if speed_mps < _SLOW_WALK_MAX_MPS:
+        return LocomotionMode.SLOW_WALK
+    if speed_mps < _WALK_MAX_MPS:
+        return LocomotionMode.WALK
+    return LocomotionMode.RUN
+
+
+def nav_command(
+    T_world_pelvis: np.ndarray,
+    p_world_goal_xy: np.ndarray | None,
+    psi_goal_rad: float | None,
+    config: TargetConfig,
+    previous: NavCommand | None = None,
+    dt_s: float | None = None,
+) -> NavCommand:
+    """u_nav towards a planar goal: speed <= max and <= sqrt(2 a d) (can still brake to a stop at the goal),
+    and within a_max * dt of the previous command when given; mode from the commanded speed."""
+    yaw_now = yaw_of_matrix(T_world_pelvis[:3, :3])
+    psi = yaw_now if psi_goal_rad is None else float(psi_goal_rad)
+    facing = np.array([math.cos(psi), math.sin(psi), 0.0])
+    movement = np.zeros(3)
+    speed = 0.0
+    if p_world_goal_xy is not None:
+        delta = np.asarray(p_world_goal_xy, dtype=float)[:2] - T_world_pelvis[:2, 3]
+        distance = float(np.hypot(delta[0], delta[1]))
+        if distance > config.arrive_tolerance_m:
+            movement = np.array([delta[0] / distance, delta[1] / distance, 0.0])
+            lim = config.limits
+            speed = min(lim.max_speed_mps, math.sqrt(2.0 * lim.max_accel_mps2 * (distance - config.arrive_tolerance_m)))
+    if previous is not None and dt_s is not None:
+        speed = min(speed, previous.speed_mps + config.limits.max_accel_mps2 * max(dt_s, 0.0))
+    mode = mode_for_speed(speed)
+    if speed == 0.0 and abs(wrap_angle(psi - yaw_now)) > config.yaw_tolerance_rad:
+        # Turning in place: a stepping mode with no movement, at the band's slowest speed.
+        mode, speed, movement = LocomotionMode.SLOW_WALK, config.turn_speed_mps, np.zeros(3)
+    return NavCommand(movement_world=movement, facing_world=facing, speed_mps=float(speed), mode=mode)
+
+
+def compute_task_command(
+    plan: InterceptPlan | None,
+    swing_status: SwingStatus,
+    ball_estimate,
+    T_world_pelvis: np.ndarray,
+    config: TargetConfig = TargetConfig(),
+    *,
+    previous_nav: NavCommand | None = None,
+    dt_s: float | None = None,
+) -> TaskSpaceCommand:
+    """u_plan for this command cycle. ball_estimate: a BallEstimate (x[:3] is the ball position) or None."""
+    T_world_pelvis = np.asarray(T_world_pelvis, dtype=float)
+    T_pelvis_world = invert_transform(T_world_pelvis)
+    phase = swing_status.phase
+    committed = swing_status.committed_plan
+    active = committed if committed is not None else (plan if plan is not None and plan.valid else None)
+    # Head: the ball when estimated, else the planned contact, else straight ahead.
+    look_world = None
+    if ball_estimate is not None:
+        look_world = np.asarray(ball_estimate.x, dtype=float)[:3]
+    elif active is not None:
+        look_world = active.p_world_hit
+    look_pelvis = None if look_world is None else T_pelvis_world[:3, :3] @ look_world + T_pelvis_world[:3, 3]
+    T_head = head_target(look_pelvis, config)
+    T_left = make_transform(
+        quat_wxyz_to_matrix(np.asarray(config.q_pelvis_left_support_wxyz)), np.asarray(config.p_pelvis_left_support_m)
+    )
+    T_right = right_wrist_target(swing_status, T_world_pelvis, config)
+    height = active.base_height_m if active is not None else NOMINAL_PELVIS_HEIGHT_M
+    if phase == SwingPhase.APPROACH and active is not None:
+        nav = nav_command(T_world_pelvis, active.p_world_base_des, active.psi_des_rad, config, previous_nav, dt_s)
+    else:
+        # Swinging, recovering, ready or stopped: hold the base and its current heading (no turning mid-swing).
+        nav = nav_command(T_world_pelvis, None, None, config, previous_nav, dt_s)
+    return TaskSpaceCommand(
+        T_pelvis_head=T_head, T_pelvis_left_wrist=T_left, T_pelvis_right_wrist=T_right,
+        base_height_m=float(height), nav=nav, compliance=config.compliance, t_s=float(swing_status.t_s),
+    )  # fmt: skip
