@@ -1,0 +1,149 @@
+"""`cyboracket train-detector`: render a domain-randomised data set and train the ball detector."""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+DEFAULT_OUT = Path(__file__).resolve().parents[2] / "pipeline" / "perception" / "weights" / "ball_detector.pt"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("train-detector", help="train the YOLO-style ball detector on rendered frames")
+    p.add_argument("--frames", type=int, default=3000, help="rendered frames in the training set")
+    p.add_argument("--epochs", type=int, default=30, help="passes over the crops")
+    p.add_argument("--seed", type=int, default=1, help="data-set and initialisation seed")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="weights file (.pt); a .json sidecar is written next to it")
+    p.add_argument("--crop", type=int, default=96, help="training crop size [px], multiple of 8")
+    p.add_argument("--batch", type=int, default=64, help="batch size")
+    p.add_argument("--lr", type=float, default=3e-3, help="AdamW learning rate")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.add_argument("--max-steps", type=int, default=0, help="stop after this many optimiser steps (0 = no limit)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    import torch
+    from tqdm import tqdm
+
+    from pipeline.perception.detector_net import BallDetectorNet, DetectorNetConfig, STRIDE, build_targets, count_parameters, detection_loss
+    from sim.detector_dataset import DatasetConfig, DetectorDatasetRenderer, training_crops
+
+    if args.frames <= 0 or args.epochs <= 0 or args.crop % 8:
+        log.error("--frames and --epochs must be positive and --crop a multiple of 8")
+        return 2
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    dataset_config = DatasetConfig()
+    renderer = DetectorDatasetRenderer(dataset_config, seed=args.seed)
+    images, heats, regs, masks = [], [], [], []
+    out_hw = (args.crop // STRIDE, args.crop // STRIDE)
+    t0 = time.perf_counter()
+    try:
+        for sample in tqdm(renderer.samples(args.frames), total=args.frames, desc="render", unit="frame"):
+            for crop in training_crops(sample, args.crop, rng):
+                h, r, m = build_targets(list(crop.boxes), list(crop.ignore), out_hw)
+                images.append(crop.image)
+                heats.append(h), regs.append(r), masks.append(m)
+    finally:
+        renderer.close()
+    render_s = time.perf_counter() - t0
+    x_all = torch.from_numpy(np.stack(images)).permute(0, 3, 1, 2).contiguous()  # (N, 3, S, S) uint8
+    heat_all, reg_all, mask_all = (torch.from_numpy(np.stack(a)) for a in (heats, regs, masks))
+    n = x_all.shape[0]
+    n_val = max(1, n // 10)
+    perm = torch.from_numpy(rng.permutation(n))
+    val_idx, train_idx = perm[:n_val], perm[n_val:]
+    net_config = DetectorNetConfig()
+    net = BallDetectorNet(net_config)
+    opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
+    steps_per_epoch = max(1, len(train_idx) // args.batch)
+    total_steps = steps_per_epoch * args.epochs
+    if args.max_steps:
+        total_steps = min(total_steps, args.max_steps)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=total_steps, pct_start=0.1)
+    step = 0
+    t1 = time.perf_counter()
+    bar = tqdm(total=total_steps, desc="train", unit="step")
+    losses = []
+    while step < total_steps:
+        net.train()
+        order = train_idx[torch.randperm(len(train_idx))]
+        for i in range(steps_per_epoch):
+            if step >= total_steps:
+                break
+            idx = order[i * args.batch : (i + 1) * args.batch]
+            x = x_all[idx].float() / 255.0
+            heat, reg, mask = heat_all[idx], reg_all[idx].clone(), mask_all[idx]
+            flip = torch.rand(len(idx)) < 0.5
+            x[flip] = x[flip].flip(-1)
+            heat[flip], mask[flip] = heat[flip].flip(-1), mask[flip].flip(-1)
+            reg[flip] = reg[flip].flip(-1)
+            reg[flip, 0] = -reg[flip, 0]
+            x = (x * torch.empty(len(idx), 1, 1, 1).uniform_(0.8, 1.2)).clamp(0, 1)
+            loss = detection_loss(net(x), heat, reg, mask)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            step += 1
+            losses.append(float(loss.detach()))
+            bar.update(1)
+            bar.set_postfix(loss=f"{np.mean(losses[-50:]):.3f}")
+    bar.close()
+    train_s = time.perf_counter() - t1
+    metrics = _evaluate(net, x_all[val_idx], heat_all[val_idx])
+    metrics.update(final_train_loss=float(np.mean(losses[-50:])), render_s=round(render_s, 1), train_s=round(train_s, 1))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"state_dict": net.state_dict(), "net_config": vars(net_config)}, args.out)
+    sidecar = {
+        "weights": args.out.name,
+        "architecture": "BallDetectorNet (CenterNet-style, stride 4)",
+        "parameters": count_parameters(net),
+        "net_config": vars(net_config),
+        "dataset": {"seed": args.seed, "frames": args.frames, "crops": n, "crop_px": args.crop,
+                    "resolution": [dataset_config.camera.width, dataset_config.camera.height],
+                    "fovy_deg": dataset_config.fovy_deg, "range_m": list(dataset_config.range_m)},
+        "training": {"epochs": args.epochs, "steps": step, "batch": args.batch, "lr": args.lr, "optimizer": "AdamW+OneCycle",
+                     "augment": ["hflip", "brightness 0.8-1.2"], "threads": args.threads},
+        "metrics": metrics,
+    }
+    args.out.with_suffix(".json").write_text(json.dumps(sidecar, indent=2))
+    log.info("wrote %s (%s)", args.out, metrics)
+    print(json.dumps(metrics))
+    return 0
+
+
+def _evaluate(net, x_val, heat_val) -> dict:
+    """Crop-level precision/recall on the held-out crops (a ball = a heatmap peak within 1 cell)."""
+    import numpy as np
+    import torch
+
+    from pipeline.perception.detector_net import decode_output
+
+    net.eval()
+    tp = fp = fn = 0
+    with torch.inference_mode():
+        for i in range(0, len(x_val), 256):
+            out = net(x_val[i : i + 256].float() / 255.0).numpy()
+            for o, heat in zip(out, heat_val[i : i + 256].numpy()):
+                truth = np.argwhere(heat >= 1.0)
+                boxes, _ = decode_output(o, 0.5, max_detections=5)
+                centres = np.stack([(boxes[:, 0] + boxes[:, 2]) / 8, (boxes[:, 1] + boxes[:, 3]) / 8], 1) if len(boxes) else np.zeros((0, 2))
+                matched = 0
+                for ty, tx in truth:
+                    if len(centres) and np.min(np.hypot(centres[:, 0] - tx - 0.5, centres[:, 1] - ty - 0.5)) <= 1.5:
+                        matched += 1
+                tp += matched
+                fn += len(truth) - matched
+                ignore = heat < 0
+                extra = [c for c in centres if not (np.min(np.hypot(truth[:, 1] + 0.5 - c[0], truth[:, 0] + 0.5 - c[1])) <= 1.5 if len(truth) else False)
+                         and not ignore[min(int(c[1]), heat.shape[0] - 1), min(int(c[0]), heat.shape[1] - 1)]]
+                fp += len(extra)
+    return {"val_crops": int(len(x_val)), "val_precision": tp / max(tp + fp, 1), "val_recall": tp / max(tp + fn, 1)}

@@ -1,0 +1,90 @@
+"""Robust ball depth from the aligned depth map around a tracked centre (paper IV-B).
+
+Single-pixel depth is fragile for a small distant ball (background leakage, stereo holes, rim
+noise), so Z comes from a window of the depth map: invalid / out-of-range samples are dropped,
+the nearest mode is found from a low percentile (the ball is in front of what surrounds it) and
+its median is taken; the visible surface is then moved back to the sphere's centre.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.perception.geometry import D455_MIN_RANGE_M, d455_depth_sigma_m
+
+BALL_RADIUS_M = 0.0335
+
+
+@dataclass(frozen=True, kw_only=True)
+class DepthConfig:
+    """min_range_m, max_range_m: accepted depth [m]; window_scale: half-window / box half-size [-];
+    min_half_window_px: smallest half window [px]; foreground_percentile: percentile seeding the
+    nearest mode [%]; mode_halfwidth_sigmas: mode half-width in D455 sigmas [-] (plus a ball
+    radius); surface_to_centre_m: mean visible-surface-to-centre offset of the ball [m]
+    (2/3 r for a sphere); min_valid: fewest samples for an estimate; stereo_focal_px: focal
+    length of the stereo sensor for sigma_Z [px]; max_independent_samples: how many samples of
+    the spatially correlated stereo noise count as independent; sigma_floor_m: smallest sigma_Z [m].
+    """
+
+    min_range_m: float = D455_MIN_RANGE_M
+    max_range_m: float = 20.0
+    window_scale: float = 1.0
+    min_half_window_px: float = 1.5
+    foreground_percentile: float = 20.0
+    mode_halfwidth_sigmas: float = 3.0
+    surface_to_centre_m: float = 2.0 / 3.0 * BALL_RADIUS_M
+    min_valid: int = 1
+    stereo_focal_px: float = 454.6
+    max_independent_samples: int = 4
+    sigma_floor_m: float = 0.005
+
+
+@dataclass(frozen=True, kw_only=True)
+class DepthEstimate:
+    """z_m: ball-centre depth along the optical axis [m]; sigma_z_m [m]; n_valid: samples used."""
+
+    z_m: float
+    sigma_z_m: float
+    n_valid: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class NoDepth:
+    """No usable depth: ``reason`` is "no_valid_samples" | "too_few_samples" | "outside_image"."""
+
+    reason: str
+    n_valid: int = 0
+
+
+def estimate_depth(
+    depth_m: np.ndarray, center_uv: tuple[float, float], half_size_px: float, config: DepthConfig = DepthConfig()
+) -> DepthEstimate | NoDepth:
+    """Ball depth from a window of ``depth_m`` (H, W) [m, 0/NaN invalid] around ``center_uv`` [px]."""
+    h, w = depth_m.shape
+    half = max(config.min_half_window_px, config.window_scale * half_size_px)
+    u, v = center_uv
+    x0, x1 = int(np.floor(u - half)), int(np.ceil(u + half))
+    y0, y1 = int(np.floor(v - half)), int(np.ceil(v + half))
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x1 <= x0 or y1 <= y0:
+        return NoDepth(reason="outside_image")
+    z = depth_m[y0:y1, x0:x1].ravel()
+    z = z[np.isfinite(z) & (z >= config.min_range_m) & (z <= config.max_range_m)]
+    if z.size == 0:
+        return NoDepth(reason="no_valid_samples")
+    if z.size < config.min_valid:
+        return NoDepth(reason="too_few_samples", n_valid=int(z.size))
+    z_ref = float(np.percentile(z, config.foreground_percentile))
+    for _ in range(2):
+        tol = config.mode_halfwidth_sigmas * d455_depth_sigma_m(z_ref, focal_px=config.stereo_focal_px) + BALL_RADIUS_M
+        mode = z[np.abs(z - z_ref) <= tol]
+        if mode.size == 0:
+            mode = z[:1]
+        z_ref = float(np.median(mode))
+    n = int(mode.size)
+    z_surface = z_ref
+    sigma_model = d455_depth_sigma_m(z_surface, focal_px=config.stereo_focal_px) / np.sqrt(min(n, config.max_independent_samples))
+    spread = 1.4826 * float(np.median(np.abs(mode - z_surface))) / np.sqrt(n) if n > 1 else 0.0
+    sigma = max(float(sigma_model), spread, config.sigma_floor_m)
+    return DepthEstimate(z_m=z_surface + config.surface_to_centre_m, sigma_z_m=sigma, n_valid=n)

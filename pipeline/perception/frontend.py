@@ -1,0 +1,125 @@
+"""Perception front end: one RGB-D frame -> detections -> task filter -> 2D track -> depth -> 3D measurement.
+
+Pixel uncertainty (paper eq. uvz_cov): sigma_u = sigma_v = sqrt(s0^2 + (k_size * d)^2 + (|v| t_exp)^2 / 12)
+with s0 a base localisation error [px], d the box diameter [px] (larger boxes localise their centre
+less exactly in absolute pixels), |v| the track's image speed [px/s] and t_exp the exposure [s]
+(a blur streak of length L has a centre uncertainty of L / sqrt(12)); every extrapolated frame
+multiplies it by (1 + missed_frames). sigma_Z comes from ``estimate_depth``.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.perception.depth import DepthConfig, DepthEstimate, NoDepth, estimate_depth
+from pipeline.perception.detection import Detection
+from pipeline.perception.detector import DEFAULT_WEIGHTS, BallDetector, DetectorConfig
+from pipeline.perception.geometry import measurement_in_frame
+from pipeline.perception.task_filter import TaskFilter, TaskFilterConfig
+from pipeline.perception.tracker import BallTracker2D, TrackedObservation, TrackerConfig
+from pipeline.sources.base import RgbdFrame
+
+
+@dataclass(frozen=True, kw_only=True)
+class PixelSigmaConfig:
+    """base_px: s0 [px]; size_factor: k_size [-]; exposure_s: t_exp [s]; max_px: cap [px]."""
+
+    base_px: float = 0.7
+    size_factor: float = 0.08
+    exposure_s: float = 0.004
+    max_px: float = 20.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class PerceptionConfig:
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    task_filter: TaskFilterConfig = field(default_factory=TaskFilterConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    depth: DepthConfig = field(default_factory=DepthConfig)
+    pixel_sigma: PixelSigmaConfig = field(default_factory=PixelSigmaConfig)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BallMeasurement:
+    """One 3D ball measurement: positions [m] and covariances [m^2] in world and camera frames."""
+
+    t_s: float
+    p_world: np.ndarray
+    R_world: np.ndarray
+    p_camera: np.ndarray
+    R_camera: np.ndarray
+    uvz: tuple[float, float, float]
+    sigma_uvz: tuple[float, float, float]
+    n_depth_samples: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class PerceptionResult:
+    """Everything one frame produced; ``measurement`` is None without a track or without depth."""
+
+    t_s: float
+    frame_id: int
+    mode: str
+    raw: list[Detection]
+    accepted: list[Detection]
+    rejected: list[tuple[Detection, str]]
+    tracked: TrackedObservation | None
+    depth: DepthEstimate | NoDepth | None
+    measurement: BallMeasurement | None
+    timings_ms: dict[str, float]
+
+
+def pixel_sigma(obs: TrackedObservation, config: PixelSigmaConfig) -> float:
+    """sigma_u = sigma_v [px] of a tracked centre (see the module docstring)."""
+    d = float(obs.box[2] - obs.box[0])
+    speed = float(np.hypot(*obs.velocity_uv))
+    s = np.sqrt(config.base_px**2 + (config.size_factor * d) ** 2 + (speed * config.exposure_s) ** 2 / 12.0)
+    return float(min(s * (1 + obs.missed_frames), config.max_px))
+
+
+class PerceptionFrontend:
+    """Owns the detector, task filter and tracker state of one camera stream."""
+
+    def __init__(self, config: PerceptionConfig = PerceptionConfig(), weights: str | Path | None = DEFAULT_WEIGHTS,
+                 detector=None) -> None:
+        self.config = config
+        self.detector = detector if detector is not None else BallDetector(config.detector, weights)
+        self.task_filter = TaskFilter(config.task_filter)
+        self.tracker = BallTracker2D(config.tracker)
+
+    def reset(self) -> None:
+        self.tracker.reset()
+
+    def process(self, frame: RgbdFrame, T_world_camera: np.ndarray) -> PerceptionResult:
+        """Run all stages on ``frame``; ``T_world_camera`` (4, 4) maps the optical frame to the world."""
+        timings = {}
+        t0 = time.perf_counter()
+        search = self.tracker.predict(frame.t_s)
+        dets = self.detector.detect(frame.rgb, search)
+        t1 = time.perf_counter()
+        filtered = self.task_filter.filter(dets.detections, frame.rgb, frame.depth_m, frame.intrinsics)
+        t2 = time.perf_counter()
+        meta = {"frame_id": frame.frame_id, **dict(frame.metadata)}
+        tracked = self.tracker.update(frame.t_s, filtered.accepted, meta)
+        t3 = time.perf_counter()
+        depth, measurement = None, None
+        if tracked is not None and frame.depth_m is not None:
+            half = float(tracked.box[2] - tracked.box[0]) / 2
+            depth = estimate_depth(frame.depth_m, tracked.center_uv, half, self.config.depth)
+            if isinstance(depth, DepthEstimate):
+                s_px = pixel_sigma(tracked, self.config.pixel_sigma)
+                sig = (s_px, s_px, depth.sigma_z_m)
+                u, v = tracked.center_uv
+                p_cam, R_cam = measurement_in_frame(u, v, depth.z_m, sig, frame.intrinsics, np.eye(4))
+                p_w, R_w = measurement_in_frame(u, v, depth.z_m, sig, frame.intrinsics, T_world_camera)
+                measurement = BallMeasurement(t_s=frame.t_s, p_world=p_w, R_world=R_w, p_camera=p_cam, R_camera=R_cam,
+                                              uvz=(u, v, depth.z_m), sigma_uvz=sig, n_depth_samples=depth.n_valid)
+        t4 = time.perf_counter()
+        timings.update(detect=1e3 * (t1 - t0), filter=1e3 * (t2 - t1), track=1e3 * (t3 - t2), depth=1e3 * (t4 - t3),
+                       total=1e3 * (t4 - t0))
+        return PerceptionResult(t_s=frame.t_s, frame_id=frame.frame_id, mode=dets.mode, raw=dets.detections,
+                                accepted=filtered.accepted, rejected=filtered.rejected, tracked=tracked, depth=depth,
+                                measurement=measurement, timings_ms=timings)

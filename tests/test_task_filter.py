@@ -1,0 +1,48 @@
+import numpy as np
+
+from pipeline.perception.detection import Detection
+from pipeline.perception.geometry import CameraIntrinsics
+from pipeline.perception.task_filter import TaskFilter
+
+INTR = CameraIntrinsics(fx=216.0, fy=216.0, cx=212.0, cy=120.0, width=424, height=240)
+
+
+def _scene(ball_rgb, z_ball=3.0):
+    rgb = np.full((240, 424, 3), (40, 90, 160), np.uint8)  # blue court
+    depth = np.full((240, 424), 12.0, np.float32)
+    r = INTR.fx * 0.0335 / z_ball  # ~2.4 px radius at 3 m
+    yy, xx = np.mgrid[0:240, 0:424] + 0.5
+    disc = (xx - 200) ** 2 + (yy - 100) ** 2 <= r**2
+    rgb[disc] = ball_rgb
+    depth[disc] = z_ball
+    box = np.array([200 - r, 100 - r, 200 + r, 100 + r])
+    return rgb, depth, Detection(box=box, confidence=0.9)
+
+
+def test_accepts_tennis_ball_and_rejects_red_ball_of_same_size():
+    f = TaskFilter()
+    rgb, depth, det = _scene((205, 240, 40))
+    assert f.filter([det], rgb, depth, INTR).accepted == [det]
+    rgb, depth, det = _scene((210, 30, 30))
+    res = f.filter([det], rgb, depth, INTR)
+    assert res.accepted == [] and res.rejected[0][1] == "colour"
+    assert f.rejections["colour"] == 1
+
+
+def test_rejects_implausible_scale_for_its_depth():
+    f = TaskFilter()
+    rgb, depth, _ = _scene((205, 240, 40))
+    # A 30 px box at 3 m (a ball there is ~5 px): something much bigger than a tennis ball.
+    big = Detection(box=np.array([185.0, 85.0, 215.0, 115.0]), confidence=0.9)
+    depth[85:115, 185:215] = 3.0
+    rgb[85:115, 185:215] = (205, 240, 40)
+    assert f.filter([big], rgb, depth, INTR).rejected[0][1] == "scale"
+
+
+def test_rejects_elongated_and_low_confidence_boxes():
+    f = TaskFilter()
+    rgb, depth, det = _scene((205, 240, 40))
+    thin = Detection(box=np.array([190.0, 98.0, 210.0, 102.0]), confidence=0.9)
+    weak = Detection(box=det.box, confidence=0.05)
+    res = f.filter([thin, weak], rgb, depth, INTR)
+    assert [r for _, r in res.rejected] == ["aspect", "confidence"]
