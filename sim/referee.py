@@ -1,0 +1,146 @@
+"""Referee: hit and return decisions with a miss reason, over a trial record or online.
+
+Hit: a MuJoCo contact between the ball and a racket geom. Return: after the (first) hit the
+ball crosses the net plane above the net and its first landing is inside the opponent's
+singles court (pipeline.court.Court.in_opponent_singles). Misses carry one reason:
+``no_valid_plan`` (the pipeline never had a valid interception plan), ``late`` (a valid plan
+existed but the swing did not start before the ball passed the robot), ``swung_and_missed``
+(a swing started in time, no racket contact), ``into_net`` (hit, but the ball touched the net
+or came down on the robot's side), ``out`` (hit, cleared the net, landed outside or never landed).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.court import Court
+
+MISS_REASONS = ("no_valid_plan", "late", "swung_and_missed", "into_net", "out")
+
+
+@dataclass(kw_only=True)
+class TrialRecord:
+    """What happened in one trial, enough to classify it.
+
+    t_s: sample times (n,) [s]; p_world_ball: true ball positions (n, 3) [m];
+    racket_contact_t_s: times of ball-racket contacts [s]; net_contact_t_s: ball-net contacts [s];
+    floor_contacts: (t_s, p_world (3,)) of court bounces; plan_valid_t_s: first time the
+    pipeline had a valid plan (None if never); swing_start_t_s: first swing start (None if never);
+    p_world_robot_start: robot base position at the start (3,) [m]
+    """
+
+    t_s: list[float] = field(default_factory=list)
+    p_world_ball: list[np.ndarray] = field(default_factory=list)
+    racket_contact_t_s: list[float] = field(default_factory=list)
+    net_contact_t_s: list[float] = field(default_factory=list)
+    floor_contacts: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    plan_valid_t_s: float | None = None
+    swing_start_t_s: float | None = None
+    p_world_robot_start: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Verdict:
+    """hit, returned, miss reason (None for a return), first hit time and landing point after the hit."""
+
+    hit: bool
+    returned: bool
+    reason: str | None
+    t_hit_s: float | None
+    p_landing_world: tuple[float, float] | None
+
+    def to_dict(self) -> dict:
+        return {"hit": self.hit, "returned": self.returned, "reason": self.reason, "t_hit_s": self.t_hit_s,
+                "p_landing_world": None if self.p_landing_world is None else list(self.p_landing_world)}  # fmt: skip
+
+
+def _ball_passed_robot_t_s(record: TrialRecord) -> float | None:
+    """First time the incoming ball is behind the robot's start line (x < robot x - 0.5 m)."""
+    x_line = float(record.p_world_robot_start[0]) - 0.5
+    for t, p in zip(record.t_s, record.p_world_ball):
+        if p[0] < x_line:
+            return t
+    return None
+
+
+def _net_crossing_clears(record: TrialRecord, t_from_s: float, court: Court, radius_m: float) -> bool | None:
+    """After t_from: True if the ball crossed x = net going away above the net, False if below, None if never."""
+    prev = None
+    for t, p in zip(record.t_s, record.p_world_ball):
+        if t < t_from_s:
+            continue
+        if prev is not None and prev[0] < court.net_x_m <= p[0]:
+            s = (court.net_x_m - prev[0]) / (p[0] - prev[0])
+            y, z = prev[1] + s * (p[1] - prev[1]), prev[2] + s * (p[2] - prev[2])
+            return bool(z - radius_m > court.net_height_at(y) - 1e-9)
+        prev = p
+    return None
+
+
+def classify_trial(record: TrialRecord, court: Court | None = None, radius_m: float = 0.0335) -> Verdict:
+    """Pure classification of a finished trial."""
+    court = court or Court()
+    if record.racket_contact_t_s:
+        t_hit = min(record.racket_contact_t_s)
+        landing = next(((t, p) for t, p in record.floor_contacts if t > t_hit), None)
+        p_land = None if landing is None else (float(landing[1][0]), float(landing[1][1]))
+        if any(t > t_hit for t in record.net_contact_t_s):
+            return Verdict(hit=True, returned=False, reason="into_net", t_hit_s=t_hit, p_landing_world=p_land)
+        clears = _net_crossing_clears(record, t_hit, court, radius_m)
+        if clears is False or (clears is None and landing is not None and landing[1][0] < court.net_x_m):
+            return Verdict(hit=True, returned=False, reason="into_net", t_hit_s=t_hit, p_landing_world=p_land)
+        if landing is not None and court.in_opponent_singles(landing[1][0], landing[1][1]):
+            return Verdict(hit=True, returned=True, reason=None, t_hit_s=t_hit, p_landing_world=p_land)
+        return Verdict(hit=True, returned=False, reason="out", t_hit_s=t_hit, p_landing_world=p_land)
+    if record.plan_valid_t_s is None:
+        reason = "no_valid_plan"
+    else:
+        t_pass = _ball_passed_robot_t_s(record)
+        swung_in_time = record.swing_start_t_s is not None and (t_pass is None or record.swing_start_t_s < t_pass)
+        reason = "swung_and_missed" if swung_in_time else "late"
+    return Verdict(hit=False, returned=False, reason=reason, t_hit_s=None, p_landing_world=None)
+
+
+class OnlineReferee:
+    """Builds a TrialRecord step by step and says when the trial is decided."""
+
+    def __init__(self, racket_geoms: tuple[str, ...], net_geoms: tuple[str, ...], floor_geom: str,
+                 p_world_robot_start: np.ndarray, court: Court | None = None, radius_m: float = 0.0335) -> None:  # fmt: skip
+        self.record = TrialRecord(p_world_robot_start=np.asarray(p_world_robot_start, dtype=float).copy())
+        self._racket, self._net, self._floor = set(racket_geoms), set(net_geoms), floor_geom
+        self._court = court or Court()
+        self._radius = radius_m
+
+    def observe(self, t_s: float, p_world_ball: np.ndarray, contacts: list, plan_valid: bool, swing_active: bool) -> None:
+        """Add one sample: true ball position, this interval's ball contacts (sim.world.BallContact)."""
+        rec = self.record
+        rec.t_s.append(float(t_s))
+        rec.p_world_ball.append(np.asarray(p_world_ball, dtype=float).copy())
+        for c in contacts:
+            if c.geom in self._racket:
+                rec.racket_contact_t_s.append(c.t_s)
+            elif c.geom in self._net:
+                rec.net_contact_t_s.append(c.t_s)
+            elif c.geom == self._floor:
+                rec.floor_contacts.append((c.t_s, np.asarray(c.p_world, dtype=float).copy()))
+        if plan_valid and rec.plan_valid_t_s is None:
+            rec.plan_valid_t_s = float(t_s)
+        if swing_active and rec.swing_start_t_s is None:
+            rec.swing_start_t_s = float(t_s)
+
+    def decided(self) -> bool:
+        """True once the outcome cannot change: landed after a hit, or the ball is gone past the robot."""
+        rec = self.record
+        if not rec.t_s:
+            return False
+        p = rec.p_world_ball[-1]
+        if rec.racket_contact_t_s:
+            t_hit = min(rec.racket_contact_t_s)
+            return any(t > t_hit for t, _ in rec.floor_contacts) or any(t > t_hit for t in rec.net_contact_t_s)
+        behind = p[0] < float(rec.p_world_robot_start[0]) - 1.5
+        bounces = len(rec.floor_contacts)
+        return behind or bounces >= 2
+
+    def verdict(self) -> Verdict:
+        return classify_trial(self.record, self._court, self._radius)
