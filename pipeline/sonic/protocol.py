@@ -20,6 +20,7 @@ No zmq import here: the bridge does the IO.
 from __future__ import annotations
 
 import json
+import math
 import struct
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -62,7 +63,7 @@ class FieldSpec:
 
     @property
     def nbytes(self) -> int:
-        return int(np.prod(self.shape, dtype=np.int64)) * WIRE_DTYPES[self.dtype].itemsize
+        return math.prod(self.shape) * WIRE_DTYPES[self.dtype].itemsize
 
 
 # --------------------------------------------------------------------------------------------
@@ -156,6 +157,12 @@ def decode_header(header_block: bytes) -> tuple[dict, tuple[FieldSpec, ...], boo
     """Parse a 1280-byte header block -> (raw header dict, field specs, big_endian)."""
     if len(header_block) < HEADER_SIZE:
         raise ProtocolError(f"truncated header: {len(header_block)} < {HEADER_SIZE} bytes")
+    header, specs, big_endian = _decode_header_cached(bytes(header_block[:HEADER_SIZE]))
+    return dict(header), specs, big_endian
+
+
+@lru_cache(maxsize=64)  # a stream repeats a handful of layouts; JSON parsing dominates decoding
+def _decode_header_cached(header_block: bytes) -> tuple[dict, tuple[FieldSpec, ...], bool]:
     nul = header_block.find(b"\x00", 0, HEADER_SIZE)
     text = header_block[: HEADER_SIZE if nul < 0 else nul]
     try:
