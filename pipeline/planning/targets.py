@@ -3,15 +3,16 @@
 Right (racket) wrist: SONIC's right VR point follows SE(3) keyframes interpolated on the
 manifold with Pinocchio (pin.SE3.Interpolate, i.e. A exp(s log(A^-1 B))):
 
-    ready --(COCK, minimum-jerk)--> cock --(ease-in s = tau^2)--> contact at t_hit
-          --(ease-out)--> follow at the end of FOLLOW_THROUGH --(RECOVER, minimum-jerk)--> ready
+    ready --(COCK, minimum-jerk)--> cock --(cubic ease-in)--> contact at t_hit
+          --(cubic ease-out)--> follow at the end of FOLLOW_THROUGH --(RECOVER, minimum-jerk)--> ready
 
 The contact keyframe puts the racket's string-bed centre on p_hit with the face normal on
 the impact model's n and the shaft along the contact template's shaft direction. Cock and
 follow are the contact pose moved back / forward along d_swing by the distances a
 constant-acceleration stroke needs to reach, then shed, the planned racket speed V at
-contact: L = V T / 2 (clipped), so the ease-in/ease-out keyframes give velocity V d_swing
-at t_hit from both sides. Ready and the left-wrist support pose are the VR points of the
+contact: L = V T / 2, clipped to a range; the cubic ease-in / ease-out end slopes
+k = V T / L (k = 2 is the constant-acceleration stroke, k <= 3 keeps the stroke monotone)
+give velocity V d_swing at t_hit from both sides whenever k <= 3. Ready and the left-wrist support pose are the VR points of the
 kinematics' READY_ARM_POSTURE. The head (torso) target turns its forward axis towards the
 ball within yaw / pitch limits. All poses are in the current pelvis frame.
 """
@@ -67,7 +68,7 @@ class TargetConfig:
     shaft_axis_wrist: tuple[float, float, float] = (1.0, 0.0, 0.0)
     shaft_heading_frame: tuple[float, float, float] = (0.027, -0.995, -0.092)
     backswing_range_m: tuple[float, float] = (0.15, 0.50)
-    follow_range_m: tuple[float, float] = (0.15, 0.45)
+    follow_range_m: tuple[float, float] = (0.15, 0.60)
     arrive_tolerance_m: float = 0.05
     yaw_tolerance_rad: float = 0.08
     turn_speed_mps: float = 0.1
@@ -90,6 +91,17 @@ def minimum_jerk(tau: float) -> float:
     """10 t^3 - 15 t^4 + 6 t^5: rest-to-rest time scaling on [0, 1]."""
     t = min(max(tau, 0.0), 1.0)
     return t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+
+
+def ease_in(tau: float, slope: float) -> float:
+    """Cubic on [0, 1] with s(0) = 0, s'(0) = 0, s(1) = 1, s'(1) = slope (slope 2 gives tau^2)."""
+    t = min(max(tau, 0.0), 1.0)
+    return (3.0 - slope) * t * t + (slope - 2.0) * t * t * t
+
+
+def ease_out(tau: float, slope: float) -> float:
+    """Cubic on [0, 1] with s(0) = 0, s'(0) = slope, s(1) = 1, s'(1) = 0."""
+    return 1.0 - ease_in(1.0 - tau, slope)
 
 
 def _frac(t: float, t0: float, t1: float) -> float:
@@ -121,6 +133,9 @@ class SwingKeyframes:
         self.cock[:3, 3] -= back * d_swing
         self.follow = self.contact.copy()
         self.follow[:3, 3] += follow * d_swing
+        # Normalised end slopes of the strokes that give speed V at contact (<= 3 keeps them monotone).
+        self.slope_in = min(speed * sw.forward_swing_s / back, 3.0)
+        self.slope_out = min(speed * (sw.forward_swing_s + sw.follow_through_s) / follow, 3.0)
         self.ready = make_transform(quat_wxyz_to_matrix(np.asarray(config.q_pelvis_ready_wxyz)), np.asarray(config.p_pelvis_ready_m))
 
 
@@ -136,11 +151,9 @@ def right_wrist_target(
     if t < tl.t_cock_s:
         return interpolate_pose(k.ready, k.cock, minimum_jerk(_frac(t, tl.t_start_s, tl.t_cock_s)))
     if t < tl.t_contact_s:
-        tau = _frac(t, tl.t_cock_s, tl.t_contact_s)
-        return interpolate_pose(k.cock, k.contact, tau * tau)
+        return interpolate_pose(k.cock, k.contact, ease_in(_frac(t, tl.t_cock_s, tl.t_contact_s), k.slope_in))
     if t < tl.t_follow_end_s:
-        tau = _frac(t, tl.t_contact_s, tl.t_follow_end_s)
-        return interpolate_pose(k.contact, k.follow, 1.0 - (1.0 - tau) ** 2)
+        return interpolate_pose(k.contact, k.follow, ease_out(_frac(t, tl.t_contact_s, tl.t_follow_end_s), k.slope_out))
     return interpolate_pose(k.follow, k.ready, minimum_jerk(_frac(t, tl.t_follow_end_s, tl.t_recover_end_s)))
 
 

@@ -1,0 +1,159 @@
+"""Tests for pipeline.planning.intercept: candidate selection, base placement, feasibility, hysteresis."""
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.estimation.prediction import Crossing
+from pipeline.frames import rot_z
+from pipeline.kinematics.g1 import G1Kinematics
+from pipeline.kinematics.reach import ReachConfig, build_reach_region
+from pipeline.planning.base_motion import BasePose
+from pipeline.planning.intercept import (
+    CONTACT_ARM_POSTURE,
+    CONTACT_TEMPLATE_M,
+    RACKET_CENTRE_IN_WRIST_M,
+    InterceptPlanner,
+    PlannerConfig,
+    contact_template_from_kinematics,
+    desired_yaw,
+)
+from pipeline.planning.swing import SwingPhase
+from sim.g1_model import resolve_g1_mjcf
+
+Z0 = 0.95
+HOME = BasePose(0.0, 0.0, 0.0)
+# The reach region's contact point is SONIC's wrist point moved along the hand: put it on the racket centre.
+RACKET_OFFSET_M = RACKET_CENTRE_IN_WRIST_M[0] - 0.18
+
+
+@pytest.fixture(scope="module")
+def kinematics():
+    return G1Kinematics.from_mjcf(resolve_g1_mjcf().path)
+
+
+@pytest.fixture(scope="module")
+def reach(kinematics):
+    return build_reach_region(kinematics, ReachConfig(racket_offset_m=RACKET_OFFSET_M, num_samples=20_000))
+
+
+def _crossing(t, x, y, vx=-8.0, vy=0.0, vz=-1.0, after_bounce=True):
+    return Crossing(t, np.array([x, y, Z0]), np.array([vx, vy, vz]), after_bounce, vz < 0)
+
+
+def test_contact_template_is_the_racket_centre_at_the_contact_posture():
+    mjcf = os.environ.get("CYBORACKET_G1_MJCF")
+    if not mjcf or not Path(mjcf).is_file():
+        pytest.skip("CYBORACKET_G1_MJCF not set: Unitree's G1 MJCF is needed for this comparison")
+    kin = G1Kinematics.from_mjcf(mjcf)
+    q = kin.q_from_named(CONTACT_ARM_POSTURE, kin.ready_q())
+    np.testing.assert_allclose(contact_template_from_kinematics(kin, q), CONTACT_TEMPLATE_M, atol=5e-4)
+    # Default racket of the simulation: the string-bed centre used as the contact point.
+    from sim.racket import RacketConfig
+
+    np.testing.assert_allclose(RacketConfig().p_wrist_strings_centre_m, RACKET_CENTRE_IN_WRIST_M)
+
+
+def test_template_contact_is_inside_the_pinocchio_reach_region(reach):
+    assert reach.contains(np.array(CONTACT_TEMPLATE_M))
+
+
+def test_ball_to_the_right_places_the_template_on_the_contact(reach):
+    cfg = PlannerConfig()
+    planner = InterceptPlanner(reach, cfg)
+    p_template_world = np.array(CONTACT_TEMPLATE_M[:2])
+    # 0.8 m at 3 m/s^2 takes 2 sqrt(0.8 / 3) + 0.15 s latency = 1.18 s: give it 1.4 s.
+    c = _crossing(1.4, p_template_world[0], p_template_world[1] - 0.8, vx=-8.0, vy=0.5)
+    plan = planner.update(0.0, [c], HOME)
+    assert plan.valid, plan.reasons
+    r_hit = np.array(cfg.r_hit_m)
+    p_base = np.array([plan.p_world_base_des[0], plan.p_world_base_des[1], plan.base_height_m])
+    np.testing.assert_allclose(p_base + rot_z(plan.psi_des_rad) @ r_hit, c.p_world, atol=1e-12)
+    # The base moves right (about 0.8 m) and faces within the band around the net.
+    assert plan.p_world_base_des[1] < -0.5
+    assert abs(plan.psi_des_rad) <= cfg.yaw_band_rad
+    assert plan.required_base_speed_mps < cfg.limits.max_speed_mps
+    np.testing.assert_allclose(np.linalg.norm(plan.d_swing_world), 1.0)
+    assert plan.d_swing_world[0] > 0.8  # swinging towards the opponent
+
+
+def test_yaw_bisects_incoming_and_return_directions():
+    cfg = PlannerConfig()
+    # Ball arriving along -x, target straight ahead: face the net.
+    assert desired_yaw(np.array([0.0, 0.0, Z0]), np.array([-10.0, 0.0, 0.0]), cfg) == pytest.approx(0.0)
+    # Ball arriving diagonally from the left (moving to -y), target straight ahead: bisector half way.
+    v = np.array([-10.0, -10.0 * math.tan(0.4), 0.0])
+    target_dir = math.atan2(-0.0, 18.0)
+    psi = desired_yaw(np.array([0.0, 0.0, Z0]), v, cfg)
+    assert psi == pytest.approx(0.5 * (0.4 + target_dir), abs=1e-9)
+    # A wild angle is clipped to the band.
+    assert desired_yaw(np.array([0.0, 0.0, Z0]), np.array([-1.0, -20.0, 0.0]), cfg) == pytest.approx(cfg.yaw_band_rad)
+
+
+def test_far_ball_with_little_time_is_invalid_with_reason(reach):
+    planner = InterceptPlanner(reach)
+    plan = planner.update(0.0, [_crossing(0.3, 0.3, -6.0)], HOME)
+    assert not plan.valid
+    assert any("outside the arm's reach" in r and "base needs" in r for r in plan.reasons), plan.reasons
+
+
+def test_out_of_window_and_receding_balls_are_rejected(reach):
+    planner = InterceptPlanner(reach)
+    plan = planner.update(0.0, [_crossing(0.1, 0.3, -0.7), _crossing(1.0, 0.3, -0.7, vx=5.0)], HOME)
+    assert not plan.valid
+    assert any("reaction window" in r for r in plan.reasons)
+    assert any("moving away" in r for r in plan.reasons)
+
+
+def test_pre_bounce_out_of_reach_is_skipped_for_post_bounce(reach):
+    planner = InterceptPlanner(reach, PlannerConfig(prefer_after_bounce=False))
+    pre = _crossing(0.35, 4.0, -0.7, vz=-4.0, after_bounce=False)  # descending over x = 4 m in 0.35 s
+    post = _crossing(1.1, 0.3, -0.9, vz=1.5, after_bounce=True)  # rising after the bounce, near the robot
+    plan = planner.update(0.0, [pre, post], HOME)
+    assert plan.valid and plan.crossing_index == 1 and plan.after_bounce
+    assert any("crossing 0" in r for r in planner.update(0.0, [pre], HOME).reasons)
+
+
+def test_hysteresis_keeps_plan_under_jitter_and_follows_real_moves(reach):
+    planner = InterceptPlanner(reach)
+    rng = np.random.default_rng(3)
+    first = planner.update(0.0, [_crossing(1.0, 0.3, -0.9)], HOME)
+    for k in range(1, 20):
+        j = rng.uniform(-1, 1, 3)
+        plan = planner.update(0.01 * k, [_crossing(1.0 + 0.005 * j[0], 0.3 + 0.015 * j[1], -0.9 + 0.015 * j[2])], HOME)
+        assert plan.valid and plan.t_hit_s == first.t_hit_s
+        np.testing.assert_array_equal(plan.p_world_base_des, first.p_world_base_des)
+    moved = planner.update(0.2, [_crossing(1.0, 0.3, -1.05)], HOME)
+    assert moved.p_world_hit[1] == pytest.approx(-1.05)
+
+
+def test_no_thrashing_to_a_crossing_that_becomes_feasible(reach):
+    planner = InterceptPlanner(reach, PlannerConfig(prefer_after_bounce=False))
+    post = _crossing(1.1, 0.3, -0.9, vz=1.5, after_bounce=True)
+    assert planner.update(0.0, [_crossing(0.35, 4.0, -0.7, after_bounce=False), post], HOME).crossing_index == 1
+    # The pre-bounce crossing is now right at the template: feasible, and earlier, but the plan stays.
+    reachable_pre = _crossing(0.6, CONTACT_TEMPLATE_M[0], CONTACT_TEMPLATE_M[1], after_bounce=False)
+    for k in range(5):
+        plan = planner.update(0.01 * k, [reachable_pre, post], HOME)
+        assert plan.after_bounce and plan.crossing_index == 1
+
+
+def test_fallback_bridges_a_short_dropout_then_expires(reach):
+    cfg = PlannerConfig(fallback_max_age_s=0.3)
+    planner = InterceptPlanner(reach, cfg)
+    good = planner.update(0.0, [_crossing(1.0, 0.3, -0.9)], HOME, SwingPhase.APPROACH)
+    during = planner.update(0.1, [], HOME, SwingPhase.APPROACH)
+    assert during.valid and during.is_fallback and during.t_hit_s == good.t_hit_s
+    assert any("no crossing" in r for r in during.reasons)
+    assert not planner.update(0.5, [], HOME).valid
+
+
+def test_committed_crossing_is_kept_inside_t_min(reach):
+    planner = InterceptPlanner(reach)
+    planner.update(0.0, [_crossing(1.0, 0.3, -0.9)], HOME)
+    plan = planner.update(0.9, [_crossing(1.0, 0.3, -0.9)], HOME, SwingPhase.CONTACT)
+    assert plan.valid and not plan.is_fallback and plan.mode == SwingPhase.CONTACT
+    fresh = InterceptPlanner(reach).update(0.9, [_crossing(1.0, 0.3, -0.9)], HOME)
+    assert not fresh.valid  # a new candidate 0.1 s out is below the reaction window

@@ -1,0 +1,141 @@
+"""Tests for pipeline.planning.targets: SE(3) wrist templates, head pointing, u_nav saturation, u_plan."""
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.frames import invert_transform, make_transform, rot_z
+from pipeline.planning.command import LocomotionMode, NavCommand
+from pipeline.planning.intercept import InterceptPlan
+from pipeline.planning.swing import SwingPhase, SwingStatus, make_timeline
+from pipeline.planning.targets import (
+    SONIC_RIGHT_WRIST_OFFSET_M,
+    SwingKeyframes,
+    TargetConfig,
+    compute_task_command,
+    head_target,
+    interpolate_pose,
+    nav_command,
+    right_wrist_target,
+)
+
+CFG = TargetConfig()
+T_HIT = 1.0
+
+
+def _pelvis(x=0.1, y=-0.3, yaw=0.1, z=0.79):
+    return make_transform(rot_z(yaw), np.array([x, y, z]))
+
+
+def _plan(speed=8.0):
+    n = np.array([0.98, 0.05, 0.19])
+    n /= np.linalg.norm(n)
+    return InterceptPlan(
+        t_plan_s=0.0, t_hit_s=T_HIT, p_world_hit=np.array([0.45, -1.0, 0.95]), v_world_hit=np.array([-8.0, 0, 1.0]),
+        p_world_base_des=np.array([0.1, -0.3, 0.0]), psi_des_rad=0.1, base_height_m=0.78, d_swing_world=n,
+        n_world_racket=n, R_world_racket=np.eye(3), racket_speed_mps=speed, v_world_out=np.array([15.0, 0, 3]),
+        mode=SwingPhase.COCK, valid=True,
+    )  # fmt: skip
+
+
+def _status(t, phase, plan):
+    tl = make_timeline(T_HIT - CFG.swing.lead_time_s, T_HIT, CFG.swing)
+    return SwingStatus(t, phase, 0.0, tl.t_start_s, tl, plan)
+
+
+def _phase_at(t, tl):
+    if t < tl.t_cock_s:
+        return SwingPhase.COCK
+    if t < tl.t_contact_end_s:
+        return SwingPhase.CONTACT
+    if t < tl.t_follow_end_s:
+        return SwingPhase.FOLLOW_THROUGH
+    return SwingPhase.RECOVER
+
+
+def test_interpolation_passes_exactly_through_templates_at_phase_boundaries():
+    plan, T = _plan(), _pelvis()
+    k = SwingKeyframes(plan, invert_transform(T), CFG)
+    tl = make_timeline(T_HIT - CFG.swing.lead_time_s, T_HIT, CFG.swing)
+    for t, expected in [(tl.t_start_s, k.ready), (tl.t_cock_s, k.cock), (tl.t_contact_s, k.contact),
+                        (tl.t_follow_end_s, k.follow), (tl.t_recover_end_s, k.ready)]:  # fmt: skip
+        got = right_wrist_target(_status(t, _phase_at(t, tl), plan), T, CFG)
+        np.testing.assert_allclose(got, expected, atol=1e-9)
+
+
+def test_contact_keyframe_puts_string_centre_on_ball_with_face_on_normal():
+    plan, T = _plan(), _pelvis()
+    k = SwingKeyframes(plan, invert_transform(T), CFG)
+    T_world_vr = T @ k.contact
+    R = T_world_vr[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    p_centre = T_world_vr[:3, 3] + R @ (np.array(CFG.racket_centre_in_wrist_m) - np.array(SONIC_RIGHT_WRIST_OFFSET_M))
+    np.testing.assert_allclose(p_centre, plan.p_world_hit, atol=1e-12)
+    np.testing.assert_allclose(R @ np.array(CFG.face_axis_wrist), plan.n_world_racket, atol=1e-12)
+
+
+def test_wrist_moves_at_planned_racket_speed_through_contact():
+    plan, T = _plan(speed=5.0), _pelvis()  # stroke lengths inside their ranges with slopes <= 3
+    h = 1e-4
+
+    def p(t):
+        tl = make_timeline(T_HIT - CFG.swing.lead_time_s, T_HIT, CFG.swing)
+        return right_wrist_target(_status(t, _phase_at(t, tl), plan), T, CFG)[:3, 3]
+
+    v_before = (p(T_HIT) - p(T_HIT - h)) / h
+    v_after = (p(T_HIT + h) - p(T_HIT)) / h
+    v_expected = T[:3, :3].T @ (plan.racket_speed_mps * plan.d_swing_world)
+    np.testing.assert_allclose(v_before, v_expected, rtol=0.02, atol=0.05)
+    np.testing.assert_allclose(v_after, v_expected, rtol=0.02, atol=0.05)
+
+
+def test_se3_midpoint_rotation_is_the_geodesic():
+    A = make_transform(np.eye(3), np.zeros(3))
+    B = make_transform(rot_z(1.0), np.array([1.0, 0.0, 0.0]))
+    mid = interpolate_pose(A, B, 0.5)
+    np.testing.assert_allclose(mid[:3, :3], rot_z(0.5), atol=1e-12)
+    # The screw motion's midpoint lies on the arc, not on the chord, at equal distance from both ends.
+    assert np.linalg.norm(mid[:3, 3]) == pytest.approx(np.linalg.norm(mid[:3, 3] - B[:3, 3]))
+
+
+def test_head_forward_axis_points_at_ball_within_limits():
+    ball = np.array([3.0, 1.0, 1.5])
+    T = head_target(ball, CFG)
+    direction = ball - T[:3, 3]
+    cos = T[:3, 0] @ direction / np.linalg.norm(direction)
+    assert math.acos(min(cos, 1.0)) < 0.03
+    behind = head_target(np.array([-3.0, 0.5, 0.5]), CFG)
+    assert math.atan2(behind[1, 0], behind[0, 0]) == pytest.approx(CFG.head_yaw_limit_rad)
+
+
+def test_nav_saturates_speed_and_acceleration():
+    T = _pelvis(0.0, 0.0, 0.0)
+    far = nav_command(T, np.array([10.0, 0.0]), 0.0, CFG)
+    assert far.speed_mps == pytest.approx(CFG.limits.max_speed_mps) and far.mode == LocomotionMode.RUN
+    np.testing.assert_allclose(far.movement_world, [1.0, 0.0, 0.0])
+    near = nav_command(T, np.array([0.0, 0.3]), 0.0, CFG)  # must be able to stop: v <= sqrt(2 a d)
+    d = 0.3 - CFG.arrive_tolerance_m
+    assert near.speed_mps == pytest.approx(math.sqrt(2 * CFG.limits.max_accel_mps2 * d))
+    np.testing.assert_allclose(near.movement_world, [0.0, 1.0, 0.0])
+    prev = NavCommand(movement_world=np.zeros(3), facing_world=np.array([1.0, 0, 0]), speed_mps=0.0, mode=LocomotionMode.IDLE)
+    ramp = nav_command(T, np.array([10.0, 0.0]), 0.0, CFG, previous=prev, dt_s=0.02)
+    assert ramp.speed_mps == pytest.approx(CFG.limits.max_accel_mps2 * 0.02) and ramp.mode == LocomotionMode.SLOW_WALK
+    there = nav_command(T, np.array([0.01, 0.0]), 0.0, CFG)
+    assert there.speed_mps == 0.0 and there.mode == LocomotionMode.IDLE
+
+
+def test_task_command_approach_walks_and_swing_holds():
+    plan, T = _plan(), _pelvis(-1.0, 0.5, 0.0)
+    approach = SwingStatus(0.2, SwingPhase.APPROACH, 0.0, math.nan, None, None)
+    cmd = compute_task_command(plan, approach, None, T, CFG)
+    goal = plan.p_world_base_des[:2] - T[:2, 3]
+    np.testing.assert_allclose(cmd.nav.movement_world[:2], goal / np.linalg.norm(goal))
+    assert cmd.nav.speed_mps > 0 and cmd.base_height_m == plan.base_height_m
+    ready = make_transform(np.eye(3), np.array(CFG.p_pelvis_ready_m))
+    np.testing.assert_allclose(cmd.T_pelvis_right_wrist[:3, 3], ready[:3, 3])
+    swing = compute_task_command(plan, _status(T_HIT, SwingPhase.CONTACT, plan), None, T, CFG)
+    assert swing.nav.speed_mps == 0.0 and swing.t_s == T_HIT
+    # The contact target is fixed in the world: the same world pose whatever the pelvis pose.
+    other = _pelvis(-0.9, 0.4, 0.2)
+    swing2 = compute_task_command(plan, _status(T_HIT, SwingPhase.CONTACT, plan), None, other, CFG)
+    np.testing.assert_allclose(T @ swing.T_pelvis_right_wrist, other @ swing2.T_pelvis_right_wrist, atol=1e-12)
