@@ -1,0 +1,285 @@
+"""Whole-body executor: a STAND-IN for SONIC that realises its `planner` messages in MuJoCo.
+
+This is not SONIC. SONIC is a learned whole-body tracking policy whose weights cannot be used
+here; this executor consumes exactly the PlannerMessage SONIC's deploy consumes (decoded from
+the bridge's bytes with pipeline.sonic.protocol) and realises it with simple, documented means:
+
+- Base (what SONIC's balance and locomotion would do): driven kinematically. The pelvis
+  follows ``movement``/``speed`` inside the mode's speed band (IDLE 0, SLOW_WALK 0.1-0.8,
+  WALK 0.8-2.5, RUN 2.5-7.5 m/s) under an acceleration limit, turns towards ``facing`` under
+  a yaw-rate limit, and moves to ``height`` (-1: SONIC's 0.78874 m) at a limited rate. The
+  legs hold a nominal stance (knees bend to lower the pelvis). Nothing balances: the base pose
+  is written into the free joint every physics step.
+- Upper body: the waist and both arms track the three VR points through Pinocchio IK
+  (pipeline.kinematics.g1.G1Kinematics) at ``ik_rate_hz``; torque-limited PD servos with
+  gravity compensation (sim.scene) make the arm physically simulated, so racket-ball contact is
+  real MuJoCo contact.
+- Latency: every message takes effect ``command_latency_s`` after it is received; with no
+  message for ``command_timeout_s`` the executor drops to IDLE with the ready arm posture, as
+  the deploy does after 1 s.
+
+To run real SONIC sim-to-sim instead (needs the GEAR-SONIC weights): start SONIC's MuJoCo loop
+``python gear_sonic/scripts/run_sim_loop.py`` and its deploy ``deploy.sh sim --input-type
+zmq_manager`` from NVlabs/GR00T-WholeBodyControl; our bridge then publishes to it on :5556
+unchanged (see docs/SONIC_INTERFACE.md).
+"""
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.frames import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
+from pipeline.kinematics.g1 import WAIST_JOINT_NAMES, G1Kinematics, IkConfig, arm_joint_names
+from pipeline.planning.command import LocomotionMode
+from pipeline.sonic.protocol import PlannerMessage, decode_planner
+from sim.scene import UPPER_BODY_JOINTS
+
+log = logging.getLogger(__name__)
+
+SONIC_DEFAULT_HEIGHT_M = 0.78874
+MODEL_STANDING_HEIGHT_M = 0.793  # pelvis height of Unitree's G1 with straight legs
+SPEED_BANDS_MPS = {
+    LocomotionMode.IDLE: (0.0, 0.0),
+    LocomotionMode.SLOW_WALK: (0.1, 0.8),
+    LocomotionMode.WALK: (0.8, 2.5),
+    LocomotionMode.RUN: (2.5, 7.5),
+}
+DEFAULT_SPEED_MPS = {LocomotionMode.IDLE: 0.0, LocomotionMode.SLOW_WALK: 0.4, LocomotionMode.WALK: 1.5, LocomotionMode.RUN: 3.5}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExecutorConfig:
+    """Stand-in dynamics of SONIC's realisation of a planner command.
+
+    command_latency_s: delay from message receipt to effect [s] (SONIC: 10 Hz planner, 50 Hz policy)
+    command_timeout_s: no message for this long -> IDLE [s] (the deploy's 1 s)
+    max_accel_mps2: planar acceleration limit of the pelvis [m/s^2]
+    max_yaw_rate_radps: turning rate limit [rad/s]
+    height_rate_mps: vertical speed limit of the pelvis [m/s]
+    min_height_m: lowest pelvis height the stance allows [m]
+    thigh_length_m, shank_length_m: leg lengths used to bend the knees for a lower pelvis [m]
+    ik_rate_hz: upper-body IK rate [Hz] (SONIC's policy runs at 50 Hz)
+    ik: IK settings (warm-started every tick, so few iterations suffice)
+    """
+
+    command_latency_s: float = 0.04
+    command_timeout_s: float = 1.0
+    max_accel_mps2: float = 4.0
+    max_yaw_rate_radps: float = 3.0
+    height_rate_mps: float = 0.5
+    min_height_m: float = 0.55
+    thigh_length_m: float = 0.30
+    shank_length_m: float = 0.30
+    ik_rate_hz: float = 50.0
+    ik: IkConfig = field(default_factory=lambda: IkConfig(max_iterations=12, max_step_rad=0.4))
+
+
+def planar_velocity_command(msg: PlannerMessage) -> np.ndarray:
+    """Desired planar velocity (2,) [m/s]: movement direction times the speed clipped to the mode's band."""
+    try:
+        mode = LocomotionMode(msg.mode)
+    except ValueError:
+        return np.zeros(2)  # squat/kneel/styled modes: the stand-in stands still
+    if mode == LocomotionMode.IDLE:
+        return np.zeros(2)
+    direction = np.asarray(msg.movement[:2], dtype=float)
+    norm = float(np.linalg.norm(direction))
+    if not np.isfinite(norm) or norm < 1e-6:
+        return np.zeros(2)
+    lo, hi = SPEED_BANDS_MPS[mode]
+    speed = DEFAULT_SPEED_MPS[mode] if msg.speed < 0 else float(np.clip(msg.speed, lo, hi))
+    return direction / norm * speed
+
+
+class WholeBodyExecutor:
+    """Realises decoded SONIC planner messages on a SimWorld; use ``pre_step`` as the world's controller."""
+
+    def __init__(self, world, config: ExecutorConfig | None = None, kinematics: G1Kinematics | None = None) -> None:
+        self.config = config or ExecutorConfig()
+        self.world = world
+        self.kin = kinematics or G1Kinematics.from_mjcf(world.info.g1_path)
+        if tuple(self.kin.joint_names) != tuple(world.joint_names):
+            raise ValueError("Pinocchio and MuJoCo joint orders differ; both must be the G1's MuJoCo order")
+        self._upper = np.array([world.joint_names.index(n) for n in UPPER_BODY_JOINTS])
+        self._act = np.array([world.model.actuator(f"{n.removesuffix('_joint')}").id for n in UPPER_BODY_JOINTS])
+        kp = world.model.actuator_gainprm[self._act, 0]
+        kv = -world.model.actuator_biasprm[self._act, 2]
+        self._kv_over_kp = kv / kp
+        self._right = np.array([self.kin.joint_index(n) for n in arm_joint_names("right")])
+        self._left = np.array([self.kin.joint_index(n) for n in arm_joint_names("left")])
+        self._waist = np.array([self.kin.joint_index(n) for n in WAIST_JOINT_NAMES])
+        self._legs = np.array([i for i, n in enumerate(world.joint_names) if "hip" in n or "knee" in n or "ankle" in n])
+        self._pending: deque[tuple[float, PlannerMessage]] = deque()
+        self.reset()
+
+    # --- lifecycle ---------------------------------------------------------------------
+    def reset(self, p_world_base_xy: np.ndarray | None = None, yaw_rad: float = 0.0) -> None:
+        """Stand in the ready posture at a planar position and heading; forget all commands."""
+        self._pending.clear()
+        self.active: PlannerMessage | None = None
+        self._last_receipt_s = -math.inf
+        self._p_xy = np.zeros(2) if p_world_base_xy is None else np.asarray(p_world_base_xy, dtype=float).copy()
+        self._v_xy = np.zeros(2)
+        self._yaw = float(yaw_rad)
+        self._yaw_rate = 0.0
+        self._height = SONIC_DEFAULT_HEIGHT_M
+        self._vz = 0.0
+        q = self.kin.ready_q()
+        self.q_target = q.copy()  # (29,) IK solution, MuJoCo order
+        self._dq_target = np.zeros_like(q)
+        self._next_ik_s = -math.inf
+        w = self.world
+        w.data.qpos[w.joint_qadr] = q
+        w.data.qvel[w.joint_dadr] = 0.0
+        self._write_base_and_legs(w)
+        w.data.ctrl[self._act] = q[self._upper]
+        import mujoco
+
+        mujoco.mj_forward(w.model, w.data)
+
+    def receive(self, data: bytes, t_s: float) -> PlannerMessage:
+        """Decode a `planner` message's bytes (as the deploy does) and queue it behind the latency."""
+        msg = decode_planner(data)
+        self.receive_message(msg, t_s)
+        return msg
+
+    def receive_message(self, msg: PlannerMessage, t_s: float) -> None:
+        self._pending.append((t_s + self.config.command_latency_s, msg))
+        self._last_receipt_s = t_s
+
+    # --- per physics step ---------------------------------------------------------------
+    def pre_step(self, world) -> None:
+        """Advance the command state by one physics step and write base, legs and servo targets."""
+        t, dt = world.t_s, world.timestep_s
+        while self._pending and self._pending[0][0] <= t + 1e-12:
+            self.active = self._pending.popleft()[1]
+        if self.active is not None and t - self._last_receipt_s > self.config.command_timeout_s + self.config.command_latency_s:
+            log.info("no planner message for %.2f s: IDLE", t - self._last_receipt_s)
+            self.active = None
+        self._advance_base(dt)
+        self._write_base_and_legs(world)
+        if t >= self._next_ik_s:
+            period = 1.0 / self.config.ik_rate_hz
+            self._next_ik_s = t + period - 1e-9
+            q_new = self._solve_upper_body()
+            self._dq_target = (q_new - self.q_target) / period
+            self.q_target = q_new
+        q_ref = self.q_target[self._upper] + self._kv_over_kp * self._dq_target[self._upper]
+        world.data.ctrl[self._act] = q_ref
+
+    def _advance_base(self, dt: float) -> None:
+        cfg, msg = self.config, self.active
+        v_des = np.zeros(2) if msg is None else planar_velocity_command(msg)
+        dv = v_des - self._v_xy
+        n = float(np.linalg.norm(dv))
+        if n > cfg.max_accel_mps2 * dt:
+            dv *= cfg.max_accel_mps2 * dt / n
+        v_new = self._v_xy + dv
+        self._p_xy = self._p_xy + 0.5 * (self._v_xy + v_new) * dt
+        self._v_xy = v_new
+        if msg is not None and np.all(np.isfinite(msg.facing[:2])) and np.linalg.norm(msg.facing[:2]) > 1e-6:
+            err = wrap_angle(math.atan2(msg.facing[1], msg.facing[0]) - self._yaw)
+            rate = float(np.clip(err / max(dt, 1e-9), -cfg.max_yaw_rate_radps, cfg.max_yaw_rate_radps))
+        else:
+            rate = 0.0
+        self._yaw_rate = rate
+        self._yaw = wrap_angle(self._yaw + rate * dt)
+        h_des = SONIC_DEFAULT_HEIGHT_M if msg is None or msg.height < 0 or not np.isfinite(msg.height) else float(msg.height)
+        h_des = float(np.clip(h_des, cfg.min_height_m, MODEL_STANDING_HEIGHT_M))
+        vz = float(np.clip((h_des - self._height) / max(dt, 1e-9), -cfg.height_rate_mps, cfg.height_rate_mps))
+        self._vz = vz
+        self._height += vz * dt
+
+    def _write_base_and_legs(self, world) -> None:
+        quat = matrix_to_quat_wxyz(rot_z(self._yaw))
+        world.set_base_state(np.array([self._p_xy[0], self._p_xy[1], self._height]), quat,
+                             np.array([self._v_xy[0], self._v_xy[1], self._vz]), np.array([0.0, 0.0, self._yaw_rate]))  # fmt: skip
+        # Symmetric squat: hip pitch -a, knee 2a, ankle pitch -a lowers the pelvis by 2 L (1 - cos a).
+        drop = MODEL_STANDING_HEIGHT_M - self._height
+        L = 0.5 * (self.config.thigh_length_m + self.config.shank_length_m)
+        a = math.acos(float(np.clip(1.0 - drop / (2.0 * L), -1.0, 1.0)))
+        q_legs = np.zeros(len(self._legs))
+        for k, i in enumerate(self._legs):
+            name = world.joint_names[i]
+            q_legs[k] = -a if "hip_pitch" in name or "ankle_pitch" in name else (2 * a if "knee" in name else 0.0)
+        world.data.qpos[world.joint_qadr[self._legs]] = q_legs
+        world.data.qvel[world.joint_dadr[self._legs]] = 0.0
+
+    def _solve_upper_body(self) -> np.ndarray:
+        """IK for the three VR points of the active message (ready posture when there is none)."""
+        msg = self.active
+        if msg is None or not msg.has_vr:
+            return self.kin.ready_q() if msg is None else self.q_target.copy()
+        pos = np.asarray(msg.vr_position, dtype=float).reshape(3, 3)
+        quats = (np.asarray(msg.vr_orientation, dtype=float).reshape(3, 4) if msg.vr_orientation is not None
+                 else np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))  # fmt: skip
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quats))):
+            return self.q_target.copy()
+        targets = []
+        for i in range(3):
+            T = np.eye(4)
+            T[:3, :3] = quat_wxyz_to_matrix(quats[i])
+            T[:3, 3] = pos[i]
+            targets.append(T)
+        q = self.q_target.copy()
+        q = self._solve_waist(q, targets[2])
+        q = self.kin.solve_arm_ik("right", targets[1], q, config=self.config.ik).q_joints
+        q = self.kin.solve_arm_ik("left", targets[0], q, config=self.config.ik).q_joints
+        return q
+
+    def _solve_waist(self, q: np.ndarray, T_pelvis_head: np.ndarray, iterations: int = 4) -> np.ndarray:
+        """Damped least squares of the waist on the head point's orientation and position."""
+        q = q.copy()
+        for _ in range(iterations):
+            T = self.kin.frame_pose(q, "sonic_head")
+            R_err = T_pelvis_head[:3, :3] @ T[:3, :3].T
+            angle_axis = _rotation_log(R_err)
+            e = np.concatenate([T_pelvis_head[:3, 3] - T[:3, 3], angle_axis])
+            J = self.kin.frame_jacobian(q, "sonic_head")[:, self._waist]  # (6, 3)
+            dq = J.T @ np.linalg.solve(J @ J.T + 0.05**2 * np.eye(6), e)
+            q[self._waist] = np.clip(q[self._waist] + dq, self.kin.q_lower[self._waist], self.kin.q_upper[self._waist])
+        return q
+
+    # --- state out -----------------------------------------------------------------------
+    def base_heading_rad(self) -> float:
+        return self._yaw
+
+    def g1_debug_state(self) -> dict:
+        """The g1_debug map SONIC's deploy publishes (the keys our pipeline reads, MuJoCo joint order)."""
+        w = self.world
+        T = w.base_pose()
+        v_lin, omega_body = w.base_velocity()
+        T_torso = w.body_pose(w.torso_body_id)
+        msg = self.active
+        return {
+            "base_quat": matrix_to_quat_wxyz(T[:3, :3]).tolist(),
+            "base_ang_vel": omega_body.tolist(),
+            "body_torso_quat": matrix_to_quat_wxyz(T_torso[:3, :3]).tolist(),
+            "body_torso_ang_vel": w.data.cvel[w.torso_body_id, :3].tolist(),
+            "body_q": w.joint_q().tolist(),
+            "body_dq": w.joint_dq().tolist(),
+            "body_q_target": self.q_target.tolist(),
+            "last_action": self.q_target.tolist(),
+            "base_trans_target": [float(self._p_xy[0]), float(self._p_xy[1]), float(self._height)],
+            "base_quat_target": matrix_to_quat_wxyz(rot_z(self._yaw)).tolist(),
+            "delta_heading": float(yaw_of_matrix(T[:3, :3])),
+            "vr_3point_position": [] if msg is None or msg.vr_position is None else [float(x) for x in msg.vr_position],
+            "vr_3point_orientation": [] if msg is None or msg.vr_orientation is None else [float(x) for x in msg.vr_orientation],
+            "vr_3point_compliance": [] if msg is None or msg.vr_compliance is None else [float(x) for x in msg.vr_compliance],
+            "base_pos_world": T[:3, 3].tolist(),  # not in SONIC's map: the sim's true pelvis position
+            "sim_time_s": w.t_s,
+        }
+
+
+def _rotation_log(R: np.ndarray) -> np.ndarray:
+    """Axis-angle vector (3,) of a rotation matrix."""
+    cos = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
+    angle = math.acos(cos)
+    if angle < 1e-9:
+        return np.zeros(3)
+    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2.0 * math.sin(angle))
+    return axis * angle

@@ -1,0 +1,97 @@
+"""The SONIC stand-in realises planner messages: VR wrist targets through IK + PD, base in its speed band."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.frames import matrix_to_quat_wxyz
+from pipeline.planning.command import LocomotionMode
+from pipeline.sonic.protocol import PlannerMessage, encode_planner
+from sim.executor import SPEED_BANDS_MPS, ExecutorConfig, WholeBodyExecutor, planar_velocity_command
+from sim.world import SimWorld
+
+
+@pytest.fixture(scope="module")
+def rig():
+    world = SimWorld()
+    return world, WholeBodyExecutor(world)
+
+
+def _vr_message(kin, q_left_right_head, mode=0, movement=(0, 0, 0), speed=-1.0, facing=(1, 0, 0)) -> PlannerMessage:
+    pts = kin.sonic_vr_points(q_left_right_head)
+    poses = (pts.T_pelvis_left_wrist, pts.T_pelvis_right_wrist, pts.T_pelvis_head)
+    return PlannerMessage(
+        mode=mode, movement=list(movement), facing=list(facing), speed=speed, height=-1.0,
+        vr_position=np.concatenate([T[:3, 3] for T in poses]),
+        vr_orientation=np.concatenate([matrix_to_quat_wxyz(T[:3, :3]) for T in poses]),
+        vr_compliance=[0.5, 0.5, 0.0],
+    )  # fmt: skip
+
+
+def _right_vr_point_in_pelvis(world) -> np.ndarray:
+    T = world.body_pose(world.model.body("right_wrist_yaw_link").id)
+    p_world = T[:3, :3] @ np.array([0.18, 0.025, 0.0]) + T[:3, 3]
+    return (np.linalg.inv(world.base_pose()) @ np.append(p_world, 1.0))[:3]
+
+
+def test_commanded_wrist_target_reached_within_3cm_in_half_a_second(rig):
+    world, ex = rig
+    world.reset()
+    ex.reset()
+    q_goal = ex.kin.ready_q()
+    q_goal[ex.kin.joint_index("right_shoulder_pitch_joint")] -= 0.5
+    q_goal[ex.kin.joint_index("right_shoulder_roll_joint")] += 0.3
+    q_goal[ex.kin.joint_index("right_elbow_joint")] -= 0.3
+    target = ex.kin.sonic_vr_points(q_goal).T_pelvis_right_wrist[:3, 3]
+    start_error = np.linalg.norm(_right_vr_point_in_pelvis(world) - target)
+    assert start_error > 0.2  # a real move, not a no-op
+    ex.receive(encode_planner(_vr_message(ex.kin, q_goal)), world.t_s)
+    world.step(int(round(0.5 / world.timestep_s)), pre_step=ex.pre_step)
+    assert np.linalg.norm(_right_vr_point_in_pelvis(world) - target) < 0.03
+    # Torques stayed inside the G1's limits (actuatorfrcrange).
+    limits = world.model.actuator_forcerange[:, 1]
+    assert np.all(np.abs(world.data.actuator_force) <= limits + 1e-6)
+
+
+def test_walk_command_moves_base_in_band_with_acceleration_limit(rig):
+    world, ex = rig
+    world.reset()
+    ex.reset()
+    cfg: ExecutorConfig = ex.config
+    msg = _vr_message(ex.kin, ex.kin.ready_q(), mode=int(LocomotionMode.WALK), movement=(0, 1, 0), speed=5.0)
+    ex.receive(encode_planner(msg), world.t_s)
+    world.step(100, pre_step=ex.pre_step)  # 0.1 s: 40 ms latency then at most 4 m/s^2
+    v, _ = world.base_velocity()
+    assert np.linalg.norm(v[:2]) <= cfg.max_accel_mps2 * (0.1 - cfg.command_latency_s + world.timestep_s) + 1e-6
+    world.step(900, pre_step=ex.pre_step)
+    v, _ = world.base_velocity()
+    # (within one step's physics nudge: the base is rewritten before every step, not after)
+    np.testing.assert_allclose(v[:2], [0.0, SPEED_BANDS_MPS[LocomotionMode.WALK][1]], atol=0.01)
+    assert world.base_pose()[1, 3] > 1.0  # moved left by more than a metre
+
+
+def test_speed_is_clipped_to_mode_band_and_idle_stands():
+    msg = PlannerMessage(mode=int(LocomotionMode.SLOW_WALK), movement=[1, 0, 0], facing=[1, 0, 0], speed=3.0)
+    np.testing.assert_allclose(planar_velocity_command(msg), [0.8, 0.0])
+    idle = PlannerMessage(mode=int(LocomotionMode.IDLE), movement=[1, 0, 0], facing=[1, 0, 0], speed=3.0)
+    np.testing.assert_allclose(planar_velocity_command(idle), [0.0, 0.0])
+
+
+def test_no_message_for_a_second_drops_to_idle(rig):
+    world, ex = rig
+    world.reset()
+    ex.reset()
+    msg = _vr_message(ex.kin, ex.kin.ready_q(), mode=int(LocomotionMode.WALK), movement=(1, 0, 0), speed=1.0)
+    ex.receive(encode_planner(msg), world.t_s)
+    world.step(500, pre_step=ex.pre_step)
+    assert ex.active is not None
+    world.step(1000, pre_step=ex.pre_step)
+    assert ex.active is None
+
+
+def test_g1_debug_state_has_sonic_keys(rig):
+    world, ex = rig
+    state = ex.g1_debug_state()
+    for key in ("base_quat", "base_ang_vel", "body_q", "body_dq", "body_torso_quat"):
+        assert key in state
+    assert len(state["body_q"]) == 29 and len(state["base_quat"]) == 4
