@@ -38,7 +38,8 @@ class EkfConfig:
     """Filter parameters.
 
     model: ball physics (k1, k2, e, z_b, radius)
-    accel_psd: process-noise spectral density q [m^2/s^3] (see dynamics.process_noise)
+    accel_psd: process-noise spectral density q [m^2/s^3] (see dynamics.process_noise); small
+        because the model matches a spinless ball; raise it (~0.5) for balls hit with heavy spin
     gate_confidence: chi-square confidence of the Mahalanobis gate (3 dof) [-]
     default_meas_sigma_m: isotropic measurement sigma when a measurement has no R [m]
     init_max_gap_s: two measurements further apart than this do not initialise a track [s]
@@ -52,7 +53,7 @@ class EkfConfig:
     """
 
     model: BallModel = field(default_factory=BallModel)
-    accel_psd: float = 0.5
+    accel_psd: float = 0.01
     gate_confidence: float = 0.997
     default_meas_sigma_m: float = 0.03
     init_max_gap_s: float = 0.1

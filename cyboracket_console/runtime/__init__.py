@@ -1,0 +1,1 @@
+"""The runtime: one owner of pipeline state, three loops, backends, recording, safety."""
