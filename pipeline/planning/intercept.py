@@ -249,7 +249,7 @@ class InterceptPlanner:
                 return self._accept(t_s, self._finish(plan), replaced=cur is not None)
             reasons.extend(why)
         if not crossings:
-            reasons.append(f"no crossing of the hit plane z0 in the horizon")
+            reasons.append("no crossing of the hit plane z0 in the horizon")
         if self.current is not None:
             self.fallback = self.current
             self.current = None
