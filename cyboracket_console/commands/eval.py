@@ -1,0 +1,66 @@
+"""`cyboracket eval`: batch closed-loop evaluation in MuJoCo (ball machine, perception, pipeline, SONIC stand-in, referee)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "eval",
+        help="run N simulated trials and report hit/return rates with 95% Wilson intervals",
+        description=(
+            "Each trial launches a ball from the ball machine; the pipeline sees only its perception "
+            "(truth or noisy D455-like measurements), streams SONIC planner bytes to the simulated "
+            "whole-body executor, and the referee decides hit / return / miss reason. DIR receives "
+            "trials.jsonl, summary.json and outcomes.png."
+        ),
+    )
+    p.add_argument("--trials", type=int, default=20, help="number of trials (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the ball machine and the perception noise")
+    p.add_argument("--preset", default="standard", help="ball-machine preset: easy, standard, hard")
+    p.add_argument("--perception", default="noisy", choices=("truth", "noisy", "rendered"),
+                   help="what the pipeline sees (rendered: not wired yet, see README)")  # fmt: skip
+    p.add_argument("--out", type=Path, default=None, help="output directory")
+    p.add_argument("--g1-model", default=None, help="G1 MJCF path (default: resolve env var / mjlab / embedded)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from sim.ball_machine import PRESETS
+    from sim.closed_loop_pipeline import CyboRacketPipeline
+    from sim.evaluation import EvalConfig, EvaluationError, PerceptionConfig, run_evaluation, write_outputs
+    from sim.executor import WholeBodyExecutor
+    from sim.scene import SceneConfig
+    from sim.world import SimWorld
+
+    if args.perception == "rendered":
+        print("error: --perception rendered is not wired into the evaluation yet; use truth or noisy", file=sys.stderr)
+        return 2
+    if args.preset not in PRESETS:
+        print(f"error: unknown preset {args.preset!r}; choose one of {sorted(PRESETS)}", file=sys.stderr)
+        return 2
+    try:
+        config = EvalConfig(trials=args.trials, seed=args.seed, preset=args.preset,
+                            perception=PerceptionConfig(mode=args.perception))  # fmt: skip
+    except EvaluationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    world = SimWorld(SceneConfig(g1_mjcf=args.g1_model))
+    executor = WholeBodyExecutor(world)
+    pipeline = CyboRacketPipeline(executor.kin)
+    results, summary = run_evaluation(world, executor, pipeline, config, progress=True)
+    if args.out is not None:
+        write_outputs(args.out, results, summary, config)
+    lo, hi = summary["hit_rate_ci95"]
+    rlo, rhi = summary["return_rate_ci95"]
+    print(f"hit rate    {summary['hit_rate']:.1%}  (95% CI {lo:.1%}-{hi:.1%})  {summary['hits']}/{summary['trials']}", file=sys.stderr)
+    print(f"return rate {summary['return_rate']:.1%}  (95% CI {rlo:.1%}-{rhi:.1%})  {summary['returns']}/{summary['trials']}", file=sys.stderr)
+    print(f"misses      {summary['miss_reasons']}", file=sys.stderr)
+    print(f"real-time factor {summary['real_time_factor']:.2f}x", file=sys.stderr)
+    if args.json:
+        print(json.dumps(summary))
+    return 0

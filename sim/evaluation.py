@@ -1,0 +1,263 @@
+"""Batch closed-loop evaluation: ball machine -> perception -> pipeline step -> SONIC bytes -> executor -> referee.
+
+The per-trial loop takes any object with ``reset()`` and ``step(PipelineInput) -> PipelineOutput``
+(:class:`PipelineStep`); :class:`CyboRacketPipeline` is the paper's chain (EKF, rollout and
+export gate, interception planner, swing state machine, task-space targets, SONIC mapping,
+encoded planner bytes). The pipeline sees only what its perception produces, never the true
+ball state: ``truth`` hands it the true position (tiny covariance), ``noisy`` makes a D455-like
+RGB-D measurement from the true ball (pixel noise, range-squared depth noise, FOV and minimum
+range checks, latency) through pipeline.perception.geometry.measurement_to_world.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from pipeline.court import Court
+from pipeline.perception.geometry import CameraIntrinsics, camera_point_to_measurement, d455_depth_sigma_m, measurement_to_world
+from pipeline.frames import invert_transform
+from sim.ball_machine import BallMachine, Launch
+from sim.referee import MISS_REASONS, OnlineReferee, Verdict
+
+log = logging.getLogger(__name__)
+
+PERCEPTION_MODES = ("truth", "noisy")
+
+
+class EvaluationError(ValueError):
+    """Bad evaluation settings (unknown perception mode, non-positive counts)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineInput:
+    """What the pipeline gets each control tick.
+
+    t_s: now [s]; measurement: (t_meas_s, p_world (3,) [m], R_world (3, 3) [m^2]) or None;
+    T_world_pelvis: robot base pose (4, 4); q_joints: robot joints (29,) [rad]
+    """
+
+    t_s: float
+    measurement: tuple[float, np.ndarray, np.ndarray] | None
+    T_world_pelvis: np.ndarray
+    q_joints: np.ndarray
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineOutput:
+    """planner_bytes: encoded SONIC `planner` message (None: send nothing); plan_valid, swing_active: for the referee."""
+
+    planner_bytes: bytes | None
+    plan_valid: bool
+    swing_active: bool
+
+
+class PipelineStep(Protocol):
+    def reset(self) -> None: ...
+
+    def step(self, inp: PipelineInput) -> PipelineOutput: ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class PerceptionConfig:
+    """Measurement model of the head RGB-D camera.
+
+    mode: "truth" or "noisy"; rate_hz: camera rate [Hz]; latency_s: frame-to-pipeline delay [s];
+    pixel_sigma_px: detector centre noise [px]; min_range_m, max_range_m: usable depth range [m];
+    intrinsics: camera intrinsics (D455 depth-aligned by default); detection_prob: chance a visible ball is detected
+    """
+
+    mode: str = "noisy"
+    rate_hz: float = 100.0
+    latency_s: float = 0.02
+    pixel_sigma_px: float = 1.0
+    min_range_m: float = 0.4
+    max_range_m: float = 12.0
+    intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics.d455)
+    detection_prob: float = 0.98
+
+
+def measure_ball(p_world_ball: np.ndarray, T_world_camera: np.ndarray, config: PerceptionConfig,
+                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:  # fmt: skip
+    """One camera measurement (p_world (3,), R_world (3, 3)) of the true ball, or None if not seen."""
+    if config.mode == "truth":
+        return np.asarray(p_world_ball, dtype=float).copy(), np.eye(3) * 1e-6
+    p_cam = invert_transform(T_world_camera) @ np.append(p_world_ball, 1.0)
+    z = float(p_cam[2])
+    if not config.min_range_m <= z <= config.max_range_m:
+        return None
+    u, v, _ = camera_point_to_measurement(p_cam[:3], config.intrinsics)
+    if not (0.0 <= u < config.intrinsics.width and 0.0 <= v < config.intrinsics.height):
+        return None
+    if rng.random() > config.detection_prob:
+        return None
+    sz = float(d455_depth_sigma_m(z))
+    su = sv = config.pixel_sigma_px
+    u_n, v_n = u + rng.normal(0.0, su), v + rng.normal(0.0, sv)
+    z_n = max(z + rng.normal(0.0, sz), config.min_range_m)
+    return measurement_to_world(u_n, v_n, z_n, (su, sv, sz), config.intrinsics, T_world_camera)
+
+
+@dataclass(frozen=True, kw_only=True)
+class EvalConfig:
+    """trials, seed, preset; perception; control_rate_hz: pipeline/command rate [Hz]; max_trial_s: cut-off [s]"""
+
+    trials: int = 20
+    seed: int = 0
+    preset: str = "standard"
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    control_rate_hz: float = 100.0
+    max_trial_s: float = 6.0
+
+    def __post_init__(self) -> None:
+        if self.trials < 1:
+            raise EvaluationError(f"trials must be >= 1, got {self.trials}")
+        if self.perception.mode not in PERCEPTION_MODES:
+            raise EvaluationError(f"perception must be one of {PERCEPTION_MODES}, got {self.perception.mode!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialResult:
+    index: int
+    launch: Launch
+    verdict: Verdict
+    sim_time_s: float
+    wall_time_s: float
+    measurements: int
+    lateral_offset_m: float
+
+    def to_dict(self) -> dict:
+        return {"index": self.index, "launch": self.launch.to_dict(), "speed_mps": self.launch.speed_mps,
+                "lateral_offset_m": self.lateral_offset_m, **self.verdict.to_dict(),
+                "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s, "measurements": self.measurements}  # fmt: skip
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion."""
+    if n <= 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: EvalConfig, rng: np.random.Generator,
+              index: int = 0) -> TrialResult:  # fmt: skip
+    """One launch, closed loop, until the referee has decided (or max_trial_s)."""
+    wall0 = time.perf_counter()
+    world.reset()
+    executor.reset()
+    pipeline.reset()
+    world.set_ball(launch.p_world, launch.v_world)
+    referee = OnlineReferee(world.info.racket_geoms, world.info.net_geoms, world.floor_geom,
+                            world.base_pose()[:3, 3], radius_m=world.config.ball.radius_m)  # fmt: skip
+    steps_per_tick = max(1, int(round(1.0 / (config.control_rate_hz * world.timestep_s))))
+    camera_period = 1.0 / config.perception.rate_hz
+    next_frame_s = 0.0
+    pending: list[tuple[float, float, np.ndarray, np.ndarray]] = []  # (deliver at, t_meas, p, R)
+    n_meas = 0
+    plan_valid = swing_active = False
+    while world.t_s < config.max_trial_s:
+        t = world.t_s
+        if t + 1e-9 >= next_frame_s:
+            next_frame_s += camera_period
+            p_ball, _ = world.ball_state()
+            meas = measure_ball(p_ball, world.head_camera_pose(), config.perception, rng)
+            if meas is not None:
+                pending.append((t + config.perception.latency_s, t, meas[0], meas[1]))
+        delivered = None
+        while pending and pending[0][0] <= t + 1e-9:
+            _, t_meas, p, R = pending.pop(0)
+            delivered = (t_meas, p, R)
+            n_meas += 1
+        out = pipeline.step(PipelineInput(t_s=t, measurement=delivered, T_world_pelvis=world.base_pose(), q_joints=world.joint_q()))
+        plan_valid, swing_active = out.plan_valid, out.swing_active
+        if out.planner_bytes is not None:
+            executor.receive(out.planner_bytes, t)
+        contacts = world.step(steps_per_tick, pre_step=executor.pre_step)
+        p_ball, _ = world.ball_state()
+        referee.observe(world.t_s, p_ball, contacts, plan_valid, swing_active)
+        if referee.decided():
+            break
+    p, v = launch.p_world, launch.v_world
+    lateral = float(p[1] + (0.0 - p[0]) * v[1] / v[0]) if abs(v[0]) > 1e-9 else float(p[1])
+    return TrialResult(index=index, launch=launch, verdict=referee.verdict(), sim_time_s=world.t_s,
+                       wall_time_s=time.perf_counter() - wall0, measurements=n_meas, lateral_offset_m=lateral)  # fmt: skip
+
+
+def summarize(results: list[TrialResult], wall_time_s: float | None = None) -> dict:
+    """Summary dict: rates, Wilson intervals, miss reasons, real-time factor."""
+    n = len(results)
+    hits = sum(r.verdict.hit for r in results)
+    returns = sum(r.verdict.returned for r in results)
+    reasons = Counter(r.verdict.reason for r in results if r.verdict.reason is not None)
+    sim_s = sum(r.sim_time_s for r in results)
+    wall = wall_time_s if wall_time_s is not None else sum(r.wall_time_s for r in results)
+    return {
+        "trials": n, "hits": hits, "returns": returns,
+        "hit_rate": hits / n if n else 0.0, "return_rate": returns / n if n else 0.0,
+        "hit_rate_ci95": list(wilson_interval(hits, n)), "return_rate_ci95": list(wilson_interval(returns, n)),
+        "miss_reasons": {k: reasons.get(k, 0) for k in MISS_REASONS},
+        "real_time_factor": sim_s / wall if wall > 0 else float("inf"),
+    }  # fmt: skip
+
+
+def run_evaluation(world, executor, pipeline: PipelineStep, config: EvalConfig, progress: bool = True) -> tuple[list[TrialResult], dict]:
+    """All trials of one evaluation (deterministic for a seed); returns per-trial results and the summary."""
+    from tqdm import tqdm
+
+    machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court)
+    rng = np.random.default_rng(config.seed + 1_000_003)
+    results = []
+    wall0 = time.perf_counter()
+    bar = tqdm(range(config.trials), desc=f"eval {config.preset}/{config.perception.mode}", disable=not progress)
+    for i in bar:
+        results.append(run_trial(world, executor, pipeline, machine.sample(), config, rng, index=i))
+        s = summarize(results)
+        bar.set_postfix(hit=f"{s['hit_rate']:.2f}", ret=f"{s['return_rate']:.2f}")
+    return results, summarize(results, time.perf_counter() - wall0)
+
+
+def write_outputs(out_dir: Path, results: list[TrialResult], summary: dict, config: EvalConfig) -> None:
+    """trials.jsonl, summary.json and outcomes.png (outcome over launch speed and lateral offset)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "trials.jsonl", "w") as f:
+        for r in results:
+            f.write(json.dumps(r.to_dict()) + "\n")
+    meta = {"preset": config.preset, "seed": config.seed, "perception": config.perception.mode}
+    (out_dir / "summary.json").write_text(json.dumps({**summary, "config": meta}, indent=2))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    styles = {"return": ("tab:green", "o"), "hit": ("tab:blue", "s")}
+    for label in ("return", "hit", *MISS_REASONS):
+        if label == "return":
+            sel = [r for r in results if r.verdict.returned]
+        elif label == "hit":
+            sel = [r for r in results if r.verdict.hit and not r.verdict.returned]
+        else:
+            sel = [r for r in results if not r.verdict.hit and r.verdict.reason == label]
+        if not sel:
+            continue
+        color, marker = styles.get(label, (None, "x"))
+        ax.scatter([r.launch.speed_mps for r in sel], [r.lateral_offset_m for r in sel], label=f"{label} ({len(sel)})",
+                   c=color, marker=marker)  # fmt: skip
+    ax.set_xlabel("launch speed [m/s]")
+    ax.set_ylabel("lateral offset at the robot's line [m]")
+    ax.set_title(f"{config.preset}, {config.perception.mode}: hit {summary['hit_rate']:.0%}, return {summary['return_rate']:.0%}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_dir / "outcomes.png", dpi=100)
+    plt.close(fig)
