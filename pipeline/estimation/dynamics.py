@@ -117,30 +117,32 @@ def bounce_jacobian(v_world: np.ndarray, model: BallModel) -> np.ndarray:
     return J
 
 
-def time_to_height(z_m: float, vz_mps: float, az_mps2: float, z_target_m: float, dt_s: float) -> float | None:
-    """Earliest tau in (0, dt] with z + vz tau + az tau^2 / 2 = z_target (the step's own polynomial).
-
-    Returns None when the step does not reach the target height.
-    """
-    c = z_m - z_target_m
-    b = vz_mps
-    a = 0.5 * az_mps2
+def roots_in_interval(c: float, b: float, a: float, h: float) -> list[float]:
+    """Real roots of a tau^2 + b tau + c = 0 with tau in (0, h], sorted (numerically stable)."""
     roots: list[float] = []
     if abs(a) < 1e-12:
         if abs(b) > 1e-12:
             roots.append(-c / b)
     else:
         disc = b * b - 4.0 * a * c
-        if disc >= 0.0:
-            sq = math.sqrt(disc)
-            # Numerically stable quadratic roots.
-            q = -0.5 * (b + math.copysign(sq, b))
-            if q != 0.0:
-                roots.extend((q / a, c / q))
-            else:
-                roots.append(-b / (2.0 * a))
-    valid = [r for r in roots if 1e-12 < r <= dt_s + 1e-12]
-    return min(valid) if valid else None
+        if disc < 0.0:
+            return []
+        sq = math.sqrt(disc)
+        q = -0.5 * (b + math.copysign(sq, b))
+        if q != 0.0:
+            roots.extend((q / a, c / q))
+        else:
+            roots.append(-b / (2.0 * a))
+    return sorted(r for r in roots if 1e-12 < r <= h + 1e-12)
+
+
+def time_to_height(z_m: float, vz_mps: float, az_mps2: float, z_target_m: float, dt_s: float) -> float | None:
+    """Earliest tau in (0, dt] with z + vz tau + az tau^2 / 2 = z_target (the step's own polynomial).
+
+    Returns None when the step does not reach the target height.
+    """
+    roots = roots_in_interval(z_m - z_target_m, vz_mps, 0.5 * az_mps2, dt_s)
+    return roots[0] if roots else None
 
 
 def propagate(

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.estimation.dynamics import BallModel
+from pipeline.estimation.dynamics import BallModel, roots_in_interval, time_to_height
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -111,12 +111,12 @@ def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionCon
             c = k1 + k2 * speed
             ax, ay, az = -c * vx, -c * vy, -c * vz - g
             # Ground contact inside this (sub)step?
-            tau_b = _first_root(pz - zb, vz, 0.5 * az, remaining) if (vz < 0 or az < 0) else None
+            tau_b = time_to_height(pz, vz, az, zb, remaining) if (vz < 0 or az < 0) else None
             if tau_b is not None and vz + az * tau_b >= 0.0:
                 tau_b = None
             h = tau_b if tau_b is not None else remaining
             # Hit-plane crossings inside [0, h].
-            for tau_c in _roots_in(pz - z0, vz, 0.5 * az, h):
+            for tau_c in roots_in_interval(pz - z0, vz, 0.5 * az, h):
                 vzc = vz + az * tau_c
                 crossings.append(
                     Crossing(
@@ -189,27 +189,3 @@ def export_gate(
         if first_reasons is None:
             first_reasons = reasons
     return ExportDecision(False, tuple(global_reasons + (first_reasons or [])), None, pos_sigma)
-
-
-def _roots_in(c: float, b: float, a: float, h: float) -> list[float]:
-    """Roots of a tau^2 + b tau + c = 0 in (0, h], sorted."""
-    roots: list[float] = []
-    if abs(a) < 1e-12:
-        if abs(b) > 1e-12:
-            roots.append(-c / b)
-    else:
-        disc = b * b - 4.0 * a * c
-        if disc < 0.0:
-            return []
-        sq = math.sqrt(disc)
-        q = -0.5 * (b + math.copysign(sq, b))
-        if q != 0.0:
-            roots.extend((q / a, c / q))
-        else:
-            roots.append(-b / (2.0 * a))
-    return sorted(r for r in roots if 1e-12 < r <= h + 1e-12)
-
-
-def _first_root(c: float, b: float, a: float, h: float) -> float | None:
-    roots = _roots_in(c, b, a, h)
-    return roots[0] if roots else None
