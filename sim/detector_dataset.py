@@ -62,7 +62,7 @@ class DatasetConfig:
     """
 
     camera: RgbdCameraConfig = RgbdCameraConfig()
-    fovy_deg: float = 58.0
+    fovy_deg: float = float(np.rad2deg(CameraIntrinsics.d455(424, 240).vfov_rad))  # the D455 (86 deg HFOV)
     range_m: tuple[float, float] = (1.0, 20.0)
     p_empty: float = 0.12
     p_distractor: float = 0.35

@@ -63,7 +63,9 @@ class RgbdCameraConfig:
     dropout_prob: probability any pixel drops out [-];
     exposure_gain: RGB gain [-] (1 = as rendered); rgb_noise_sigma: additive RGB noise [0-255];
     motion_blur_px: length of a global linear blur (camera motion) [px], 0 disables;
-    motion_blur_angle_rad: its direction in the image [rad].
+    motion_blur_angle_rad: its direction in the image [rad];
+    shadows, reflections: MuJoCo render effects; off by default, as shadow maps dominate software
+    (EGL/llvmpipe) render time and a D455 colour stream gains nothing the detector needs from them.
     """
 
     width: int = 424
@@ -83,6 +85,8 @@ class RgbdCameraConfig:
     rgb_noise_sigma: float = 0.0
     motion_blur_px: float = 0.0
     motion_blur_angle_rad: float = 0.0
+    shadows: bool = False
+    reflections: bool = False
 
     def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0 or self.rate_hz <= 0:
@@ -191,6 +195,8 @@ class HeadRgbdCamera:
         self.camera_name = camera_name
         self.intrinsics = intrinsics_from_fovy(float(model.cam_fovy[cam_id]), config.width, config.height)
         self._renderer = mujoco.Renderer(model, config.height, config.width)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(config.shadows)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = int(config.reflections)
         self._option = mujoco.MjvOption()
         self._option.geomgroup[ROBOT_MESH_GROUP] = 0
         self._option.geomgroup[ROBOT_PRIMITIVE_GROUP] = 0

@@ -14,14 +14,15 @@ DEFAULT_OUT = Path(__file__).resolve().parents[2] / "pipeline" / "perception" / 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("train-detector", help="train the YOLO-style ball detector on rendered frames")
-    p.add_argument("--frames", type=int, default=3000, help="rendered frames in the training set")
-    p.add_argument("--epochs", type=int, default=30, help="passes over the crops")
+    p.add_argument("--frames", type=int, default=3500, help="rendered frames in the training set")
+    p.add_argument("--epochs", type=int, default=15, help="passes over the crops")
     p.add_argument("--seed", type=int, default=1, help="data-set and initialisation seed")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="weights file (.pt); a .json sidecar is written next to it")
-    p.add_argument("--crop", type=int, default=96, help="training crop size [px], multiple of 8")
+    p.add_argument("--cache", type=Path, help="reuse/save the rendered crops here (.npz), to skip re-rendering")
+    p.add_argument("--crop", type=int, default=64, help="training crop size [px], multiple of 8")
     p.add_argument("--batch", type=int, default=64, help="batch size")
     p.add_argument("--lr", type=float, default=3e-3, help="AdamW learning rate")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--max-steps", type=int, default=0, help="stop after this many optimiser steps (0 = no limit)")
     p.set_defaults(func=run)
 
@@ -41,21 +42,31 @@ def run(args: argparse.Namespace) -> int:
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
     dataset_config = DatasetConfig()
-    renderer = DetectorDatasetRenderer(dataset_config, seed=args.seed)
     images, heats, regs, masks = [], [], [], []
     out_hw = (args.crop // STRIDE, args.crop // STRIDE)
     t0 = time.perf_counter()
-    try:
-        for sample in tqdm(renderer.samples(args.frames), total=args.frames, desc="render", unit="frame"):
-            for crop in training_crops(sample, args.crop, rng):
-                h, r, m = build_targets(list(crop.boxes), list(crop.ignore), out_hw)
-                images.append(crop.image)
-                heats.append(h), regs.append(r), masks.append(m)
-    finally:
-        renderer.close()
+    if args.cache is not None and args.cache.is_file():
+        cached = np.load(args.cache)
+        if int(cached["seed"]) != args.seed or int(cached["frames"]) != args.frames or cached["images"].shape[1] != args.crop:
+            log.error("cache %s was rendered with other settings; delete it or drop --cache", args.cache)
+            return 2
+        images, heats, regs, masks = (cached[k] for k in ("images", "heats", "regs", "masks"))
+    else:
+        renderer = DetectorDatasetRenderer(dataset_config, seed=args.seed)
+        try:
+            for sample in tqdm(renderer.samples(args.frames), total=args.frames, desc="render", unit="frame"):
+                for crop in training_crops(sample, args.crop, rng):
+                    h, r, m = build_targets(list(crop.boxes), list(crop.ignore), out_hw)
+                    images.append(crop.image)
+                    heats.append(h), regs.append(r), masks.append(m)
+        finally:
+            renderer.close()
+        images, heats, regs, masks = (np.stack(a) for a in (images, heats, regs, masks))
+        if args.cache is not None:
+            np.savez(args.cache, images=images, heats=heats, regs=regs, masks=masks, seed=args.seed, frames=args.frames)
     render_s = time.perf_counter() - t0
-    x_all = torch.from_numpy(np.stack(images)).permute(0, 3, 1, 2).contiguous()  # (N, 3, S, S) uint8
-    heat_all, reg_all, mask_all = (torch.from_numpy(np.stack(a)) for a in (heats, regs, masks))
+    x_all = torch.from_numpy(images).permute(0, 3, 1, 2).contiguous()  # (N, 3, S, S) uint8
+    heat_all, reg_all, mask_all = (torch.from_numpy(a) for a in (heats, regs, masks))
     n = x_all.shape[0]
     n_val = max(1, n // 10)
     perm = torch.from_numpy(rng.permutation(n))

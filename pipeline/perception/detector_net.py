@@ -1,7 +1,7 @@
 """Small anchor-free single-stage ball detector (CenterNet-style heads on a stride-4 map), in torch.
 
 Backbone: stride-2 and stride-4 convolutions, a dilated stride-8 context block upsampled back
-onto the stride-4 features, then one shared head. Per stride-4 cell the head predicts
+onto the stride-4 features (1x1 fusion), then one shared head. Per stride-4 cell the head predicts
 (heatmap logit, dx, dy, log w, log h): the ball centre is ``4 * (cell + 0.5 + (dx, dy))`` input
 pixels and its box size ``exp(log w), exp(log h)`` input pixels. About 0.1 M parameters; fully
 convolutional, so the same weights serve a full letterboxed frame and a small crop around a track.
@@ -45,7 +45,7 @@ class BallDetectorNet(nn.Module):
         self.stem = nn.Sequential(_conv(3, c1, stride=2), _conv(c1, c1))
         self.s4 = nn.Sequential(_conv(c1, c2, stride=2), _conv(c2, c2))
         self.s8 = nn.Sequential(_conv(c2, c3, stride=2), _conv(c3, c3, dilation=2), _conv(c3, c3, dilation=4))
-        self.fuse = _conv(c2 + c3, c2)
+        self.fuse = nn.Sequential(nn.Conv2d(c2 + c3, c2, 1, bias=False), nn.BatchNorm2d(c2), nn.ReLU(inplace=True))
         self.head = nn.Conv2d(c2, 5, 1)
         with torch.no_grad():
             self.head.bias.zero_()

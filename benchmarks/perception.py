@@ -1,0 +1,127 @@
+"""Perception benchmark: detector + task filter precision/recall, 3D error by range, per-frame time on one core.
+
+Held-out frames come from sim/detector_dataset.py with a seed the shipped weights never saw.
+A detection matches the ball when its centre lies within max(3 px, r + 2 px) of the true centre;
+balls whose centre is hidden by an occluder count neither way. False positives are binned by the
+depth measured at them. "crop" mode searches a crop around the true centre displaced by 4 px
+(what the tracker provides); "full" is the letterboxed full-frame search used without a track.
+Timing: the front end (detector + filter + tracker + depth + back-projection) on a frame after a
+track exists, i.e. crop mode, and the full-frame acquisition separately; torch uses one thread.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from pipeline.perception.depth import DepthEstimate, estimate_depth  # noqa: E402
+from pipeline.perception.detector import DEFAULT_WEIGHTS, BallDetector  # noqa: E402
+from pipeline.perception.frontend import PerceptionFrontend  # noqa: E402
+from pipeline.perception.geometry import backproject_pixel  # noqa: E402
+from pipeline.perception.task_filter import TaskFilter  # noqa: E402
+from pipeline.sources.base import RgbdFrame  # noqa: E402
+from sim.detector_dataset import DatasetConfig, DetectorDatasetRenderer  # noqa: E402
+
+BINS = [(1, 4), (4, 8), (8, 12), (12, 16), (16, 20)]
+
+
+def _bin(r: float) -> int:
+    for i, (lo, hi) in enumerate(BINS):
+        if lo <= r < hi or (i == len(BINS) - 1 and r == hi):
+            return i
+    return len(BINS)  # unknown / out of range
+
+
+def main(frames: int = 400, seed: int = 20261, weights: str = str(DEFAULT_WEIGHTS), crop_jitter_px: float = 4.0) -> None:
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(seed)
+    renderer = DetectorDatasetRenderer(DatasetConfig(), seed=seed)
+    detector = BallDetector(weights=weights)
+    task_filter = TaskFilter()
+    frontend = PerceptionFrontend(weights=weights)
+    nb = len(BINS) + 1
+    stats = {m: {"tp": np.zeros(nb, int), "fn": np.zeros(nb, int), "fp": np.zeros(nb, int)} for m in ("full", "crop")}
+    err3d = [[] for _ in range(nb)]
+    t_track, t_full = [], []
+    try:
+        for k in tqdm(range(frames), desc="benchmark", unit="frame"):
+            s = renderer.sample()
+            truth = s.ball if s.ball is not None and not s.ball.center_occluded else None
+            tc = r_px = None
+            if truth is not None:
+                tc = np.array([(truth.box[0] + truth.box[2]) / 2, (truth.box[1] + truth.box[3]) / 2])
+                r_px = (truth.box[2] - truth.box[0]) / 2
+            for mode in ("full", "crop"):
+                if mode == "full":
+                    ds = detector.detect_full(s.rgb)
+                else:
+                    if tc is None:
+                        continue
+                    ds = detector.detect_crop(s.rgb, tuple(tc + rng.normal(0, crop_jitter_px, 2)))
+                acc = task_filter.filter(ds.detections, s.rgb, s.depth_m, s.intrinsics).accepted
+                matched = False
+                for det in acc:
+                    hit = tc is not None and not matched and np.hypot(*(np.array(det.center_uv) - tc)) <= max(3.0, r_px + 2.0)
+                    if hit:
+                        matched = True
+                        stats[mode]["tp"][_bin(truth.range_m)] += 1
+                        if mode == "full":
+                            est = estimate_depth(s.depth_m, det.center_uv, det.size_px / 2)
+                            if isinstance(est, DepthEstimate):
+                                p = backproject_pixel(*det.center_uv, est.z_m, s.intrinsics)
+                                err3d[_bin(truth.range_m)].append(np.linalg.norm(p - truth.p_camera))
+                    else:
+                        est = estimate_depth(s.depth_m, det.center_uv, det.size_px / 2)
+                        stats[mode]["fp"][_bin(est.z_m) if isinstance(est, DepthEstimate) else len(BINS)] += 1
+                if tc is not None and not matched:
+                    stats[mode]["fn"][_bin(truth.range_m)] += 1
+            # Timing through the whole front end: acquire (full frame), then a tracked frame (crop).
+            frontend.reset()
+            frame = RgbdFrame(t_s=k * 1.0, rgb=s.rgb, depth_m=s.depth_m, intrinsics=s.intrinsics, frame_id=k)
+            r1 = frontend.process(frame, s.T_world_camera)
+            t_full.append(r1.timings_ms["total"])
+            if r1.tracked is not None:
+                frame2 = RgbdFrame(t_s=k * 1.0 + 0.01, rgb=s.rgb, depth_m=s.depth_m, intrinsics=s.intrinsics, frame_id=k)
+                r2 = frontend.process(frame2, s.T_world_camera)
+                if r2.mode == "crop":
+                    t_track.append(r2.timings_ms["total"])
+    finally:
+        renderer.close()
+    names = [f"{lo}-{hi} m" for lo, hi in BINS] + ["no depth"]
+    print(f"held-out frames: {frames} (seed {seed}), resolution {renderer.intr.width}x{renderer.intr.height}")
+    for mode in ("full", "crop"):
+        st = stats[mode]
+        print(f"\n[{mode}] range     recall    precision   (tp/fn/fp)")
+        for i, name in enumerate(names):
+            tp, fn, fp = st["tp"][i], st["fn"][i], st["fp"][i]
+            if tp + fn + fp == 0:
+                continue
+            rec = f"{100 * tp / (tp + fn):6.1f} %" if tp + fn else "    -   "
+            prec = f"{100 * tp / (tp + fp):6.1f} %" if tp + fp else "    -   "
+            print(f"  {name:>9}  {rec}  {prec}    ({tp}/{fn}/{fp})")
+        tp, fn, fp = (st[k][:3].sum() for k in ("tp", "fn", "fp"))
+        print(f"  up to 12 m: recall {100 * tp / max(tp + fn, 1):.1f} %, precision {100 * tp / max(tp + fp, 1):.1f} %")
+    print("\n3D point error (full-frame detections, robust depth + back-projection) [cm]: median / p90 (n)")
+    for i, name in enumerate(names[:-1]):
+        if err3d[i]:
+            e = 100 * np.array(err3d[i])
+            print(f"  {name:>9}  {np.median(e):6.1f} / {np.percentile(e, 90):6.1f}  ({len(e)})")
+    for label, t in (("tracked frame (crop)", t_track), ("acquisition (full frame)", t_full)):
+        if t:
+            print(f"per-frame time, {label}: median {np.median(t):.2f} ms, p90 {np.percentile(t, 90):.2f} ms (n={len(t)}, 1 thread)")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=400)
+    ap.add_argument("--seed", type=int, default=20261)
+    ap.add_argument("--weights", default=str(DEFAULT_WEIGHTS))
+    ap.add_argument("--crop-jitter-px", type=float, default=4.0)
+    a = ap.parse_args()
+    main(frames=a.frames, seed=a.seed, weights=a.weights, crop_jitter_px=a.crop_jitter_px)

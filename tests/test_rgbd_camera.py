@@ -1,0 +1,99 @@
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from pipeline.frames import invert_transform  # noqa: E402
+from pipeline.perception.depth import DepthEstimate, estimate_depth  # noqa: E402
+from pipeline.perception.geometry import backproject_pixel, project_point  # noqa: E402
+from sim.rgbd_camera import HeadRgbdCamera, RgbdCameraConfig  # noqa: E402
+
+XML = """
+<mujoco>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <worldbody>
+    <light pos="0 0 10" dir="0 0 -1" directional="true"/>
+    <geom type="plane" size="30 30 .1" rgba=".2 .3 .6 1"/>
+    <geom name="wall" type="box" pos="25 0 3" size=".1 30 3" rgba=".5 .5 .5 1"/>
+    <body name="ball" mocap="true" pos="{x} {y} {z}">
+      <geom type="sphere" size=".0335" rgba=".8 1 .1 1" contype="0" conaffinity="0"/>
+    </body>
+    <geom name="robot_mesh_stand_in" type="box" group="2" pos="0.3 0 1.25" size=".05 .5 .5" rgba="1 0 0 1"/>
+    <body pos="0 0 1.25" xyaxes="0 -1 0 0.1 0 1">
+      <camera name="head_rgbd" fovy="58"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _render(p_ball, config=RgbdCameraConfig()):
+    model = mujoco.MjModel.from_xml_string(XML.format(x=p_ball[0], y=p_ball[1], z=p_ball[2]))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = HeadRgbdCamera(model, "head_rgbd", config, seed=3)
+    try:
+        return cam.capture(data), cam
+    finally:
+        cam.close()
+
+
+def _ball_mask_centroid(rgb):
+    r, g, b = (rgb[..., i].astype(int) for i in range(3))
+    mask = (g - b > 30) & (r - b > 20)  # yellow-green, whatever the shading
+    ys, xs = np.nonzero(mask)
+    return mask, (xs.mean() + 0.5, ys.mean() + 0.5)
+
+
+@pytest.mark.parametrize("dist", [3.0, 5.0])
+def test_ball_projects_and_backprojects_to_truth(dist):
+    p_world = np.array([dist, 0.3, 1.0])
+    frame, cam = _render(p_world)
+    assert frame.rgb.shape == (240, 424, 3) and frame.depth_m.dtype == np.float32
+    T = frame.metadata["T_world_camera"]
+    p_cam_true = (invert_transform(T) @ np.append(p_world, 1.0))[:3]
+    mask, (u, v) = _ball_mask_centroid(frame.rgb)
+    assert mask.sum() >= 3  # the group-2 "robot mesh" right in front of the lens is hidden
+    u_true, v_true = project_point(p_cam_true, frame.intrinsics)
+    assert abs(u - u_true) < 0.6 and abs(v - v_true) < 0.6  # optical convention + fovy intrinsics
+    r_px = frame.intrinsics.fx * 0.0335 / p_cam_true[2]
+    est = estimate_depth(frame.depth_m, (u, v), r_px)
+    assert isinstance(est, DepthEstimate)
+    p_cam = backproject_pixel(u, v, est.z_m, frame.intrinsics)
+    # Lateral error is set by the centroid (sub-pixel); range error by the D455 noise (3 % at 5 m per pixel).
+    assert np.linalg.norm(p_cam[:2] - p_cam_true[:2]) < 0.02
+    assert abs(p_cam[2] - p_cam_true[2]) < max(3 * est.sigma_z_m, 0.03)
+    assert np.linalg.norm(p_cam - p_cam_true) < 0.08  # a few cm at 3-5 m
+
+
+def test_depth_model_range_limits_and_noise_growth():
+    frame, _ = _render(np.array([0.0, 0.0, -5.0]), RgbdCameraConfig(stereo_shadow=False, edge_hole_prob=0, dropout_prob=0))
+    d = frame.depth_m
+    ground = d[200:240, 150:270]  # ground a few metres ahead
+    wall = d[95:105, 150:270]  # wall at 25 m is beyond max range 20 m
+    assert np.all(wall == 0)
+    assert np.mean(ground > 0) > 0.99
+    close = _render(np.array([0.0, 0.0, -5.0]), RgbdCameraConfig(min_range_m=30.0, max_range_m=40.0))[0]
+    assert np.all(close.depth_m == 0)  # nothing in [30, 40] m: all invalid
+
+
+def test_rate_and_latency_schedule():
+    model = mujoco.MjModel.from_xml_string(XML.format(x=3, y=0, z=1))
+    data = mujoco.MjData(model)
+    cam = HeadRgbdCamera(model, config=RgbdCameraConfig(rate_hz=100.0, latency_s=0.02))
+    frames = []
+    try:
+        for k in range(50):  # 0.1 s at 2 ms
+            data.time = k * 0.002
+            mujoco.mj_forward(model, data)
+            for f in cam.step(data):
+                frames.append((data.time, f))
+    finally:
+        cam.close()
+    t_caps = np.array([f.t_s for _, f in frames])
+    np.testing.assert_allclose(np.diff(t_caps), 0.01, atol=1e-9)
+    assert len(frames) == 8  # captures at 0..0.07 s become available by 0.098 s
+    assert all(t_avail >= f.t_s + 0.02 - 1e-9 for t_avail, f in frames)
