@@ -1,6 +1,7 @@
 """The task-space command u_plan (paper eq. planner_command) handed from the planner to the SONIC mapping."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -14,6 +15,31 @@ class LocomotionMode(IntEnum):
     SLOW_WALK = 1
     WALK = 2
     RUN = 3
+
+
+# SONIC's speed bands [m/s]: slow walk 0.1-0.8, walk 0.8-2.5, run 2.5-7.5.
+SLOW_WALK_MIN_MPS = 0.1
+SLOW_WALK_MAX_MPS = 0.8
+WALK_MAX_MPS = 2.5
+RUN_MAX_MPS = 7.5
+
+
+def mode_for_speed(speed_mps: float, idle_below_mps: float = SLOW_WALK_MIN_MPS) -> LocomotionMode:
+    """SONIC locomotion band for a planar speed [m/s].
+
+    idle_below_mps: speeds below this are IDLE. The planner passes 0 so that a small nonzero
+    command (turning in place) still gets a walking mode.
+    """
+    speed = float(speed_mps)
+    if not math.isfinite(speed):
+        raise ValueError(f"speed must be finite, got {speed_mps!r}")
+    if speed < idle_below_mps or speed <= 0.0:
+        return LocomotionMode.IDLE
+    if speed < SLOW_WALK_MAX_MPS:
+        return LocomotionMode.SLOW_WALK
+    if speed < WALK_MAX_MPS:
+        return LocomotionMode.WALK
+    return LocomotionMode.RUN
 
 
 @dataclass(frozen=True, kw_only=True)

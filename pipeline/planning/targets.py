@@ -27,12 +27,12 @@ import pinocchio as pin
 from pipeline.frames import invert_transform, make_transform, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
 from pipeline.planning.base_motion import BaseMotionLimits
 from pipeline.planning.command import LocomotionMode, NavCommand, TaskSpaceCommand
+from pipeline.planning.command import mode_for_speed as command_mode_for_speed
 from pipeline.planning.intercept import NOMINAL_PELVIS_HEIGHT_M, RACKET_CENTRE_IN_WRIST_M, InterceptPlan
 from pipeline.planning.swing import SwingConfig, SwingPhase, SwingStatus
 
 SONIC_RIGHT_WRIST_OFFSET_M = (0.18, 0.025, 0.0)
 # SONIC's speed bands [m/s] (SONIC_INTERFACE.md): slow walk to 0.8, walk to 2.5, run above.
-_SLOW_WALK_MAX_MPS, _WALK_MAX_MPS = 0.8, 2.5
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -172,14 +172,9 @@ def head_target(p_pelvis_look: np.ndarray | None, config: TargetConfig) -> np.nd
 
 
 def mode_for_speed(speed_mps: float) -> LocomotionMode:
-    """SONIC locomotion band for a commanded planar speed [m/s] (IDLE only at zero)."""
-    if speed_mps <= 0.0:
-        return LocomotionMode.IDLE
-    if speed_mps < _SLOW_WALK_MAX_MPS:
-        return LocomotionMode.SLOW_WALK
-    if speed_mps < _WALK_MAX_MPS:
-        return LocomotionMode.WALK
-    return LocomotionMode.RUN
+    """SONIC locomotion band for a commanded planar speed [m/s] (IDLE only at zero, so that
+    turning in place gets a walking mode)."""
+    return command_mode_for_speed(speed_mps, idle_below_mps=0.0)
 
 
 def nav_command(

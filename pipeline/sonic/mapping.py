@@ -6,13 +6,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.frames import matrix_to_quat_wxyz, rot_z
-from pipeline.planning.command import LocomotionMode, TaskSpaceCommand
+from pipeline.planning.command import SLOW_WALK_MIN_MPS, LocomotionMode, TaskSpaceCommand
+from pipeline.planning.command import mode_for_speed as command_mode_for_speed
 from pipeline.sonic.protocol import PlannerMessage
 
 # SONIC's speed bands [m/s]: slow walk 0.1-0.8, walk 0.8-2.5, run 2.5-7.5 (REFERENCE_NUMBERS.md).
-IDLE_BELOW_MPS = 0.1
-SLOW_WALK_BELOW_MPS = 0.8
-WALK_BELOW_MPS = 2.5
+IDLE_BELOW_MPS = SLOW_WALK_MIN_MPS
 RUN_MAX_MPS = 7.5
 
 
@@ -42,16 +41,10 @@ class MappingConfig:
 def mode_for_speed(speed_mps: float) -> LocomotionMode:
     """SONIC's locomotion band for a planar speed [m/s]: IDLE below 0.1, SLOW_WALK to 0.8,
     WALK to 2.5, RUN above (RUN covers up to 7.5 m/s; faster is clamped by safety)."""
-    speed = float(speed_mps)
-    if not np.isfinite(speed):
-        raise MappingError(f"speed must be finite, got {speed_mps!r}")
-    if speed < IDLE_BELOW_MPS:
-        return LocomotionMode.IDLE
-    if speed < SLOW_WALK_BELOW_MPS:
-        return LocomotionMode.SLOW_WALK
-    if speed < WALK_BELOW_MPS:
-        return LocomotionMode.WALK
-    return LocomotionMode.RUN
+    try:
+        return command_mode_for_speed(speed_mps, idle_below_mps=IDLE_BELOW_MPS)
+    except ValueError as exc:
+        raise MappingError(str(exc)) from None
 
 
 def _planar_unit(v: np.ndarray, min_norm: float) -> np.ndarray | None:
