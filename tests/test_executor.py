@@ -95,3 +95,52 @@ def test_g1_debug_state_has_sonic_keys(rig):
     for key in ("base_quat", "base_ang_vel", "body_q", "body_dq", "body_torso_quat"):
         assert key in state
     assert len(state["body_q"]) == 29 and len(state["base_quat"]) == 4
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_executor_process_consumes_planner_bytes_and_publishes_g1_debug():
+    import threading
+    import time
+
+    import zmq
+
+    from pipeline.sonic.state import decode_g1_debug
+    from sim.executor_process import ExecutorProcess
+
+    cmd_port, state_port = _free_port(), _free_port()
+    ctx = zmq.Context()
+    pub = ctx.socket(zmq.PUB)
+    pub.bind(f"tcp://127.0.0.1:{cmd_port}")
+    proc = ExecutorProcess(zmq_port=cmd_port, state_port=state_port, camera_port=None, launch_period_s=0.0)
+    sub = ctx.socket(zmq.SUB)
+    sub.connect(f"tcp://127.0.0.1:{state_port}")
+    sub.setsockopt(zmq.SUBSCRIBE, b"g1_debug")
+    runner = threading.Thread(target=proc.run, kwargs={"duration_s": 0.6})
+    runner.start()
+    states = []
+    msg = PlannerMessage(mode=int(LocomotionMode.SLOW_WALK), movement=[1, 0, 0], facing=[1, 0, 0], speed=0.5)
+    while runner.is_alive():
+        pub.send(encode_planner(msg))
+        try:
+            while True:
+                states.append(decode_g1_debug(sub.recv(zmq.NOBLOCK)))
+        except zmq.Again:
+            pass
+        time.sleep(0.01)
+    runner.join()
+    try:
+        assert proc.planner_received > 0 and proc.bad_messages == 0
+        assert states and len(states[-1]["body_q"]) == 29
+        assert proc.world.base_pose()[0, 3] > 0.02  # it walked forward on our command
+    finally:
+        proc.close()
+        pub.close(0)
+        sub.close(0)
+        ctx.term()

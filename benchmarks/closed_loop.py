@@ -1,0 +1,47 @@
+"""Closed-loop benchmark: hit and return rates over many ball-machine trials in MuJoCo, with the real-time factor."""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+from sim.closed_loop_pipeline import CyboRacketPipeline
+from sim.evaluation import EvalConfig, PerceptionConfig, run_evaluation, write_outputs
+from sim.executor import WholeBodyExecutor
+from sim.world import SimWorld
+
+
+def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None) -> dict:
+    t0 = time.perf_counter()
+    world = SimWorld()
+    executor = WholeBodyExecutor(world)
+    pipeline = CyboRacketPipeline(executor.kin)
+    setup_s = time.perf_counter() - t0
+    config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception))
+    results, summary = run_evaluation(world, executor, pipeline, config, progress=True)
+    if out:
+        from pathlib import Path
+
+        write_outputs(Path(out), results, summary, config)
+    lo, hi = summary["hit_rate_ci95"]
+    rlo, rhi = summary["return_rate_ci95"]
+    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, G1 {world.info.g1_kind}")
+    print(f"setup {setup_s:.1f} s; {trials} trials, preset {preset}, perception {perception}, seed {seed}")
+    print(f"hit rate    {summary['hit_rate']:.1%} (95% Wilson {lo:.1%}-{hi:.1%})")
+    print(f"return rate {summary['return_rate']:.1%} (95% Wilson {rlo:.1%}-{rhi:.1%})")
+    print(f"miss reasons {summary['miss_reasons']}")
+    print(f"real-time factor {summary['real_time_factor']:.2f}x")
+    print(json.dumps(summary))
+    return summary
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--trials", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--preset", default="standard")
+    parser.add_argument("--perception", default="noisy", choices=("truth", "noisy"))
+    parser.add_argument("--out", default=None)
+    a = parser.parse_args()
+    main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out)
