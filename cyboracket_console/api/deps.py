@@ -1,0 +1,25 @@
+"""FastAPI dependencies: the runtime, the parameter registry and the config held on app.state."""
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import Depends, Request
+
+from cyboracket_console.api.config import ApiConfig
+
+
+def get_runtime(request: Request) -> Any:
+    return request.app.state.runtime
+
+
+def get_registry(request: Request) -> Any:
+    return request.app.state.registry
+
+
+def get_config(request: Request) -> ApiConfig:
+    return request.app.state.config
+
+
+RuntimeDep = Annotated[Any, Depends(get_runtime)]
+RegistryDep = Annotated[Any, Depends(get_registry)]
+ConfigDep = Annotated[ApiConfig, Depends(get_config)]

@@ -1,0 +1,40 @@
+"""Tunable parameters: GET the registry and current values, PUT validated changes (422 with the reason otherwise)."""
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException
+
+from cyboracket_console.api.deps import RegistryDep, RuntimeDep
+from cyboracket_console.api.schemas import UNPROCESSABLE, Accepted, ParamsResponse, ParamsUpdate
+from cyboracket_console.api.security import Authorized
+from cyboracket_console.params import PARAM_SET_FORMAT, ParamError
+from cyboracket_console.runtime import commands as cmd
+
+router = APIRouter(prefix="/api/params", tags=["params"])
+
+
+@router.get("", response_model=ParamsResponse)
+def get_params(runtime: RuntimeDep, registry: RegistryDep) -> ParamsResponse:
+    values = dict(registry.defaults())
+    values.update(runtime.snapshot().params or {})
+    return ParamsResponse(values=values, specs=[s.to_dict() for s in registry.specs])
+
+
+@router.put("", response_model=Accepted)
+def put_params(body: ParamsUpdate, runtime: RuntimeDep, registry: RegistryDep, _: Authorized) -> Accepted:
+    if body.format is not None and body.format != PARAM_SET_FORMAT:
+        raise HTTPException(UNPROCESSABLE, f"unsupported parameter-set format {body.format!r}; "
+                            f"expected {PARAM_SET_FORMAT!r}")  # fmt: skip
+    if not body.values:
+        raise HTTPException(UNPROCESSABLE, "no parameter values given")
+    try:
+        checked = registry.validate_many(body.values)
+    except ParamError as exc:
+        raise HTTPException(UNPROCESSABLE, str(exc)) from None
+    runtime.submit(cmd.SetParams(values=checked))
+    return Accepted(command="set_params", detail={"values": checked})
+
+
+@router.post("/reset", response_model=Accepted)
+def reset_params(runtime: RuntimeDep, _: Authorized) -> Accepted:
+    runtime.submit(cmd.ResetParams())
+    return Accepted(command="reset_params")

@@ -1,0 +1,93 @@
+"""Request and response models of the API (pydantic): every number finite, every range explicit."""
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+UNPROCESSABLE = 422  # request well-formed but refused (Starlette renamed the constant across versions)
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
+LAUNCH_PRESETS = ("easy", "standard", "hard")  # sim.ball_machine.PRESETS (checked in tests/test_api.py)
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class StopRequest(_Strict):
+    reason: str = Field("operator", max_length=200)
+
+
+class TimeModeRequest(_Strict):
+    realtime: bool
+
+
+class LaunchRequest(_Strict):
+    """A ball launch: explicit state, speed/elevation/azimuth from an origin, or N balls from a preset."""
+
+    p_world: Vec3 | None = None
+    v_world: Vec3 | None = None
+    speed_mps: Annotated[float, Field(gt=0.0, le=50.0, allow_inf_nan=False)] | None = None
+    elevation_deg: Annotated[float, Field(ge=-30.0, le=60.0, allow_inf_nan=False)] | None = None
+    azimuth_deg: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)] | None = None
+    origin_world: Vec3 | None = None
+    preset: Literal["easy", "standard", "hard"] | None = None
+    count: Annotated[int, Field(ge=1, le=50)] = 1
+    interval_s: Annotated[float, Field(ge=0.5, le=60.0, allow_inf_nan=False)] = 2.5
+
+    @field_validator("v_world")
+    @classmethod
+    def _speed_bounded(cls, v: Vec3 | None) -> Vec3 | None:
+        if v is not None and sum(c * c for c in v) > 50.0**2:
+            raise ValueError("launch speed |v_world| must be at most 50 m/s")
+        return v
+
+    @field_validator("p_world", "origin_world")
+    @classmethod
+    def _on_court(cls, p: Vec3 | None) -> Vec3 | None:
+        if p is not None and not (-10.0 <= p[0] <= 35.0 and -15.0 <= p[1] <= 15.0 and 0.0 <= p[2] <= 5.0):
+            raise ValueError("launch points must lie within x [-10, 35] m, y [-15, 15] m, z [0, 5] m")
+        return p
+
+    def check_complete(self) -> str | None:
+        """Why this request names no launch (None when it does)."""
+        if (self.p_world is None) != (self.v_world is None):
+            return "p_world and v_world go together"
+        if self.p_world is None and self.preset is None and self.speed_mps is None:
+            return "give p_world + v_world, or speed_mps (with elevation_deg, azimuth_deg, origin_world), or a preset"
+        return None
+
+
+class ParamsUpdate(_Strict):
+    """New values by parameter name; a saved set ({"format": ..., "values": ...}) is accepted as is."""
+
+    values: dict[str, FiniteFloat]
+    format: str | None = None
+
+
+class ParamsResponse(BaseModel):
+    values: dict[str, Any]
+    specs: list[dict[str, Any]]
+
+
+class Accepted(BaseModel):
+    accepted: bool = True
+    command: str
+    detail: dict[str, Any] = Field(default_factory=dict)
+
+
+class SessionInfo(BaseModel):
+    name: str
+    size_bytes: int
+    modified_unix_s: float
+
+
+class Health(BaseModel):
+    status: Literal["ok", "degraded"]
+    state: str
+    backend: str
+    snapshot_age_s: float | None
+    seq: int
+    errors: list[str]
+    auth_required: bool

@@ -1,0 +1,116 @@
+"""Snapshot -> JSON-ready dicts: the full state for GET /api/state, a compact frame for the telemetry WebSocket.
+
+Non-finite numbers become null (JSON has no NaN); arrays become nested lists rounded to
+millimetres/milliseconds where that is all a display needs, so a telemetry frame stays small.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from enum import Enum
+from typing import Any
+
+import numpy as np
+
+from cyboracket_console.runtime.snapshot import LoopMetrics, SessionStats, Snapshot
+
+
+def to_jsonable(value: Any, digits: int = 4) -> Any:
+    """Recursively convert numpy arrays, enums, dataclasses and NamedTuples into JSON types."""
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, Enum):
+        return value.name if isinstance(value.value, int) else value.value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        f = float(value)
+        return round(f, digits) if math.isfinite(f) else None
+    if isinstance(value, np.ndarray):
+        if value.dtype == np.uint8 and value.ndim == 3:
+            return {"image_shape": list(value.shape)}  # images go through the 3D console, not JSON
+        return to_jsonable(value.tolist(), digits)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_jsonable(getattr(value, f.name), digits) for f in dataclasses.fields(value)}
+    if isinstance(value, tuple) and hasattr(value, "_fields"):
+        return {k: to_jsonable(v, digits) for k, v in zip(value._fields, value)}
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v, digits) for v in value]
+    return str(value)
+
+
+def plan_summary(plan: Any) -> dict[str, Any] | None:
+    """The fields of an InterceptPlan an operator reads (None without a plan)."""
+    if plan is None:
+        return None
+    keys = ("t_plan_s", "t_hit_s", "p_world_hit", "v_world_hit", "p_world_base_des", "psi_des_rad", "base_height_m",
+            "racket_speed_mps", "valid", "reasons", "after_bounce", "is_fallback", "mode", "required_base_speed_mps")  # fmt: skip
+    return {k: to_jsonable(getattr(plan, k, None)) for k in keys}
+
+
+def stats_dict(stats: SessionStats) -> dict[str, Any]:
+    d = to_jsonable(stats)
+    trials = max(stats.trials, 0)
+    d["hit_rate"] = stats.hits / trials if trials else None
+    d["return_rate"] = stats.returns / trials if trials else None
+    return d
+
+
+def metrics_dict(metrics: LoopMetrics) -> dict[str, Any]:
+    return to_jsonable(metrics)
+
+
+def snapshot_to_state(snap: Snapshot) -> dict[str, Any]:
+    """The latest snapshot for GET /api/state: ball estimate, prediction, plans, swing, targets, stats, metrics."""
+    ball = None
+    if snap.ball is not None:
+        b = snap.ball
+        sigma = None if b.P_pos is None else np.sqrt(np.clip(np.diag(np.asarray(b.P_pos, float)), 0, None))
+        ball = {
+            "p_world": to_jsonable(b.p_world), "v_world": to_jsonable(b.v_world), "P_pos": to_jsonable(b.P_pos, 8),
+            "sigma_pos_m": to_jsonable(sigma), "confidence": to_jsonable(b.confidence),
+            "n_measured": int(np.asarray(b.measured_world).reshape(-1, 3).shape[0]),
+            "n_rejected": int(np.asarray(b.rejected_world).reshape(-1, 3).shape[0]),
+            "mahalanobis_sq": to_jsonable(b.mahalanobis_sq), "truth_world": to_jsonable(b.truth_world),
+        }  # fmt: skip
+    pred = None
+    if snap.prediction is not None:
+        p = snap.prediction
+        pred = {
+            "landing_world": to_jsonable(p.landing_world), "landing_t_s": to_jsonable(p.landing_t_s),
+            "crossings_world": to_jsonable(p.crossings_world), "hit_height_m": to_jsonable(p.hit_height_m),
+            "export_ok": bool(p.export_ok), "export_reasons": list(p.export_reasons),
+            "trajectory_world": to_jsonable(np.asarray(p.trajectory_world)[::4], 3),
+        }  # fmt: skip
+    return {
+        "seq": snap.seq, "t_s": to_jsonable(snap.t_s), "wall_time_s": to_jsonable(snap.wall_time_s, 3),
+        "state": snap.state.value, "backend": snap.backend, "realtime": snap.realtime,
+        "ball": ball, "prediction": pred,
+        "plan": plan_summary(snap.plans.current), "fallback_plan": plan_summary(snap.plans.fallback),
+        "swing": {"phase": snap.swing.phase, "progress": to_jsonable(snap.swing.progress),
+                  "events": to_jsonable(snap.swing.events[-10:])},
+        "targets": to_jsonable(snap.targets), "robot": None if snap.robot is None else {
+            "q_joints": to_jsonable(snap.robot.q_joints), "T_world_pelvis": to_jsonable(snap.robot.T_world_pelvis)},
+        "stats": stats_dict(snap.stats), "metrics": metrics_dict(snap.metrics), "params": to_jsonable(snap.params, 6),
+        "errors": list(snap.errors), "recording_path": snap.recording_path,
+    }  # fmt: skip
+
+
+def snapshot_to_telemetry(snap: Snapshot) -> dict[str, Any]:
+    """A compact frame for the dashboard: timing, ball, plan, phase, Mahalanobis distances, rates, stats."""
+    b, m = snap.ball, snap.metrics
+    plan = snap.plans.current
+    d2 = None if b is None or len(np.asarray(b.mahalanobis_sq)) == 0 else np.asarray(b.mahalanobis_sq)[-1]
+    return {
+        "seq": snap.seq, "t": to_jsonable(snap.t_s, 3), "wall": to_jsonable(snap.wall_time_s, 3),
+        "state": snap.state.value, "phase": snap.swing.phase,
+        "p": None if b is None else to_jsonable(b.p_world, 3),
+        "d2": to_jsonable(d2, 3),
+        "plan": None if plan is None or not getattr(plan, "valid", False) else {
+            "t_hit": to_jsonable(plan.t_hit_s, 3), "p_hit": to_jsonable(plan.p_world_hit, 3)},
+        "lat_med": to_jsonable(m.latency_ms_median, 2), "lat_p99": to_jsonable(m.latency_ms_p99, 2),
+        "rates": to_jsonable(m.rates_hz, 1), "targets": to_jsonable(m.targets_hz, 1), "rtf": to_jsonable(m.real_time_factor, 3),
+        "stats": stats_dict(snap.stats),
+    }  # fmt: skip

@@ -1,0 +1,129 @@
+// CyboRacket dashboard: live plots from the telemetry WebSocket, plain JS + canvas (no external libraries).
+"use strict";
+
+const HISTORY = 600;          // samples kept per series (about 25 s at 25 Hz)
+const COLORS = ["#4fc3f7", "#ffb74d", "#81c784", "#e57373"];
+const token = new URLSearchParams(window.location.search).get("token");
+
+class Series {
+  constructor() { this.t = []; this.y = []; }
+  push(t, y) {
+    if (y === null || y === undefined || !Number.isFinite(y)) return;
+    this.t.push(t); this.y.push(y);
+    if (this.t.length > HISTORY) { this.t.shift(); this.y.shift(); }
+  }
+}
+
+class Plot {
+  constructor(canvasId, nSeries, opts = {}) {
+    this.canvas = document.getElementById(canvasId);
+    this.ctx = this.canvas.getContext("2d");
+    this.series = Array.from({ length: nSeries }, () => new Series());
+    this.opts = opts;
+  }
+  draw() {
+    const { ctx, canvas } = this;
+    const w = canvas.width, h = canvas.height, pad = 34;
+    ctx.clearRect(0, 0, w, h);
+    const all = this.series.flatMap((s) => s.y);
+    const ts = this.series.flatMap((s) => s.t);
+    if (ts.length < 2) { ctx.fillStyle = "#567"; ctx.fillText("waiting for data", w / 2 - 40, h / 2); return; }
+    let ymin = this.opts.ymin ?? Math.min(...all), ymax = this.opts.ymax ?? Math.max(...all, ...(this.opts.hline ? [this.opts.hline * 1.1] : []));
+    if (ymax - ymin < 1e-9) { ymax = ymin + 1; }
+    const t1 = Math.max(...ts), t0 = Math.max(Math.min(...ts), t1 - (this.opts.window ?? 20));
+    const X = (t) => pad + ((t - t0) / Math.max(t1 - t0, 1e-9)) * (w - pad - 6);
+    const Y = (y) => h - 18 - ((y - ymin) / (ymax - ymin)) * (h - 26);
+    ctx.strokeStyle = "#2a3a48"; ctx.fillStyle = "#8aa"; ctx.font = "11px sans-serif"; ctx.lineWidth = 1;
+    for (let i = 0; i <= 4; i++) {
+      const y = ymin + ((ymax - ymin) * i) / 4;
+      ctx.beginPath(); ctx.moveTo(pad, Y(y)); ctx.lineTo(w - 6, Y(y)); ctx.stroke();
+      ctx.fillText(y.toFixed(this.opts.digits ?? 1), 2, Y(y) + 4);
+    }
+    ctx.fillText(`${(t1 - t0).toFixed(0)} s`, w - 40, h - 4);
+    if (this.opts.hline !== undefined) {
+      ctx.strokeStyle = "#e57373"; ctx.setLineDash([5, 4]);
+      ctx.beginPath(); ctx.moveTo(pad, Y(this.opts.hline)); ctx.lineTo(w - 6, Y(this.opts.hline)); ctx.stroke();
+      ctx.setLineDash([]);
+    }
+    this.series.forEach((s, k) => {
+      ctx.strokeStyle = COLORS[k % COLORS.length]; ctx.lineWidth = 1.6; ctx.beginPath();
+      let started = false;
+      for (let i = 0; i < s.t.length; i++) {
+        if (s.t[i] < t0) continue;
+        const x = X(s.t[i]), y = Y(s.y[i]);
+        if (!started) { ctx.moveTo(x, y); started = true; } else { ctx.lineTo(x, y); }
+      }
+      ctx.stroke();
+    });
+  }
+}
+
+const plots = {
+  latency: new Plot("plot-latency", 2, { ymin: 0, digits: 1 }),
+  d2: new Plot("plot-d2", 1, { ymin: 0, hline: 14.16, digits: 1 }),
+  rates: new Plot("plot-rates", 2, { ymin: 0, ymax: 1, digits: 2 }),
+};
+window.cyboracketDashboard = { plots, frames: 0, last: null };
+
+function setPill(id, text, cls) {
+  const el = document.getElementById(id);
+  el.textContent = text;
+  el.className = "pill" + (cls ? " " + cls : "");
+}
+
+function renderTables(f) {
+  const tbody = document.querySelector("#rates tbody");
+  tbody.innerHTML = "";
+  for (const [name, hz] of Object.entries(f.rates || {})) {
+    const target = (f.targets || {})[name];
+    const off = target ? Math.abs(hz - target) / target : 0;
+    const row = document.createElement("tr");
+    row.innerHTML = `<td>${name}</td><td class="${off > 0.1 ? "warn" : ""}">${hz === null ? "-" : hz.toFixed(1)}</td>` +
+      `<td>${target === undefined || target === null ? "-" : target.toFixed(0)}</td><td>${off > 0.1 ? "off target" : ""}</td>`;
+    tbody.appendChild(row);
+  }
+  const s = f.stats || {};
+  const misses = Object.entries(s.misses || {}).map(([k, v]) => `${k}: ${v}`).join(", ") || "none";
+  document.querySelector("#stats tbody").innerHTML =
+    `<tr><td>trials</td><td id="stat-trials">${s.trials ?? 0}</td></tr>` +
+    `<tr><td>hits</td><td>${s.hits ?? 0}</td></tr><tr><td>returns</td><td>${s.returns ?? 0}</td></tr>` +
+    `<tr><td>misses</td><td>${misses}</td></tr>` +
+    `<tr><td>real-time factor</td><td>${f.rtf === null || f.rtf === undefined ? "-" : f.rtf.toFixed(2)}</td></tr>`;
+}
+
+let lastTable = 0;
+function onFrame(f) {
+  const d = window.cyboracketDashboard;
+  d.frames += 1; d.last = f;
+  const t = f.wall;
+  plots.latency.series[0].push(t, f.lat_med);
+  plots.latency.series[1].push(t, f.lat_p99);
+  plots.d2.series[0].push(t, f.d2);
+  plots.rates.series[0].push(t, f.stats ? f.stats.hit_rate : null);
+  plots.rates.series[1].push(t, f.stats ? f.stats.return_rate : null);
+  setPill("state", `state: ${f.state}`, f.state === "estopped" || f.state === "fault" ? "bad" : f.state === "running" ? "ok" : "");
+  setPill("phase", `phase: ${f.phase}`);
+  const now = performance.now();
+  if (now - lastTable > 500) { renderTables(f); lastTable = now; }
+}
+
+function connect() {
+  const proto = window.location.protocol === "https:" ? "wss" : "ws";
+  const url = `${proto}://${window.location.host}/api/telemetry` + (token ? `?token=${encodeURIComponent(token)}` : "");
+  const ws = new WebSocket(url);
+  ws.onopen = () => setPill("conn", "live", "ok");
+  ws.onmessage = (ev) => onFrame(JSON.parse(ev.data));
+  ws.onclose = () => { setPill("conn", "disconnected", "bad"); setTimeout(connect, 1000); };
+}
+
+function drawAll() { Object.values(plots).forEach((p) => p.draw()); requestAnimationFrame(drawAll); }
+
+document.getElementById("estop").addEventListener("click", async () => {
+  const headers = { "Content-Type": "application/json" };
+  if (token) headers["Authorization"] = `Bearer ${token}`;
+  const r = await fetch("/api/estop", { method: "POST", headers, body: JSON.stringify({ reason: "dashboard" }) });
+  if (!r.ok) alert(`e-stop refused: ${r.status}`);
+});
+
+connect();
+requestAnimationFrame(drawAll);
