@@ -1,0 +1,579 @@
+"""Robot backends behind one Protocol: the in-process MuJoCo simulation and a real G1 over SONIC's ZMQ link.
+
+The runtime only calls ``RobotBackend`` methods. ``SimBackend`` owns a SimWorld and the
+SONIC stand-in executor in this process, advanced by the runtime (lockstep or paced to wall
+time), with the ball machine and the referee. ``G1Backend`` talks to SONIC's deploy exactly as
+on the robot: SonicBridge PUB (planner/command on :5556), StateSubscriber on g1_debug (:5557),
+a CameraSource (RealSense, or the simulator's camera stream), and Pinocchio forward kinematics
+of the measured joints for the head-camera pose.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from pipeline.config import PipelineConfig
+from pipeline.frames import make_transform, quat_wxyz_to_matrix
+from pipeline.perception.geometry import CameraIntrinsics
+from pipeline.sonic.protocol import PlannerMessage, encode_planner
+from pipeline.sonic.safety import safe_hold_message
+from pipeline.sources.base import CameraSource, RgbdFrame
+
+log = logging.getLogger(__name__)
+
+PERCEPTION_MODES = ("truth", "noisy", "rendered")
+NOMINAL_PELVIS_HEIGHT_M = 0.793
+
+
+class BackendError(RuntimeError):
+    """A backend that cannot be built or used (bad settings, missing device, dead link)."""
+
+
+@dataclass(frozen=True)
+class RobotSample:
+    """Robot state at t_s [s] (backend clock): joints (29,) [rad], world poses (4, 4)."""
+
+    t_s: float
+    q_joints: np.ndarray
+    T_world_pelvis: np.ndarray
+    T_world_camera: np.ndarray
+    T_world_racket: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class CameraSample:
+    """One camera frame as the runtime receives it.
+
+    t_s: capture time on the backend clock [s]; t_arrival_s: when it reached the runtime [s];
+    measurement: (p_world (3,), R_world (3, 3)) when the backend measures directly (truth/noisy
+    simulation), else None; frame: the RGB-D frame for the perception front end, else None;
+    T_world_camera: camera pose at capture (4, 4); truth_world: true ball (simulation only)
+    """
+
+    t_s: float
+    t_arrival_s: float
+    frame_id: int
+    measurement: tuple[np.ndarray, np.ndarray] | None = None
+    frame: RgbdFrame | None = None
+    T_world_camera: np.ndarray | None = None
+    truth_world: np.ndarray | None = None
+    visible: bool = True
+
+
+@dataclass(frozen=True)
+class LinkStatus:
+    """Health of the robot link: state age and publish age [s] on the backend clock, error text."""
+
+    state_age_s: float
+    publish_age_s: float
+    error: str | None = None
+
+
+@runtime_checkable
+class RobotBackend(Protocol):
+    """What the runtime needs from a robot (simulated or real)."""
+
+    name: str
+    simulated: bool
+
+    def now_s(self) -> float:
+        """Backend clock [s]: simulation time, or time.monotonic() on the robot."""
+        ...
+
+    def start(self) -> None:
+        """Put the robot under our control (SONIC start + planner mode)."""
+        ...
+
+    def advance_to(self, t_s: float) -> None:
+        """Simulation: step physics up to t_s. Robot: nothing (time passes by itself)."""
+        ...
+
+    def robot_state(self) -> RobotSample | None: ...
+
+    def poll_camera(self) -> list[CameraSample]:
+        """Frames that arrived since the last call (oldest first)."""
+        ...
+
+    def publish(self, message: PlannerMessage) -> None:
+        """Send a planner message to SONIC (raises BackendError when the link is down)."""
+        ...
+
+    def safe_stop(self) -> None:
+        """Zero velocity, ready posture, then SONIC `stop`."""
+        ...
+
+    def link_status(self) -> LinkStatus: ...
+
+    def note_pipeline(self, plan_valid: bool, swing_active: bool) -> None:
+        """What the pipeline is doing (the simulation's referee needs it)."""
+        ...
+
+    def poll_events(self) -> list[dict[str, Any]]:
+        """Session events since the last call: {"event": "launch"|"outcome", ...}."""
+        ...
+
+    def close(self) -> None: ...
+
+
+# ------------------------------------------------------------------------------------- simulation
+@dataclass(frozen=True, kw_only=True)
+class SimBackendConfig:
+    """In-process simulation.
+
+    perception: "truth" (true ball, tiny covariance), "noisy" (D455-like measurement of the true
+        ball) or "rendered" (rendered RGB-D frames through the perception front end)
+    camera_latency_s: capture-to-arrival delay [s]; pixel_sigma_px: noisy detector centre noise [px]
+    detection_prob: chance a visible ball is measured (noisy) [-]
+    seed: randomness of the measurements and the ball machine; preset: default ball-machine preset
+    max_trial_s: a trial is cut off this long after its launch [s]
+    reset_between_trials: robot back to the start pose at each launch (reproducible trials) [-]
+    g1_mjcf: explicit G1 model path (None: resolve)
+    """
+
+    perception: str = "noisy"
+    camera_latency_s: float = 0.02
+    pixel_sigma_px: float = 1.0
+    detection_prob: float = 0.98
+    seed: int = 0
+    preset: str = "standard"
+    max_trial_s: float = 6.0
+    reset_between_trials: bool = True
+    g1_mjcf: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.perception not in PERCEPTION_MODES:
+            raise BackendError(f"perception must be one of {PERCEPTION_MODES}, got {self.perception!r}")
+
+
+class SimBackend:
+    """MuJoCo world + SONIC stand-in in this process; the runtime owns its clock."""
+
+    name = "sim"
+    simulated = True
+
+    def __init__(self, config: SimBackendConfig = SimBackendConfig(), pipeline_config: PipelineConfig = PipelineConfig(),
+                 *, world=None, executor=None) -> None:  # fmt: skip
+        from sim.evaluation import PerceptionConfig as SimMeasurementConfig
+        from sim.executor import WholeBodyExecutor
+        from sim.scene import SceneConfig
+        from sim.world import SimWorld
+
+        self.config = config
+        cam = pipeline_config.camera
+        self.world = world or SimWorld(SceneConfig(g1_mjcf=config.g1_mjcf, camera_mount=cam.mount,
+                                                   camera_intrinsics=cam.intrinsics))  # fmt: skip
+        self.executor = executor or WholeBodyExecutor(self.world)
+        self.kinematics = self.executor.kin
+        self._meas_config = SimMeasurementConfig(
+            mode="truth" if config.perception == "truth" else "noisy", rate_hz=cam.rate_hz,
+            latency_s=config.camera_latency_s, pixel_sigma_px=config.pixel_sigma_px, intrinsics=cam.intrinsics,
+            detection_prob=config.detection_prob,
+        )  # fmt: skip
+        self._camera = None
+        if config.perception == "rendered":
+            from sim.rgbd_camera import HeadRgbdCamera, RgbdCameraConfig
+
+            self._camera = HeadRgbdCamera(self.world.model, config=RgbdCameraConfig(rate_hz=cam.rate_hz,
+                                          latency_s=config.camera_latency_s), seed=config.seed)  # fmt: skip
+        self._rng = np.random.default_rng(config.seed + 1_000_003)
+        self._camera_period = 1.0 / cam.rate_hz
+        self._steps_per_tick = 1
+        self._next_frame_s = 0.0
+        self._frame_id = 0
+        self._pending: deque[CameraSample] = deque()
+        self._ready: list[CameraSample] = []
+        self._events: list[dict[str, Any]] = []
+        self._launches: deque[tuple[float, Any]] = deque()
+        self._machines: dict[tuple[str, int], Any] = {}
+        self._referee = None
+        self._trial: dict[str, Any] | None = None
+        self._trial_index = 0
+        self._plan_valid = self._swing_active = False
+        self._last_publish_s = -math.inf
+        self._started = False
+
+    # --- clock and control ----------------------------------------------------------------------
+    def now_s(self) -> float:
+        return self.world.t_s
+
+    def start(self) -> None:
+        self._started = True
+
+    def advance_to(self, t_s: float) -> None:
+        w = self.world
+        n = int(round((t_s - w.t_s) / w.timestep_s))
+        while n > 0:
+            self._fire_due_launches()
+            to_frame = int(math.ceil((self._next_frame_s - w.t_s) / w.timestep_s - 1e-6))
+            chunk = max(1, min(n, to_frame)) if to_frame > 0 else 1
+            contacts = w.step(chunk, pre_step=self.executor.pre_step)
+            n -= chunk
+            self._capture_if_due()
+            self._referee_observe(contacts)
+        self._deliver_ready()
+
+    def _capture_if_due(self) -> None:
+        w = self.world
+        if w.t_s + 1e-9 < self._next_frame_s:
+            return
+        self._next_frame_s += self._camera_period
+        t = w.t_s
+        p_ball, _ = w.ball_state()
+        T_wc = w.head_camera_pose()
+        if self._camera is not None:
+            frame = self._camera.capture(w.data, {"truth_world": p_ball})
+            sample = CameraSample(t_s=t, t_arrival_s=t + self.config.camera_latency_s, frame_id=frame.frame_id,
+                                  frame=frame, T_world_camera=T_wc, truth_world=p_ball)  # fmt: skip
+        else:
+            from sim.evaluation import measure_ball
+
+            meas = measure_ball(p_ball, T_wc, self._meas_config, self._rng)
+            sample = CameraSample(t_s=t, t_arrival_s=t + self.config.camera_latency_s, frame_id=self._frame_id,
+                                  measurement=meas, T_world_camera=T_wc, truth_world=p_ball,
+                                  visible=meas is not None)  # fmt: skip
+        self._frame_id += 1
+        self._pending.append(sample)
+
+    def _deliver_ready(self) -> None:
+        t = self.world.t_s
+        while self._pending and self._pending[0].t_arrival_s <= t + 1e-9:
+            self._ready.append(self._pending.popleft())
+
+    def robot_state(self) -> RobotSample:
+        w = self.world
+        racket = None
+        if w.info.racket_geoms:
+            import mujoco
+
+            gid = mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_GEOM, w.info.racket_geoms[0])
+            racket = make_transform(w.data.geom_xmat[gid].reshape(3, 3).copy(), w.data.geom_xpos[gid].copy())
+        return RobotSample(t_s=w.t_s, q_joints=w.joint_q(), T_world_pelvis=w.base_pose(),
+                           T_world_camera=w.head_camera_pose(), T_world_racket=racket)  # fmt: skip
+
+    def poll_camera(self) -> list[CameraSample]:
+        out, self._ready = self._ready, []
+        return out
+
+    def publish(self, message: PlannerMessage) -> None:
+        self.executor.receive(encode_planner(message), self.world.t_s)
+        self._last_publish_s = self.world.t_s
+
+    def safe_stop(self) -> None:
+        facing = self.world.base_pose()[:3, 0]
+        self.executor.receive(encode_planner(safe_hold_message(facing)), self.world.t_s)
+        self._last_publish_s = self.world.t_s
+        self._started = False
+
+    def link_status(self) -> LinkStatus:
+        return LinkStatus(state_age_s=0.0, publish_age_s=self.world.t_s - self._last_publish_s)
+
+    def note_pipeline(self, plan_valid: bool, swing_active: bool) -> None:
+        self._plan_valid, self._swing_active = bool(plan_valid), bool(swing_active)
+
+    def poll_events(self) -> list[dict[str, Any]]:
+        out, self._events = self._events, []
+        return out
+
+    def ball_truth(self) -> np.ndarray:
+        return self.world.ball_state()[0]
+
+    # --- ball machine and referee ---------------------------------------------------------------
+    def queue_launches(self, launches: list, *, first_at_s: float | None = None, interval_s: float = 2.5) -> None:
+        """Queue launches (sim.ball_machine.Launch) every interval_s after the previous queued one [s]."""
+        t = self.world.t_s if first_at_s is None else first_at_s
+        if self._launches:
+            t = max(t, self._launches[-1][0] + interval_s)
+        for launch in launches:
+            self._launches.append((t, launch))
+            t += interval_s
+
+    def launches_from(self, preset: str | None, count: int, seed: int | None = None) -> list:
+        from sim.ball_machine import BallMachine
+
+        key = (preset or self.config.preset, self.config.seed if seed is None else seed)
+        machine = self._machines.get(key)
+        if machine is None:
+            machine = self._machines[key] = BallMachine(key[0], key[1], model=self.world.config.ball.model,
+                                                        court=self.world.config.court)  # fmt: skip
+        return [machine.sample() for _ in range(count)]
+
+    @property
+    def busy(self) -> bool:
+        """A trial is running or launches are queued."""
+        return self._trial is not None or bool(self._launches)
+
+    def _fire_due_launches(self) -> None:
+        if not self._launches or self._trial is not None or self._launches[0][0] > self.world.t_s + 1e-9:
+            return
+        _, launch = self._launches.popleft()
+        from sim.referee import OnlineReferee
+
+        w = self.world
+        if self.config.reset_between_trials:
+            self.executor.reset()  # robot back at the start pose; the clock keeps running
+        w.set_ball(launch.p_world, launch.v_world)
+        self._referee = OnlineReferee(w.info.racket_geoms, w.info.net_geoms, w.floor_geom, w.base_pose()[:3, 3],
+                                      radius_m=w.config.ball.radius_m)  # fmt: skip
+        self._trial = {"index": self._trial_index, "t_launch_s": w.t_s, "launch": launch}
+        self._trial_index += 1
+        self._pending.clear()
+        self._ready.clear()
+        self._events.append({"event": "launch", "t_s": w.t_s, "index": self._trial["index"], "launch": launch.to_dict()})
+
+    def _referee_observe(self, contacts: list) -> None:
+        if self._referee is None:
+            return
+        w = self.world
+        self._referee.observe(w.t_s, w.ball_state()[0], contacts, self._plan_valid, self._swing_active)
+        timed_out = w.t_s - self._trial["t_launch_s"] > self.config.max_trial_s
+        if self._referee.decided() or timed_out:
+            v = self._referee.verdict()
+            outcome = "return" if v.returned else ("hit" if v.hit else (v.reason or "miss"))
+            self._events.append({"event": "outcome", "t_s": w.t_s, "index": self._trial["index"], "outcome": outcome,
+                                 "hit": v.hit, "returned": v.returned, "reason": v.reason, "timed_out": timed_out,
+                                 "launch": self._trial["launch"].to_dict()})  # fmt: skip
+            self._referee = None
+            self._trial = None
+            w.park_ball()
+
+    def close(self) -> None:
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+
+
+# ------------------------------------------------------------------------------------- real G1
+class ZmqRgbdSource:
+    """CameraSource for the simulator's camera stream (sim.executor_process, topic ``head_rgbd``).
+
+    Multipart [topic, msgpack header, rgb (h, w, 3) u8, depth (h, w) f32]; the header holds t_s,
+    width, height, fx, fy, cx, cy and T_world_camera (16 floats, row major).
+    """
+
+    def __init__(self, endpoint: str, topic: bytes = b"head_rgbd", intrinsics: CameraIntrinsics | None = None) -> None:
+        self.endpoint = endpoint
+        self.topic = topic
+        self._intrinsics = intrinsics
+        self._ctx = self._sock = None
+        self._frame_id = 0
+        self.decode_errors = 0
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        if self._intrinsics is None:
+            raise BackendError("intrinsics are known after the first frame")
+        return self._intrinsics
+
+    def start(self) -> None:
+        if self._sock is not None:
+            return
+        import zmq
+
+        self._ctx = zmq.Context()
+        self._sock = self._ctx.socket(zmq.SUB)
+        self._sock.setsockopt(zmq.LINGER, 0)
+        self._sock.setsockopt(zmq.RCVHWM, 4)
+        self._sock.setsockopt(zmq.SUBSCRIBE, self.topic)
+        self._sock.connect(self.endpoint)
+
+    def read(self, timeout_s: float) -> RgbdFrame | None:
+        import msgpack
+        import zmq
+
+        if self._sock is None:
+            raise BackendError("ZmqRgbdSource.read before start()")
+        if not self._sock.poll(int(max(timeout_s, 0.0) * 1000)):
+            return None
+        parts = self._sock.recv_multipart(zmq.NOBLOCK)
+        try:
+            _, header, rgb_b, depth_b = parts
+            h = msgpack.unpackb(header)
+            w, ht = int(h["width"]), int(h["height"])
+            intr = CameraIntrinsics(fx=h["fx"], fy=h["fy"], cx=h["cx"], cy=h["cy"], width=w, height=ht)
+            rgb = np.frombuffer(rgb_b, dtype=np.uint8).reshape(ht, w, 3)
+            depth = np.frombuffer(depth_b, dtype=np.float32).reshape(ht, w)
+            T = np.asarray(h.get("T_world_camera", np.eye(4).ravel()), dtype=float).reshape(4, 4)
+        except (ValueError, KeyError, TypeError) as exc:
+            self.decode_errors += 1
+            log.warning("dropped a malformed camera message: %s", exc)
+            return None
+        self._intrinsics = intr
+        self._frame_id += 1
+        return RgbdFrame(t_s=float(h["t_s"]), rgb=rgb, depth_m=depth, intrinsics=intr, frame_id=self._frame_id,
+                         metadata={"source": "zmq", "T_world_camera_sim": T})  # fmt: skip
+
+    def stop(self) -> None:
+        if self._sock is not None:
+            self._sock.close(0)
+            self._ctx.term()
+            self._sock = self._ctx = None
+
+
+class ClockSync:
+    """Maps a source's capture clock onto time.monotonic(): offset = min over a window of (arrival - capture).
+
+    The smallest observed transport delay is taken as zero, so the mapped capture time errs late
+    by at most the minimum latency (a few ms for a RealSense); jumps of the source clock reset it.
+    """
+
+    def __init__(self, window: int = 120, reset_jump_s: float = 1.0) -> None:
+        self._offsets: deque[float] = deque(maxlen=window)
+        self._reset_jump_s = reset_jump_s
+
+    def to_local(self, t_capture_s: float, t_arrival_s: float) -> float:
+        offset = t_arrival_s - t_capture_s
+        if self._offsets and abs(offset - min(self._offsets)) > self._reset_jump_s:
+            self._offsets.clear()
+        self._offsets.append(offset)
+        return t_capture_s + min(self._offsets)
+
+
+@dataclass(frozen=True, kw_only=True)
+class G1BackendConfig:
+    """Real G1 (or the simulator process acting as SONIC's deploy).
+
+    sonic_host: host of SONIC's deploy (its g1_debug PUB); planner_port: port our bridge binds;
+    state_port: SONIC's g1_debug port; camera: "realsense" or "zmq" (simulator stream);
+    camera_endpoint: ZMQ endpoint of the simulator's camera stream; g1_mjcf: model for FK (None: resolve)
+    """
+
+    sonic_host: str = "localhost"
+    planner_port: int = 5556
+    state_port: int = 5557
+    camera: str = "realsense"
+    camera_endpoint: str = "tcp://localhost:5558"
+    g1_mjcf: str | None = None
+
+
+def pelvis_pose_from_state(raw: dict, base_quat_wxyz: np.ndarray) -> np.ndarray:
+    """T_world_pelvis from g1_debug: orientation from base_quat; position from the simulator's
+    ``base_pos_world`` when present, else SONIC's ``base_trans_target`` (SONIC publishes no odometry:
+    on the robot, plug a localisation source in here), else the start pose."""
+    R = quat_wxyz_to_matrix(np.asarray(base_quat_wxyz, dtype=float))
+    for key in ("base_pos_world", "base_trans_target"):
+        p = raw.get(key)
+        if p is not None and len(p) == 3 and all(math.isfinite(float(v)) for v in p):
+            return make_transform(R, np.asarray(p, dtype=float))
+    return make_transform(R, np.array([0.0, 0.0, NOMINAL_PELVIS_HEIGHT_M]))
+
+
+class G1Backend:
+    """SONIC bridge + g1_debug subscriber + camera source + Pinocchio FK, on time.monotonic()."""
+
+    name = "g1"
+    simulated = False
+
+    def __init__(self, config: G1BackendConfig = G1BackendConfig(), pipeline_config: PipelineConfig = PipelineConfig(),
+                 *, camera_source: CameraSource | None = None, kinematics=None) -> None:  # fmt: skip
+        import dataclasses
+
+        from pipeline.kinematics.g1 import G1Kinematics
+        from pipeline.sonic.bridge import SonicBridge
+        from pipeline.sonic.state import StateSubscriber
+
+        self.config = config
+        self._mount = pipeline_config.camera.mount
+        if kinematics is None:
+            from sim.g1_model import resolve_g1_mjcf
+
+            kinematics = G1Kinematics.from_mjcf(resolve_g1_mjcf(config.g1_mjcf).path)
+        self.kinematics = kinematics
+        bridge_cfg = dataclasses.replace(pipeline_config.sonic.bridge, endpoint=f"tcp://*:{config.planner_port}")
+        self.bridge = SonicBridge(bridge_cfg)
+        try:
+            self.state = StateSubscriber(f"tcp://{config.sonic_host}:{config.state_port}")
+        except Exception:
+            self.bridge.close()
+            raise
+        if camera_source is None:
+            if config.camera == "zmq":
+                camera_source = ZmqRgbdSource(config.camera_endpoint)
+            elif config.camera == "realsense":
+                from pipeline.sources.realsense import RealSenseSource
+
+                camera_source = RealSenseSource()
+            else:
+                raise BackendError(f"camera must be 'realsense' or 'zmq', got {config.camera!r}")
+        self.camera = camera_source
+        self.camera.start()
+        self._clock = ClockSync()
+        self._last_publish_s = -math.inf
+        self._t_created = time.monotonic()
+
+    def now_s(self) -> float:
+        return time.monotonic()
+
+    def start(self) -> None:
+        self.bridge.start_planner()
+
+    def advance_to(self, t_s: float) -> None:
+        return None
+
+    def robot_state(self) -> RobotSample | None:
+        st = self.state.latest()
+        if st is None:
+            return None
+        q = np.asarray(st.body_q, dtype=float)
+        T_wp = pelvis_pose_from_state(st.raw, st.base_quat_wxyz)
+        T_wc = T_wp @ self.kinematics.T_pelvis_camera(q, self._mount)
+        return RobotSample(t_s=st.t_s, q_joints=q.copy(), T_world_pelvis=T_wp, T_world_camera=T_wc)
+
+    def poll_camera(self) -> list[CameraSample]:
+        out = []
+        for _ in range(8):  # drain what is queued, bounded
+            frame = self.camera.read(0.0)
+            if frame is None:
+                break
+            arrival = time.monotonic()
+            t_local = self._clock.to_local(frame.t_s, arrival)
+            robot = self.robot_state()
+            T_wc = robot.T_world_camera if robot is not None else None
+            out.append(CameraSample(t_s=t_local, t_arrival_s=arrival, frame_id=frame.frame_id, frame=frame,
+                                    T_world_camera=T_wc))  # fmt: skip
+        return out
+
+    def publish(self, message: PlannerMessage) -> None:
+        from pipeline.sonic.bridge import BridgeError
+
+        try:
+            # The bridge republishes the target at its own rate too; publish_now sends this one at once.
+            self.bridge.publish_now(message)
+        except BridgeError as exc:
+            raise BackendError(f"SONIC link: {exc}") from exc
+        self._last_publish_s = time.monotonic()
+
+    def safe_stop(self) -> None:
+        from pipeline.sonic.bridge import BridgeError
+
+        robot = self.robot_state()
+        facing = robot.T_world_pelvis[:3, 0] if robot is not None else np.array([1.0, 0.0, 0.0])
+        try:
+            self.bridge.publish_now(safe_hold_message(facing))
+            self.bridge.stop()
+        except BridgeError as exc:
+            log.error("safe stop could not reach SONIC: %s", exc)
+
+    def link_status(self) -> LinkStatus:
+        err = self.bridge.error or self.state.error
+        return LinkStatus(state_age_s=self.state.staleness_s(), publish_age_s=time.monotonic() - self._last_publish_s,
+                          error=None if err is None else repr(err))  # fmt: skip
+
+    def note_pipeline(self, plan_valid: bool, swing_active: bool) -> None:
+        return None
+
+    def poll_events(self) -> list[dict[str, Any]]:
+        return []
+
+    def close(self) -> None:
+        for closer in (self.camera.stop, self.state.close, self.bridge.close):
+            try:
+                closer()
+            except Exception:  # noqa: BLE001  (close everything even if one fails)
+                log.exception("error while closing the G1 backend")
+

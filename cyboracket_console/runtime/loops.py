@@ -1,0 +1,550 @@
+"""The runtime: one owner of pipeline state running the paper's three loops (V-B) on one scheduler.
+
+Scheduling: a single scheduler (the caller's thread in lockstep, one background thread in
+real time) runs the loops at their due times on the backend clock, in a fixed order per tick:
+perception (every tick, does work only when frames arrived, so it runs at the camera rate),
+planning (``loops.planning_hz``), command (``loops.command_hz``), snapshot (``snapshot_hz``).
+Lockstep (``run_for``) steps the simulation to each due time without waiting: deterministic
+and as fast as the CPU allows. Real time (``start_background``) paces the same ticks to the
+wall clock (simulation time follows wall time; on the robot the clock is time.monotonic()).
+
+Readers call ``snapshot()`` (an immutable Snapshot swapped by reference) and ``metrics()``;
+writers call ``submit(cmd)``, which validates (typed errors at once) and queues. EStop is
+applied at once when no background thread runs. Exceptions inside a loop become FAULT with a
+safe stop and a message in ``snapshot().errors``; the scheduler keeps running.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cyboracket_console.params import DEFAULT_REGISTRY, ParamError, ParamRegistry
+from cyboracket_console.runtime import commands as C
+from cyboracket_console.runtime.backends import BackendError, RobotBackend, RobotSample
+from cyboracket_console.runtime.faults import FaultInjector
+from cyboracket_console.runtime.metrics import MetricsTracker
+from cyboracket_console.runtime.pipeline_core import PipelineCore, plan_summary
+from cyboracket_console.runtime.recording import SessionRecorder
+from cyboracket_console.runtime.snapshot import LoopMetrics, SessionState, Snapshot
+from cyboracket_console.runtime.snapshot_builder import SnapshotBuilder
+from cyboracket_console.runtime.watchdog import Watchdog
+from pipeline.config import PipelineConfig
+from pipeline.planning.swing import SwingPhase
+
+log = logging.getLogger(__name__)
+
+_COMMAND_TYPES = (C.Start, C.Stop, C.Pause, C.Resume, C.EStop, C.ClearEStop, C.SetParams, C.ResetParams, C.Launch,
+                  C.SetTimeMode)  # fmt: skip
+
+
+class RuntimeCommandError(ValueError):
+    """A command the runtime refuses at submit time (wrong type, wrong backend, e-stop latched)."""
+
+
+class Runtime:
+    """Owns backend, pipeline, recorder and watchdog; see the module docstring for the threading model."""
+
+    def __init__(self, backend: RobotBackend, config: PipelineConfig | None = None, *, reach=None,
+                 registry: ParamRegistry = DEFAULT_REGISTRY, realtime: bool = False, record_path: str | Path | None = None,
+                 faults: FaultInjector | None = None, frontend=None, image_record_hz: float = 5.0,
+                 robot_record_hz: float = 50.0) -> None:  # fmt: skip
+        self.backend = backend
+        self.config = config or PipelineConfig()
+        self.registry = registry
+        self.faults = faults or FaultInjector()
+        self.frontend = frontend
+        if reach is None:
+            from cyboracket_console.runtime.pipeline_core import reach_region_for
+
+            reach = reach_region_for(backend.kinematics)
+        self.core = PipelineCore(self.config, reach)
+        self.watchdog = Watchdog(self.config.watchdog)
+        loops = self.config.loops
+        self._periods = {"planning": 1.0 / loops.planning_hz, "command": 1.0 / loops.command_hz,
+                         "snapshot": 1.0 / loops.snapshot_hz}  # fmt: skip
+        self.tracker = MetricsTracker({"perception": self.config.camera.rate_hz, "planning": loops.planning_hz,
+                                       "command": loops.command_hz}, loops.metrics_window_s)  # fmt: skip
+        self.recorder = SessionRecorder(record_path, metadata={"backend": backend.name}) if record_path else None
+        self._record_periods = {"image": 1.0 / image_record_hz, "robot": 1.0 / robot_record_hz, "metrics": 1.0}
+        self._next_record = {k: -math.inf for k in self._record_periods}
+        self.state = SessionState.IDLE
+        self.realtime = realtime
+        self._queue: queue.Queue = queue.Queue()
+        self._errors: deque[str] = deque(maxlen=20)
+        self._estop_latched = False
+        self._robot: RobotSample | None = None
+        self._robot_t_s = -math.inf
+        self._last_publish_s = -math.inf
+        self._pending_latency: list[tuple[float, float]] = []  # (arrival on clock, perf_counter at poll)
+        self.builder = SnapshotBuilder(self)
+        self._snapshot = self.builder.build()
+        self._snapshot_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._stop_thread = threading.Event()
+        self._lock = threading.RLock()  # held by whoever runs the scheduler
+        t = backend.now_s()
+        self._due = {name: t for name in self._periods}
+        self._closed = False
+        self._wall0 = time.perf_counter()
+        self._clock0 = t
+        self.session_event("created", f"backend {backend.name}")
+
+    # ================================================================ public API (any thread)
+    def submit(self, cmd: Any) -> None:
+        """Queue a command (returns at once). Raises ParamError / RuntimeCommandError for invalid ones."""
+        if not isinstance(cmd, _COMMAND_TYPES):
+            raise RuntimeCommandError(f"not a runtime command: {cmd!r}; commands: {', '.join(t.__name__ for t in _COMMAND_TYPES)}")
+        if isinstance(cmd, C.SetParams):
+            self.registry.apply(self.config, cmd.values)  # raises ParamError
+        elif isinstance(cmd, (C.Launch, C.SetTimeMode)) and not self.backend.simulated:
+            raise RuntimeCommandError(f"{type(cmd).__name__} needs the simulation backend, not {self.backend.name!r}")
+        elif isinstance(cmd, C.Launch):
+            self._check_launch(cmd)
+        elif isinstance(cmd, C.Start) and self._estop_latched:
+            raise RuntimeCommandError("e-stop is latched: submit ClearEStop before Start")
+        if isinstance(cmd, C.EStop):
+            self._estop_latched = True  # visible to the next submit at once
+        self._queue.put(cmd)
+        if isinstance(cmd, C.EStop) and not self.background_running:
+            with self._lock:
+                self._drain_commands()
+
+    def snapshot(self) -> Snapshot:
+        with self._snapshot_lock:
+            return self._snapshot
+
+    def metrics(self) -> LoopMetrics:
+        return self.snapshot().metrics
+
+    @property
+    def background_running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # ================================================================ lockstep
+    def run_for(self, duration_s: float) -> None:
+        """Lockstep: run the loops deterministically over duration_s of backend time (no waiting)."""
+        if self.background_running:
+            raise RuntimeCommandError("run_for is for lockstep use; the background scheduler is running")
+        with self._lock:
+            t_end = self.backend.now_s() + duration_s
+            wall0 = time.perf_counter()
+            t0 = self.backend.now_s()
+            while True:
+                self._drain_commands()
+                if self.state == SessionState.PAUSED and self.backend.simulated:
+                    break
+                t_next = min(self._due.values())
+                if t_next > t_end + 1e-9:
+                    break
+                self._tick(t_next)
+            wall = time.perf_counter() - wall0
+            if wall > 0:
+                self.tracker.real_time_factor = (self.backend.now_s() - t0) / wall
+            self._publish_snapshot()
+
+    def run_until(self, predicate, timeout_s: float, chunk_s: float = 0.1) -> bool:
+        """Lockstep: run in chunks until predicate(runtime) is true or timeout_s of backend time passed."""
+        t_end = self.backend.now_s() + timeout_s
+        while self.backend.now_s() < t_end:
+            if predicate(self):
+                return True
+            self.run_for(min(chunk_s, t_end - self.backend.now_s()))
+        return bool(predicate(self))
+
+    # ================================================================ real time
+    def start_background(self) -> None:
+        """Run the scheduler on a background thread (paced to wall time when ``realtime``)."""
+        if self.background_running:
+            return
+        self._stop_thread.clear()
+        self._thread = threading.Thread(target=self._background, name="cyboracket-runtime", daemon=True)
+        self._thread.start()
+
+    def stop_background(self, timeout_s: float = 5.0) -> None:
+        self._stop_thread.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            if self._thread.is_alive():
+                log.error("runtime thread did not stop within %.1f s", timeout_s)
+        self._thread = None
+
+    def _background(self) -> None:
+        wall0, clock0 = time.perf_counter(), self.backend.now_s()
+        while not self._stop_thread.is_set():
+            try:
+                with self._lock:
+                    self._drain_commands()
+                    if self.state == SessionState.PAUSED and self.backend.simulated:
+                        wall0, clock0 = time.perf_counter(), self.backend.now_s()
+                        self._publish_snapshot()
+                        t_next = None
+                    else:
+                        t_next = min(self._due.values())
+                if t_next is None:
+                    self._stop_thread.wait(0.02)
+                    continue
+                if self.realtime:
+                    if self.backend.simulated:
+                        delay = (t_next - clock0) - (time.perf_counter() - wall0)
+                    else:
+                        delay = t_next - self.backend.now_s()
+                    if delay > 0 and self._stop_thread.wait(min(delay, 0.05)):
+                        break
+                    if delay > 0.05:
+                        continue
+                    if delay < -0.25:  # fell far behind (loaded machine): do not burst to catch up
+                        wall0, clock0 = time.perf_counter(), t_next
+                else:
+                    wall0, clock0 = time.perf_counter(), t_next
+                with self._lock:
+                    if not self.backend.simulated:
+                        t_next = max(t_next, self.backend.now_s())
+                    self._tick(t_next)
+                    elapsed = time.perf_counter() - self._wall0
+                    if elapsed > 0:
+                        self.tracker.real_time_factor = (self.backend.now_s() - self._clock0) / elapsed
+            except Exception as exc:  # noqa: BLE001  (never a silent thread death)
+                log.exception("runtime scheduler error")
+                self._fault(f"scheduler: {exc!r}")
+
+    # ================================================================ scheduler tick
+    def _tick(self, t: float) -> None:
+        self.backend.advance_to(t)
+        self._run_loop("perception", t, self._perception)
+        for name in ("planning", "command"):
+            if self._due[name] <= t + 1e-9:
+                self._due[name] = _next_due(self._due[name], self._periods[name], t)
+                self._run_loop(name, t, getattr(self, f"_{name}"))
+        self._handle_backend_events()
+        if self._due["snapshot"] <= t + 1e-9:
+            self._due["snapshot"] = _next_due(self._due["snapshot"], self._periods["snapshot"], t)
+            self._publish_snapshot()
+
+    def _run_loop(self, name: str, t: float, body) -> None:
+        t0 = time.perf_counter()
+        try:
+            did_work = body(t)
+        except Exception as exc:  # noqa: BLE001  (a loop error is a fault, shown and recorded)
+            log.exception("%s loop failed", name)
+            self.tracker.count(f"{name}_errors")
+            self._fault(f"{name} loop: {exc!r}")
+            return
+        if did_work is not False:
+            self.tracker.loops[name].tick(t, time.perf_counter() - t0)
+
+    # ================================================================ the three loops
+    def _perception(self, t: float) -> bool:
+        self.faults.raise_in("perception")
+        samples = self.faults.camera(self.backend.poll_camera())
+        if not samples:
+            return False
+        t_poll = time.perf_counter()
+        for s in samples:
+            self.watchdog.frame_arrived(s.t_arrival_s)
+            self.tracker.count("frames")
+            meas, result = s.measurement, None
+            if s.frame is not None:
+                if self.frontend is None:
+                    raise BackendError("the backend delivers RGB-D frames but the runtime has no perception front end")
+                T_wc = s.T_world_camera if s.T_world_camera is not None else np.eye(4)
+                result = self.frontend.process(s.frame, T_wc)
+                meas = None if result.measurement is None else (result.measurement.p_world, result.measurement.R_world)
+            self.builder.note_camera(s, result)
+            if meas is None:
+                self.tracker.count("frames_without_measurement")
+                continue
+            p, R = meas
+            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+                self.tracker.count("measurements_dropped_nonfinite")
+                self._record("/perception/detection", t, {"frame_id": s.frame_id, "status": "dropped: non-finite"})
+                continue
+            step = self.core.perceive(s.t_s, p, R)
+            self.tracker.count(f"ekf_{step.reason}")
+            self.builder.note_measurement(p, step)
+            self._pending_latency.append((s.t_arrival_s, t_poll))
+            self._record("/perception/detection", t, {"frame_id": s.frame_id, "p_world": p, "R_world": R,
+                                                      "status": step.reason, "frame_t_s": s.t_s})  # fmt: skip
+            est = step.estimate
+            self._record("/ekf/state", t, {"x": None if est is None else est.x, "P": None if est is None else est.P,
+                                           "confidence": 0.0 if est is None else est.confidence, "reason": step.reason,
+                                           "mahalanobis_sq": step.mahalanobis_sq,
+                                           "track_id": -1 if est is None else est.track_id})  # fmt: skip
+            if s.frame is not None and self.recorder is not None and t >= self._next_record["image"]:
+                self._next_record["image"] = t + self._record_periods["image"]
+                self.recorder.write_image(t, s.frame.rgb[::2, ::2])
+        return True
+
+    def _planning(self, t: float) -> None:
+        self.faults.raise_in("planning")
+        robot = self._robot
+        if robot is None:
+            return
+        verdict = self.watchdog.check(t, 0.0, 0.0, None)
+        reason = verdict.camera_reason if self.state == SessionState.RUNNING else None
+        if reason is not None:
+            self.tracker.count("plans_invalidated_camera_stale")
+        cycle = self.core.plan(t, robot.T_world_pelvis, invalid_reason=reason)
+        pred, exp = cycle.prediction, cycle.export
+        if pred is not None:
+            step = max(1, len(pred.p_world) // 20)
+            self._record("/prediction", t, {
+                "trajectory_world": pred.p_world[::step], "crossings": [c.p_world for c in pred.crossings],
+                "landing_world": None if pred.landing is None else pred.landing.p_world,
+                "landing_t_s": None if pred.landing is None else pred.landing.t_s,
+                "export_ok": bool(exp.ok), "export_reasons": list(exp.reasons)})  # fmt: skip
+        self._record("/plan", t, {"current": plan_summary(cycle.plan),
+                                  "fallback": plan_summary(self.core.planner.fallback)})  # fmt: skip
+
+    def _command(self, t: float) -> None:
+        self.faults.raise_in("command")
+        link_down = self.faults.link_down()
+        if not link_down:
+            robot = self.backend.robot_state()
+            if robot is not None:
+                self._robot, self._robot_t_s = robot, t if self.backend.simulated else robot.t_s
+        if self._robot is not None and t >= self._next_record["robot"]:
+            self._next_record["robot"] = t + self._record_periods["robot"]
+            r = self._robot
+            self._record("/robot/state", t, {"q_joints": r.q_joints, "T_world_pelvis": r.T_world_pelvis,
+                                             "T_world_camera": r.T_world_camera})  # fmt: skip
+        if t >= self._next_record["metrics"]:
+            self._next_record["metrics"] = t + self._record_periods["metrics"]
+            m = self.tracker.metrics()
+            self._record("/metrics", t, {"rates_hz": m.rates_hz, "jitter_ms": m.jitter_ms, "counters": m.counters,
+                                         "latency_ms_median": m.latency_ms_median, "latency_ms_p99": m.latency_ms_p99})  # fmt: skip
+        if self.state not in (SessionState.RUNNING, SessionState.PAUSED) or self._robot is None:
+            return
+        link = self.backend.link_status()
+        state_age = t - self._robot_t_s
+        publish_age = t - self._last_publish_s
+        verdict = self.watchdog.check(t, state_age, publish_age, link.error)
+        if verdict.fault is not None:
+            self._fault(verdict.fault)
+            return
+        if self.state == SessionState.PAUSED:
+            if not self.backend.simulated:
+                self._publish(t, self.builder.hold_message(), frame_linked=False)
+            return
+        cycle = self.core.command(t, self._robot.T_world_pelvis)
+        for ev in cycle.events:
+            self.builder.note_swing_event(ev)
+            self._record("/swing/events", ev.t_s, {"from_phase": ev.from_phase.name, "to_phase": ev.to_phase.name,
+                                                   "reason": ev.reason})  # fmt: skip
+        self.backend.note_pipeline(self.core.plan_valid(), cycle.status.phase.is_swinging)
+        self._publish(t, cycle.message, frame_linked=True)
+
+    def _publish(self, t: float, message, frame_linked: bool) -> None:
+        try:
+            if self.faults.link_down():
+                raise BackendError("SONIC link lost (injected)")
+            self.backend.publish(message)
+        except BackendError as exc:
+            self.tracker.count("publish_errors")
+            log.warning("planner message not published: %s", exc)
+            return
+        self._last_publish_s = t
+        self.tracker.count("published")
+        latency_ms = None
+        if frame_linked and self._pending_latency:
+            now_perf = time.perf_counter()
+            for t_arrival, t_poll in self._pending_latency:
+                self.tracker.latency_ms.append((t - t_arrival) * 1e3 + (now_perf - t_poll) * 1e3 * (not self.backend.simulated))
+                self.tracker.compute_latency_ms.append((now_perf - t_poll) * 1e3)
+            latency_ms = self.tracker.latency_ms[-1]
+            self._pending_latency.clear()
+        self._record("/sonic/planner", t, {"mode": message.mode, "movement": message.movement, "facing": message.facing,
+                                           "speed": message.speed, "height": message.height,
+                                           "vr_position": message.vr_position, "vr_orientation": message.vr_orientation,
+                                           "latency_ms": latency_ms})  # fmt: skip
+
+    # ================================================================ commands and state
+    def _drain_commands(self) -> None:
+        while True:
+            try:
+                cmd = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                self._apply(cmd)
+            except (ParamError, RuntimeCommandError, BackendError, ValueError) as exc:
+                self._error(f"{type(cmd).__name__} failed: {exc}")
+
+    def _apply(self, cmd) -> None:
+        t = self.backend.now_s()
+        s = self.state
+        if isinstance(cmd, C.EStop):
+            self._estop_latched = True
+            self._safe_stop(SessionState.ESTOPPED, f"e-stop: {cmd.reason}", estop=True)
+        elif isinstance(cmd, C.ClearEStop):
+            if s == SessionState.ESTOPPED:
+                self._estop_latched = False
+                self.core.swing.step(t, None, self.builder.base_pose(), estop=False)
+                self._set_state(SessionState.STOPPED, "e-stop cleared")
+        elif isinstance(cmd, C.Start):
+            if self._estop_latched:
+                raise RuntimeCommandError("e-stop is latched: ClearEStop first")
+            self.core.reset()
+            self.backend.start()
+            self.watchdog.arm(t)
+            self._last_publish_s = t
+            self._set_state(SessionState.RUNNING, "start")
+        elif isinstance(cmd, C.Stop):
+            if s in (SessionState.RUNNING, SessionState.PAUSED):
+                self._safe_stop(SessionState.STOPPED, f"stop: {cmd.reason}")
+        elif isinstance(cmd, C.Pause):
+            if s == SessionState.RUNNING:
+                self._set_state(SessionState.PAUSED, "pause")
+        elif isinstance(cmd, C.Resume):
+            if s == SessionState.PAUSED:
+                self.watchdog.arm(t)
+                self._set_state(SessionState.RUNNING, "resume")
+        elif isinstance(cmd, C.SetParams):
+            self._set_config(self.registry.apply(self.config, cmd.values), cmd.values, "set")
+        elif isinstance(cmd, C.ResetParams):
+            self._set_config(self.registry.apply(self.config, self.registry.defaults()), self.registry.defaults(), "reset")
+        elif isinstance(cmd, C.Launch):
+            self._launch(cmd)
+        elif isinstance(cmd, C.SetTimeMode):
+            self.realtime = bool(cmd.realtime)
+            self.session_event("time_mode", "realtime" if self.realtime else "lockstep")
+
+    def _set_config(self, config: PipelineConfig, values: dict, source: str) -> None:
+        self.config = config
+        self.core.set_config(config)
+        self.watchdog.config = config.watchdog
+        self._record("/params", self.backend.now_s(), {"values": values, "source": source})
+
+    def _check_launch(self, cmd: C.Launch) -> None:
+        if cmd.count < 1:
+            raise RuntimeCommandError(f"Launch.count must be >= 1, got {cmd.count}")
+        if cmd.preset is not None:
+            from sim.ball_machine import PRESETS
+
+            if cmd.preset not in PRESETS:
+                raise RuntimeCommandError(f"unknown preset {cmd.preset!r}; presets: {', '.join(sorted(PRESETS))}")
+        elif cmd.p_world is not None or cmd.v_world is not None:
+            for name, v in (("p_world", cmd.p_world), ("v_world", cmd.v_world)):
+                if v is None or len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
+                    raise RuntimeCommandError(f"Launch.{name} must be three finite numbers, got {v!r}")
+        elif cmd.speed_mps is None or not math.isfinite(cmd.speed_mps) or cmd.speed_mps <= 0:
+            raise RuntimeCommandError("Launch needs a preset, explicit p_world/v_world, or a positive speed_mps")
+
+    def _launch(self, cmd: C.Launch) -> None:
+        from sim.ball_machine import explicit_launch
+
+        b = self.backend
+        if cmd.preset is not None or (cmd.p_world is None and cmd.speed_mps is None):
+            launches = b.launches_from(cmd.preset, cmd.count)
+        elif cmd.p_world is not None:
+            launches = [explicit_launch(np.array(cmd.p_world), np.array(cmd.v_world)) for _ in range(cmd.count)]
+        else:
+            el, az = math.radians(cmd.elevation_deg or 5.0), math.radians(cmd.azimuth_deg or 180.0)
+            v = cmd.speed_mps * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+            origin = np.array(cmd.origin_world or (23.5, 0.0, 1.0))
+            launches = [explicit_launch(origin, v) for _ in range(cmd.count)]
+        b.queue_launches(launches, interval_s=cmd.interval_s)
+
+    def _handle_backend_events(self) -> None:
+        for ev in self.backend.poll_events():
+            kind = ev.get("event")
+            if kind == "launch":
+                self.core.reset()  # a new ball: the last one's track, plans and swing are history
+                self._pending_latency.clear()
+                self.session_event("launch", f"trial {ev['index']}")
+            elif kind == "outcome":
+                self.builder.note_outcome(ev)
+                self._record("/trials", ev["t_s"], {k: ev[k] for k in ("index", "outcome", "hit", "returned", "reason",
+                                                                        "launch", "timed_out")})  # fmt: skip
+
+    def _safe_stop(self, state: SessionState, reason: str, *, estop: bool = False) -> None:
+        t = self.backend.now_s()
+        try:
+            self.core.swing.step(t, None, self.builder.base_pose(), estop=True)
+            self.backend.safe_stop()
+        except Exception as exc:  # noqa: BLE001  (the state change below must happen regardless)
+            self._errors.append(f"safe stop incomplete: {exc!r}")
+            log.exception("safe stop incomplete")
+        self.backend.note_pipeline(False, False)
+        self.watchdog.disarm()
+        self._set_state(state, reason)
+
+    def _fault(self, reason: str) -> None:
+        self._error(reason)
+        self.tracker.count("faults")
+        if self.state in (SessionState.RUNNING, SessionState.PAUSED):
+            self._safe_stop(SessionState.FAULT, f"fault: {reason}")
+        elif self.state != SessionState.ESTOPPED:
+            self._set_state(SessionState.FAULT, f"fault: {reason}")
+
+    def _error(self, message: str) -> None:
+        log.error("%s", message)
+        self._errors.append(f"t={self.backend.now_s():.3f}s {message}")
+        self._publish_snapshot()
+
+    def _set_state(self, state: SessionState, detail: str) -> None:
+        self.state = state
+        self.session_event("state", detail)
+        self._publish_snapshot()
+
+    def session_event(self, event: str, detail: str = "") -> None:
+        self._record("/session", self.backend.now_s(), {"event": event, "state": self.state.value, "detail": detail})
+
+    def _record(self, topic: str, t: float, payload: dict) -> None:
+        if self.recorder is None:
+            return
+        try:
+            self.recorder.write(topic, t, payload)
+        except Exception as exc:  # noqa: BLE001  (a recording problem must not stop the robot)
+            self.recorder.writer_errors += 1
+            if self.recorder.writer_errors == 1:
+                log.exception("recording error on %s", topic)
+                self._errors.append(f"recording error: {exc!r}")
+
+    def _publish_snapshot(self) -> None:
+        snap = self.builder.build()
+        with self._snapshot_lock:
+            self._snapshot = snap
+
+    @property
+    def errors(self) -> tuple[str, ...]:
+        return tuple(self._errors)
+
+    # ================================================================ lifecycle
+    def close(self) -> None:
+        """Safe-stop if running, stop the thread, close the recording and the backend; idempotent."""
+        if self._closed:
+            return
+        self.stop_background()
+        with self._lock:
+            if self.state in (SessionState.RUNNING, SessionState.PAUSED):
+                self._safe_stop(SessionState.STOPPED, "closed")
+            self.session_event("closed")
+            self._closed = True
+            if self.recorder is not None:
+                self.recorder.close()
+            self.backend.close()
+
+    def __enter__(self) -> Runtime:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _next_due(due: float, period: float, now: float) -> float:
+    """Next due time on the nominal grid after now (skips missed slots instead of bursting)."""
+    nxt = due + period
+    if nxt <= now + 1e-9:
+        nxt = due + period * (math.floor((now - due) / period + 1e-9) + 1)
+    return nxt
+
+
+__all__ = ["Runtime", "RuntimeCommandError", "SwingPhase"]

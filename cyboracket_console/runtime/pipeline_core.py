@@ -1,0 +1,179 @@
+"""The pipeline's per-loop stepping, split by the paper's three loops (V-B), pure of threads and IO.
+
+``perceive`` (perception loop, per camera frame): 3D measurement -> BallFilter.
+``plan`` (planning loop): estimate at now -> rollout -> export gate -> interception planner
+(current + fallback plan). ``command`` (command loop): swing state machine -> task-space
+targets -> SONIC PlannerMessage. ``step`` runs all three for one tick, which makes the class
+a drop-in for sim.evaluation's single-rate PipelineStep (same sequencing as
+sim.closed_loop_pipeline.CyboRacketPipeline).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.config import PipelineConfig
+from pipeline.estimation.ekf import BallEstimate, BallFilter, FilterStep
+from pipeline.estimation.prediction import ExportDecision, Prediction, export_gate, rollout
+from pipeline.planning.base_motion import BasePose
+from pipeline.planning.command import NavCommand, TaskSpaceCommand
+from pipeline.planning.intercept import InterceptPlan, InterceptPlanner, ReachRegion
+from pipeline.planning.swing import SwingEvent, SwingPhase, SwingStateMachine, SwingStatus
+from pipeline.planning.targets import compute_task_command
+from pipeline.sonic.mapping import task_command_to_planner
+from pipeline.sonic.protocol import PlannerMessage, encode_planner
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PlanCycle:
+    """One planning cycle: the estimate used, its rollout and export decision, the active plan."""
+
+    t_s: float
+    estimate: BallEstimate | None
+    prediction: Prediction | None
+    export: ExportDecision | None
+    plan: InterceptPlan
+
+
+@dataclass(frozen=True)
+class CommandCycle:
+    """One command cycle: swing status and events, u_plan and the SONIC message for it."""
+
+    t_s: float
+    status: SwingStatus
+    events: tuple[SwingEvent, ...]
+    command: TaskSpaceCommand
+    message: PlannerMessage
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """sim.evaluation.PipelineOutput's fields (structural match) for the single-rate ``step``."""
+
+    planner_bytes: bytes | None
+    plan_valid: bool
+    swing_active: bool
+
+
+class PipelineCore:
+    """Owns filter, planner and swing machine; one thread (the runtime's loop) calls it."""
+
+    def __init__(self, config: PipelineConfig, reach: ReachRegion) -> None:
+        self.config = config
+        self.reach = reach
+        self.filter = BallFilter(config.estimation)
+        self.planner = InterceptPlanner(reach, config.planner)
+        self.swing = SwingStateMachine(config.swing)
+        self.last_plan: PlanCycle | None = None
+        self.last_command: CommandCycle | None = None
+        self._prev_nav: NavCommand | None = None
+        self._t_prev_cmd: float | None = None
+        self.plan_invalidated_reason: str | None = None
+
+    def reset(self) -> None:
+        """Forget the ball, the plans and the swing (a new trial)."""
+        self.filter.reset()
+        self.planner.reset()
+        self.swing.reset()
+        self.last_plan = None
+        self.last_command = None
+        self._prev_nav = None
+        self._t_prev_cmd = None
+        self.plan_invalidated_reason = None
+
+    def set_config(self, config: PipelineConfig) -> None:
+        """Live tuning: every stage gets its new config; track, plans and swing are kept.
+
+        The swing machine's config is replaced in place because its timeline is anchored on it
+        (a new machine would drop a swing in progress).
+        """
+        self.config = config
+        self.filter.set_config(config.estimation)
+        self.planner.config = config.planner
+        self.swing.config = config.swing
+
+    # --- perception loop ------------------------------------------------------------------------
+    def perceive(self, t_s: float, p_world: np.ndarray, R_world: np.ndarray | None) -> FilterStep:
+        """One 3D measurement taken at t_s [s]: position (3,) [m], covariance (3, 3) [m^2]."""
+        return self.filter.step(t_s, p_world, R_world)
+
+    # --- planning loop --------------------------------------------------------------------------
+    def plan(self, t_s: float, T_world_pelvis: np.ndarray, *, invalid_reason: str | None = None) -> PlanCycle:
+        """Plan at t_s; ``invalid_reason`` (e.g. a stale camera) withholds the crossings from the planner."""
+        cfg = self.config
+        estimate = self.filter.predict_to(t_s) if self.filter.initialised else None
+        prediction = export = None
+        crossings: tuple = ()
+        if estimate is not None:
+            prediction = rollout(t_s, estimate.x, cfg.estimation.model, cfg.prediction)
+            export = export_gate(prediction, estimate.P_pos, t_s, T_world_pelvis, cfg.prediction)
+            if export.ok and invalid_reason is None:
+                crossings = prediction.crossings
+        phase = self.swing.phase
+        plan = self.planner.update(t_s, crossings, BasePose.from_transform(T_world_pelvis), phase)
+        if invalid_reason is not None:
+            # A stale camera invalidates the plan outright (no fallback either): the swing FSM sees none.
+            plan = InterceptPlan.invalid(t_s, (invalid_reason,), phase)
+        self.plan_invalidated_reason = invalid_reason
+        self.last_plan = PlanCycle(t_s, estimate, prediction, export, plan)
+        return self.last_plan
+
+    # --- command loop ---------------------------------------------------------------------------
+    def command(self, t_s: float, T_world_pelvis: np.ndarray, *, estop: bool = False) -> CommandCycle:
+        """Swing FSM, u_plan and the SONIC message at t_s (uses the latest plan and ball estimate)."""
+        cfg = self.config
+        plan = self.last_plan.plan if self.last_plan is not None else None
+        pose = BasePose.from_transform(T_world_pelvis)
+        status, events = self.swing.step(t_s, plan, pose, estop=estop)
+        estimate = self.filter.predict_to(t_s) if self.filter.initialised else None
+        dt = None if self._t_prev_cmd is None else t_s - self._t_prev_cmd
+        self._t_prev_cmd = t_s
+        cmd = compute_task_command(plan, status, estimate, T_world_pelvis, cfg.targets, previous_nav=self._prev_nav, dt_s=dt)
+        self._prev_nav = cmd.nav
+        message = task_command_to_planner(cmd, cfg.sonic.mapping)
+        self.last_command = CommandCycle(t_s, status, tuple(events), cmd, message)
+        return self.last_command
+
+    # --- single-rate drop-in for sim.evaluation -------------------------------------------------
+    def step(self, inp) -> StepOutput:
+        """Perceive (if a measurement came), plan and command at ``inp.t_s`` (sim.evaluation.PipelineInput)."""
+        if inp.measurement is not None:
+            t_meas, p, R = inp.measurement
+            self.perceive(t_meas, p, R)
+        cycle = self.plan(inp.t_s, inp.T_world_pelvis)
+        out = self.command(inp.t_s, inp.T_world_pelvis)
+        return StepOutput(encode_planner(out.message), bool(cycle.plan.valid), bool(out.status.phase.is_swinging))
+
+    @property
+    def phase(self) -> SwingPhase:
+        return self.swing.phase
+
+    def plan_valid(self) -> bool:
+        return self.last_plan is not None and bool(self.last_plan.plan.valid)
+
+
+def plan_summary(plan: InterceptPlan | None) -> dict | None:
+    """JSON-ready summary of a plan for recording and display."""
+    if plan is None:
+        return None
+    return {
+        "t_plan_s": plan.t_plan_s, "t_hit_s": plan.t_hit_s, "valid": bool(plan.valid), "is_fallback": bool(plan.is_fallback),
+        "p_world_hit": plan.p_world_hit, "v_world_hit": plan.v_world_hit, "p_world_base_des": plan.p_world_base_des,
+        "psi_des_rad": plan.psi_des_rad, "base_height_m": plan.base_height_m, "racket_speed_mps": plan.racket_speed_mps,
+        "after_bounce": bool(plan.after_bounce), "mode": SwingPhase(plan.mode).name, "reasons": list(plan.reasons),
+    }  # fmt: skip
+
+
+def reach_region_for(kinematics) -> ReachRegion:
+    """The right arm's contact reach region, with the racket centre as the contact point (as the sim pipeline builds it)."""
+    from pipeline.kinematics.reach import ReachConfig, build_reach_region
+    from pipeline.planning.intercept import RACKET_CENTRE_IN_WRIST_M
+
+    sonic_wrist_point_x_m = 0.18  # SONIC's wrist point: wrist_yaw_link + 0.18 m along the hand
+    config = ReachConfig(num_samples=20_000, racket_offset_m=RACKET_CENTRE_IN_WRIST_M[0] - sonic_wrist_point_x_m)
+    return build_reach_region(kinematics, config)
+

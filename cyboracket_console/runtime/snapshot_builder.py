@@ -1,0 +1,157 @@
+"""Builds the immutable Snapshot from the runtime's state (called only on the runtime's scheduler thread)."""
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter, deque
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from cyboracket_console.runtime.snapshot import (
+    BallView,
+    CameraView,
+    PlanView,
+    PredictionView,
+    RobotView,
+    SessionStats,
+    Snapshot,
+    SwingView,
+    TargetsView,
+)
+from pipeline.planning.base_motion import BasePose
+from pipeline.sonic.safety import safe_hold_message
+
+if TYPE_CHECKING:
+    from cyboracket_console.runtime.loops import Runtime
+
+_EMPTY3 = np.zeros((0, 3))
+CAMERA_VIEW_WIDTH_PX = 212
+
+
+def _frozen(a: np.ndarray | None) -> np.ndarray | None:
+    if a is None:
+        return None
+    out = np.array(a, dtype=float, copy=True)
+    out.flags.writeable = False
+    return out
+
+
+class SnapshotBuilder:
+    """Keeps the short histories a Snapshot shows (measurements, swing events, outcomes)."""
+
+    def __init__(self, runtime: Runtime) -> None:
+        self.rt = runtime
+        self._seq = 0
+        self.measured: deque[np.ndarray] = deque(maxlen=60)
+        self.rejected: deque[np.ndarray] = deque(maxlen=30)
+        self.d2: deque[float] = deque(maxlen=60)
+        self.swing_events: deque[Any] = deque(maxlen=20)
+        self._camera: CameraView | None = None
+        self._truth: np.ndarray | None = None
+        self.trials = 0
+        self.hits = 0
+        self.returns = 0
+        self.misses: Counter = Counter()
+        self.last_outcome: dict[str, Any] | None = None
+
+    # --- notes from the loops -------------------------------------------------------------------
+    def note_camera(self, sample, result) -> None:
+        self._truth = None if sample.truth_world is None else np.asarray(sample.truth_world, dtype=float)
+        if sample.frame is None:
+            return
+        rgb = sample.frame.rgb
+        stride = max(1, rgb.shape[1] // CAMERA_VIEW_WIDTH_PX)
+        small = np.ascontiguousarray(rgb[::stride, ::stride])
+        small.flags.writeable = False
+        scale = 1.0 / stride
+        box = centre = conf = None
+        if result is not None and result.tracked is not None:
+            b = result.tracked.box
+            box = tuple(float(x) * scale for x in b)
+            centre = (float(result.tracked.center_uv[0]) * scale, float(result.tracked.center_uv[1]) * scale)
+            conf = float(result.tracked.confidence)
+        self._camera = CameraView(t_s=sample.t_s, rgb=small, box=box, track_centre=centre, confidence=conf, scale=scale)
+
+    def note_measurement(self, p_world: np.ndarray, step) -> None:
+        (self.measured if step.accepted else self.rejected).append(np.asarray(p_world, dtype=float).copy())
+        if step.mahalanobis_sq is not None:
+            self.d2.append(float(step.mahalanobis_sq))
+
+    def note_swing_event(self, ev) -> None:
+        self.swing_events.append({"t_s": ev.t_s, "from_phase": ev.from_phase.name, "to_phase": ev.to_phase.name,
+                                  "reason": ev.reason})  # fmt: skip
+
+    def note_outcome(self, ev: dict[str, Any]) -> None:
+        self.trials += 1
+        self.hits += int(bool(ev.get("hit")))
+        self.returns += int(bool(ev.get("returned")))
+        if not ev.get("hit"):
+            self.misses[str(ev.get("reason"))] += 1
+        self.last_outcome = dict(ev)
+
+    # --- helpers for the runtime ----------------------------------------------------------------
+    def base_pose(self) -> BasePose:
+        r = self.rt._robot
+        return BasePose(0.0, 0.0, 0.0) if r is None else BasePose.from_transform(r.T_world_pelvis)
+
+    def hold_message(self):
+        r = self.rt._robot
+        return safe_hold_message((1.0, 0.0, 0.0) if r is None else r.T_world_pelvis[:3, 0])
+
+    # --- the snapshot ---------------------------------------------------------------------------
+    def build(self) -> Snapshot:
+        rt = self.rt
+        self._seq += 1
+        core = rt.core
+        robot = None
+        if rt._robot is not None:
+            r = rt._robot
+            robot = RobotView(q_joints=_frozen(r.q_joints), T_world_pelvis=_frozen(r.T_world_pelvis),
+                              T_world_camera=_frozen(r.T_world_camera), T_world_racket=_frozen(r.T_world_racket))  # fmt: skip
+        est = core.filter.estimate()
+        ball = BallView(
+            measured_world=_frozen(np.array(self.measured)) if self.measured else _EMPTY3,
+            rejected_world=_frozen(np.array(self.rejected)) if self.rejected else _EMPTY3,
+            p_world=None if est is None else _frozen(est.p_world), v_world=None if est is None else _frozen(est.v_world),
+            P_pos=None if est is None else _frozen(est.P_pos), confidence=0.0 if est is None else float(est.confidence),
+            mahalanobis_sq=_frozen(np.array(self.d2)), truth_world=_frozen(self._truth),
+        )  # fmt: skip
+        prediction = None
+        plans = PlanView(current=None, fallback=core.planner.fallback)
+        lp = core.last_plan
+        if lp is not None:
+            plans = PlanView(current=lp.plan, fallback=core.planner.fallback)
+            if lp.prediction is not None:
+                pr, ex = lp.prediction, lp.export
+                prediction = PredictionView(
+                    trajectory_world=_frozen(pr.p_world),
+                    landing_world=None if pr.landing is None else _frozen(pr.landing.p_world),
+                    landing_t_s=None if pr.landing is None else float(pr.landing.t_s),
+                    crossings_world=_frozen(np.array([c.p_world for c in pr.crossings])) if pr.crossings else _EMPTY3,
+                    hit_height_m=float(rt.config.prediction.hit_height_m), export_ok=bool(ex.ok),
+                    export_reasons=tuple(ex.reasons),
+                )  # fmt: skip
+        lc = core.last_command
+        status = lc.status if lc is not None else None
+        swing = SwingView(phase=core.swing.phase.name, progress=0.0 if status is None else float(status.progress),
+                          events=tuple(self.swing_events))  # fmt: skip
+        targets = None
+        if lc is not None and robot is not None:
+            T = rt._robot.T_world_pelvis
+            cmd = lc.command
+            targets = TargetsView(T_world_head=_frozen(T @ cmd.T_pelvis_head), T_world_left_wrist=_frozen(T @ cmd.T_pelvis_left_wrist),
+                                  T_world_right_wrist=_frozen(T @ cmd.T_pelvis_right_wrist),
+                                  base_height_m=float(cmd.base_height_m), nav_speed_mps=float(cmd.nav.speed_mps),
+                                  nav_mode=cmd.nav.mode.name)  # fmt: skip
+        stats = SessionStats(trials=self.trials, hits=self.hits, returns=self.returns, misses=dict(self.misses),
+                             last_outcome=self.last_outcome)  # fmt: skip
+        metrics = rt.tracker.metrics()
+        t = rt.backend.now_s()
+        return Snapshot(
+            seq=self._seq, t_s=float(t) if math.isfinite(t) else 0.0, wall_time_s=time.time(), state=rt.state,
+            backend=rt.backend.name, realtime=bool(rt.realtime), robot=robot, ball=ball, prediction=prediction,
+            plans=plans, swing=swing, targets=targets, camera=self._camera, stats=stats, metrics=metrics,
+            params=rt.registry.values(rt.config), errors=tuple(rt._errors),
+            recording_path=None if rt.recorder is None else str(rt.recorder.path),
+        )  # fmt: skip
