@@ -57,7 +57,9 @@ class DatasetConfig:
 
     range_m: ball distance from the camera; p_empty: frames without the tennis ball;
     p_distractor: chance of each of the distractor balls being in view;
-    p_occlusion: chance of a pole partly hiding the ball; p_motion_blur / max_blur_px: ball blur;
+    p_occlusion: chance of a pole partly hiding the ball; p_motion_blur: chance the ball moves
+    during the exposure, with blur length f * speed * |sin(angle to the optical axis)| * exposure / Z
+    for a speed in ball_speed_mps and an exposure in exposure_s; max_blur_px caps it;
     camera: render settings (resolution sets the label pixel scale; fovy_deg the field of view).
     """
 
@@ -68,7 +70,9 @@ class DatasetConfig:
     p_distractor: float = 0.35
     p_occlusion: float = 0.15
     p_motion_blur: float = 0.4
-    max_blur_px: float = 14.0
+    ball_speed_mps: tuple[float, float] = (5.0, 35.0)
+    exposure_s: tuple[float, float] = (0.001, 0.005)
+    max_blur_px: float = 16.0
     max_exposure_change: float = 0.45
     max_rgb_noise: float = 6.0
     image_margin_px: float = 3.0
@@ -275,9 +279,14 @@ class DetectorDatasetRenderer:
             self._place("occluder", np.array([0, 0, -50.0]))
         mujoco.mj_forward(self.model, self.data)
         rgb, depth_true = self.camera.render_raw(self.data)
-        blur = rng.uniform(2.0, c.max_blur_px) if has_ball and rng.random() < c.p_motion_blur else 0.0
-        ball = self._label("ball", p_ball, T, blur, "tennis") if has_ball else None
-        if ball is not None and blur > 0:
+        ball = self._label("ball", p_ball, T, 0.0, "tennis") if has_ball else None
+        blur = 0.0
+        if ball is not None and rng.random() < c.p_motion_blur:
+            lateral = abs(np.sin(rng.uniform(0, np.pi)))  # part of the velocity across the line of sight
+            blur = self.intr.fx * rng.uniform(*c.ball_speed_mps) * lateral * rng.uniform(*c.exposure_s) / ball.p_camera[2]
+            blur = float(min(blur, c.max_blur_px))
+            ball = dataclasses.replace(ball, blur_px=blur)
+        if ball is not None and blur >= 1.0:
             rgb = _blur_ball(rgb, ball.box, blur, rng.uniform(0, np.pi))
         cam_cfg = dataclasses.replace(
             c.camera,

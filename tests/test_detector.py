@@ -124,3 +124,39 @@ def test_shipped_detector_finds_ball_at_5m_in_fresh_render():
     finally:
         renderer.close()
     assert hits >= 4
+
+
+@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped weights not built")
+def test_frontend_tracks_a_moving_ball_and_measures_it_in_the_world():
+    import mujoco
+
+    from pipeline.perception.frontend import PerceptionFrontend
+    from sim.rgbd_camera import HeadRgbdCamera
+    from tests.test_rgbd_camera import XML
+
+    model = mujoco.MjModel.from_xml_string(XML.format(x=6, y=0, z=1))
+    data = mujoco.MjData(model)
+    cam = HeadRgbdCamera(model, "head_rgbd", seed=5)
+    frontend = PerceptionFrontend()
+    results, truths = [], []
+    try:
+        for k in range(8):  # ball flying towards the camera at 15 m/s, 100 Hz
+            data.time = 0.01 * k
+            p = np.array([6.0 - 0.15 * k, 0.2, 1.1])
+            data.mocap_pos[0] = p
+            mujoco.mj_forward(model, data)
+            frame = cam.capture(data)
+            results.append(frontend.process(frame, frame.metadata["T_world_camera"]))
+            truths.append(p)
+    finally:
+        cam.close()
+    assert results[0].mode == "full" and all(r.mode == "crop" for r in results[2:])
+    ids = {r.tracked.track_id for r in results if r.tracked is not None}
+    assert len(ids) == 1
+    meas = [(r.measurement, p) for r, p in zip(results, truths) if r.measurement is not None]
+    assert len(meas) >= 6
+    for m, p in meas:
+        err = m.p_world - p
+        # within 3 sigma of the reported covariance (plus 2 cm of model slack)
+        assert np.sqrt(err @ np.linalg.solve(m.R_world + 4e-4 * np.eye(3), err)) < 3.0
+        assert np.linalg.norm(err) < 0.12

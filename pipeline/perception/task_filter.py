@@ -30,17 +30,17 @@ class TaskFilterConfig:
     diameter a single matching pixel suffices (the ball blends with its background) [px].
     """
 
-    min_confidence: float = 0.3
+    min_confidence: float = 0.25
     aspect_range: tuple[float, float] = (0.4, 2.5)
     ball_diameter_m: float = BALL_DIAMETER_M
     scale_tolerance: float = 2.0
     scale_slack_px: float = 2.0
     max_diameter_px: float = 120.0
-    hue_range_deg: tuple[float, float] = (45.0, 100.0)
-    min_saturation: float = 0.3
+    hue_range_deg: tuple[float, float] = (40.0, 110.0)
+    min_saturation: float = 0.25
     min_value: float = 0.2
     min_colour_fraction: float = 0.2
-    small_box_px: float = 4.0
+    small_box_px: float = 5.0
     depth: DepthConfig = field(default_factory=DepthConfig)
 
 
