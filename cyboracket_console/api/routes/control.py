@@ -5,7 +5,7 @@ import logging
 
 from fastapi import APIRouter, HTTPException, Request, status
 
-from cyboracket_console.api.deps import RuntimeDep
+from cyboracket_console.api.deps import RuntimeDep, submit
 from cyboracket_console.api.schemas import UNPROCESSABLE, Accepted, LaunchRequest, StopRequest, TimeModeRequest
 from cyboracket_console.api.security import Authorized
 from cyboracket_console.runtime import commands as cmd
@@ -16,13 +16,13 @@ router = APIRouter(prefix="/api", tags=["control"])
 
 @router.post("/start", response_model=Accepted)
 def start(runtime: RuntimeDep, _: Authorized) -> Accepted:
-    runtime.submit(cmd.Start())
+    submit(runtime, cmd.Start())
     return Accepted(command="start")
 
 
 @router.post("/stop", response_model=Accepted)
 def stop(runtime: RuntimeDep, _: Authorized, body: StopRequest | None = None) -> Accepted:
-    runtime.submit(cmd.Stop(reason=(body or StopRequest()).reason))
+    submit(runtime, cmd.Stop(reason=(body or StopRequest()).reason))
     return Accepted(command="stop")
 
 
@@ -31,31 +31,31 @@ def estop(runtime: RuntimeDep, _: Authorized, body: StopRequest | None = None) -
     """Emergency stop: never rate-limited, accepted in every session state."""
     reason = (body or StopRequest()).reason
     log.warning("e-stop requested through the API: %s", reason)
-    runtime.submit(cmd.EStop(reason=reason))
+    submit(runtime, cmd.EStop(reason=reason))
     return Accepted(command="estop")
 
 
 @router.post("/estop/clear", response_model=Accepted)
 def clear_estop(runtime: RuntimeDep, _: Authorized) -> Accepted:
-    runtime.submit(cmd.ClearEStop())
+    submit(runtime, cmd.ClearEStop())
     return Accepted(command="clear_estop")
 
 
 @router.post("/pause", response_model=Accepted)
 def pause(runtime: RuntimeDep, _: Authorized) -> Accepted:
-    runtime.submit(cmd.Pause())
+    submit(runtime, cmd.Pause())
     return Accepted(command="pause")
 
 
 @router.post("/resume", response_model=Accepted)
 def resume(runtime: RuntimeDep, _: Authorized) -> Accepted:
-    runtime.submit(cmd.Resume())
+    submit(runtime, cmd.Resume())
     return Accepted(command="resume")
 
 
 @router.post("/time_mode", response_model=Accepted)
 def time_mode(body: TimeModeRequest, runtime: RuntimeDep, _: Authorized) -> Accepted:
-    runtime.submit(cmd.SetTimeMode(realtime=body.realtime))
+    submit(runtime, cmd.SetTimeMode(realtime=body.realtime))
     return Accepted(command="time_mode", detail={"realtime": body.realtime})
 
 
@@ -70,5 +70,5 @@ def launch(body: LaunchRequest, request: Request, runtime: RuntimeDep, _: Author
                             detail=f"launch rate limit reached; retry in {retry_s:.1f} s",
                             headers={"Retry-After": str(max(1, round(retry_s)))})  # fmt: skip
     command = cmd.Launch(**body.model_dump())
-    runtime.submit(command)
+    submit(runtime, command)
     return Accepted(command="launch", detail=body.model_dump(exclude_none=True))

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException
 
-from cyboracket_console.api.deps import RegistryDep, RuntimeDep
+from cyboracket_console.api.deps import RegistryDep, RuntimeDep, submit
 from cyboracket_console.api.schemas import UNPROCESSABLE, Accepted, ParamsResponse, ParamsUpdate
 from cyboracket_console.api.security import Authorized
 from cyboracket_console.params import PARAM_SET_FORMAT, ParamError
@@ -30,11 +30,11 @@ def put_params(body: ParamsUpdate, runtime: RuntimeDep, registry: RegistryDep, _
         checked = registry.validate_many(body.values)
     except ParamError as exc:
         raise HTTPException(UNPROCESSABLE, str(exc)) from None
-    runtime.submit(cmd.SetParams(values=checked))
+    submit(runtime, cmd.SetParams(values=checked))
     return Accepted(command="set_params", detail={"values": checked})
 
 
 @router.post("/reset", response_model=Accepted)
 def reset_params(runtime: RuntimeDep, _: Authorized) -> Accepted:
-    runtime.submit(cmd.ResetParams())
+    submit(runtime, cmd.ResetParams())
     return Accepted(command="reset_params")

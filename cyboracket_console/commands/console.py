@@ -1,0 +1,123 @@
+"""`cyboracket console`: the runtime, the 3D console (Viser) and the HTTP API/dashboard in one process."""
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "console",
+        help="open the operator console (3D scene + dashboard) on the simulation or a real G1",
+        description="Runs the pipeline runtime, the 3D console and the HTTP API. On a fresh machine it opens on the "
+        "embedded MuJoCo simulation with no setup. Both servers bind to 127.0.0.1 unless --host says otherwise; "
+        "off loopback every control route needs the token printed at start (or $CYBORACKET_TOKEN).",
+    )
+    p.add_argument("--backend", choices=("sim", "g1"), default="sim", help="MuJoCo simulation or a real G1 via SONIC")
+    p.add_argument("--host", default="127.0.0.1", help="bind address of both servers (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8080, help="3D console (Viser) port (default 8080)")
+    p.add_argument("--api-port", type=int, default=8000, help="HTTP API and dashboard port (default 8000)")
+    p.add_argument("--no-open", action="store_true", help="do not open a browser")
+    p.add_argument("--g1-model", default=None, metavar="PATH", help="G1 MJCF (default: $CYBORACKET_G1_MJCF, mjlab, embedded)")
+    p.add_argument("--sonic-host", default="localhost", metavar="HOST", help="host of SONIC's deploy (g1 backend)")
+    p.add_argument("--camera", choices=("realsense", "zmq"), default="realsense", help="g1 backend: head camera source")
+    p.add_argument("--perception", choices=("truth", "noisy", "rendered"), default="noisy",
+                   help="sim backend: how the ball is measured")  # fmt: skip
+    p.add_argument("--sessions-dir", type=Path, default=Path("sessions"), help="where sessions are recorded (MCAP)")
+    p.add_argument("--params-dir", type=Path, default=Path("params"), help="where parameter sets are saved")
+    p.add_argument("--no-record", action="store_true", help="do not record the session")
+    p.add_argument("--lockstep", action="store_true", help="sim: run as fast as possible instead of real time")
+    p.set_defaults(func=run)
+
+
+def _build_runtime(args):
+    from cyboracket_console.runtime.loops import Runtime
+    from pipeline.config import PipelineConfig
+
+    config = PipelineConfig()
+    if args.backend == "sim":
+        from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
+
+        backend = SimBackend(SimBackendConfig(perception=args.perception, g1_mjcf=args.g1_model), config)
+    else:
+        from cyboracket_console.runtime.backends import G1Backend, G1BackendConfig
+
+        backend = G1Backend(G1BackendConfig(sonic_host=args.sonic_host, camera=args.camera, g1_mjcf=args.g1_model), config)
+    record = None
+    if not args.no_record:
+        args.sessions_dir.mkdir(parents=True, exist_ok=True)
+        record = args.sessions_dir / time.strftime(f"session_%Y%m%d_%H%M%S_{args.backend}.mcap")
+    return Runtime(backend, config, realtime=not args.lockstep, record_path=record)
+
+
+def _display_model(g1_model: str | None):
+    """A MuJoCo model of our own for drawing (the runtime's stays untouched by the viewer)."""
+    import warnings
+
+    from sim.scene import SceneConfig, build_scene
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
+        model, info = build_scene(SceneConfig(g1_mjcf=g1_model))
+    log.info("display model: G1 %s (%s)", info.g1_kind, info.g1_path)
+    return model
+
+
+def run(args: argparse.Namespace) -> int:
+    import threading
+    import webbrowser
+
+    import uvicorn
+
+    from cyboracket_console.api import ApiConfig, create_app
+    from cyboracket_console.api.config import TOKEN_ENV_VAR, is_loopback, resolve_token
+    from cyboracket_console.runtime import commands as cmd
+    from cyboracket_console.viser_app.app import ConsoleApp, ConsoleConfig
+
+    token = resolve_token(args.host)
+    runtime = _build_runtime(args)
+    runtime.start_background()
+    if args.backend == "sim":
+        runtime.submit(cmd.Start())
+    shown_host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+    api_url = f"http://{shown_host}:{args.api_port}/dashboard"
+    console = ConsoleApp(
+        runtime,
+        ConsoleConfig(host=args.host, port=args.port, backend=args.backend, sonic_host=args.sonic_host,
+                      g1_model=args.g1_model, params_dir=args.params_dir, sessions_dir=args.sessions_dir, token=token,
+                      dashboard_url=api_url + (f"?token={token}" if token else "")),  # fmt: skip
+        mj_model=_display_model(args.g1_model),
+    ).start()
+    app = create_app(runtime, ApiConfig(host=args.host, port=args.api_port, token=token, sessions_dir=args.sessions_dir,
+                                        console_url=console.url))  # fmt: skip
+    server = uvicorn.Server(uvicorn.Config(app, host=args.host, port=args.api_port, log_level="warning"))
+    api_thread = threading.Thread(target=server.run, name="api", daemon=True)
+    api_thread.start()
+
+    print(f"3D console:  {console.url}")
+    print(f"Dashboard:   {api_url}" + (f"?token={token}" if token else ""))
+    print(f"API docs:    http://{shown_host}:{args.api_port}/docs")
+    if not is_loopback(args.host):
+        print("!" * 78)
+        print(f"!! WARNING: bound to {args.host}: reachable from the network.")
+        print(f"!! Control routes need the token: {token}")
+        print(f"!!   (send 'Authorization: Bearer <token>'; set ${TOKEN_ENV_VAR} to choose it)")
+        print("!" * 78)
+    if not args.no_open:
+        webbrowser.open(console.url)
+    try:
+        while api_thread.is_alive():
+            api_thread.join(0.5)
+    except KeyboardInterrupt:
+        print("stopping: safe stop, closing the recording")
+    finally:
+        runtime.submit(cmd.Stop(reason="console closed"))
+        server.should_exit = True
+        api_thread.join(timeout=3.0)
+        console.stop()
+        runtime.close()
+    return 0

@@ -1,0 +1,161 @@
+"""ConsoleApp: owns the Viser server, draws runtime snapshots at a fixed rate in its own thread.
+
+The scene thread reads `runtime.snapshot()` (an immutable object), updates the 3D scene at
+`scene_hz` inside one `server.atomic()` batch, and refreshes the slower widgets (parameter
+sliders, stats, camera image) at `panel_hz`. GUI callbacks only submit commands to the
+runtime's queue, or queue review actions that this thread applies.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cyboracket_console.api.config import DEFAULT_HOST, DEFAULT_VISER_PORT, is_loopback
+from cyboracket_console.viser_app.panels import (
+    BackendPanel, LaunchPanel, ParamsPanel, SceneTogglesPanel, SessionPanel, StatsPanel,
+)  # fmt: skip
+from cyboracket_console.viser_app.review import ReviewPanel
+from cyboracket_console.viser_app.scene import ConsoleScene
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConsoleConfig:
+    """The 3D console.
+
+    host / port: where the Viser server binds (loopback by default)
+    scene_hz: scene update rate [Hz] (>= 30); panel_hz: slow-widget refresh rate [Hz]
+    backend: "sim" or "g1" (shown in the backend panel); sonic_host, sonic_command_port, sonic_state_port: the SONIC link
+    g1_model: explicit G1 MJCF path shown in the panel (None: resolved)
+    params_dir: where parameter sets are saved; sessions_dir: recorded sessions for review
+    token: the control token when not bound to loopback (shown in the console as a reminder)
+    """
+
+    host: str = DEFAULT_HOST
+    port: int = DEFAULT_VISER_PORT
+    scene_hz: float = 30.0
+    panel_hz: float = 5.0
+    backend: str = "sim"
+    sonic_host: str = "127.0.0.1"
+    sonic_command_port: int = 5556
+    sonic_state_port: int = 5557
+    g1_model: str | None = None
+    params_dir: Path = field(default_factory=lambda: Path("params"))
+    sessions_dir: Path = field(default_factory=lambda: Path("sessions"))
+    token: str | None = None
+    dashboard_url: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.scene_hz < 30.0 or self.scene_hz > 120.0:
+            raise ValueError(f"scene_hz must lie in [30, 120] Hz, got {self.scene_hz}")
+        if not 0.5 <= self.panel_hz <= self.scene_hz:
+            raise ValueError(f"panel_hz must lie in [0.5, scene_hz] Hz, got {self.panel_hz}")
+        if self.backend not in ("sim", "g1"):
+            raise ValueError(f"backend must be 'sim' or 'g1', got {self.backend!r}")
+
+
+class ConsoleApp:
+    """The 3D operator console over a runtime (submit / snapshot)."""
+
+    def __init__(self, runtime: Any, config: ConsoleConfig | None = None, *, mj_model: Any = None, registry: Any = None) -> None:
+        import viser
+
+        from cyboracket_console.params import DEFAULT_REGISTRY
+
+        self.runtime = runtime
+        self.config = c = config or ConsoleConfig()
+        if not is_loopback(c.host):
+            log.warning("3D console bound to %s: anyone on that network can open it; the API still needs the token", c.host)
+        self.server = viser.ViserServer(host=c.host, port=c.port, label="CyboRacket console", verbose=False)
+        self.server.gui.configure_theme(control_width="large", dark_mode=True)
+        self.server.scene.set_up_direction("+z")
+        self.server.initial_camera.position = (-4.5, -3.5, 3.2)
+        self.server.initial_camera.look_at = (3.0, 0.0, 0.8)
+        self.scene = ConsoleScene(self.server, mj_model)
+        gui = self.server.gui
+        submit = self.submit
+        if c.dashboard_url:
+            gui.add_markdown(f"**CyboRacket** &middot; [dashboard and API]({c.dashboard_url})")
+        self.session_panel = SessionPanel(gui, submit)
+        self.launch_panel = LaunchPanel(gui, submit)
+        self.stats_panel = StatsPanel(gui)
+        self.params_panel = ParamsPanel(gui, submit, registry or DEFAULT_REGISTRY, c.params_dir)
+        self.backend_panel = BackendPanel(gui, submit, backend=c.backend, sonic_host=c.sonic_host,
+                                          command_port=c.sonic_command_port, state_port=c.sonic_state_port,
+                                          g1_model=c.g1_model)  # fmt: skip
+        self.toggles_panel = SceneTogglesPanel(gui, self.scene)
+        self.review_panel = ReviewPanel(gui, c.sessions_dir, self.scene.robot)
+        self.panels = [self.session_panel, self.launch_panel, self.stats_panel, self.params_panel,
+                       self.backend_panel, self.toggles_panel]  # fmt: skip
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.frames_drawn = 0
+        self.draw_errors = 0
+        self.last_draw_ms = 0.0
+
+    @property
+    def url(self) -> str:
+        host = "127.0.0.1" if self.config.host in ("0.0.0.0", "::") else self.config.host
+        return f"http://{host}:{self.server.get_port()}"
+
+    def submit(self, command: Any) -> None:
+        """Every GUI action goes through here onto the runtime's queue."""
+        log.debug("console submits %r", command)
+        try:
+            self.runtime.submit(command)
+        except ValueError as exc:  # ParamError / RuntimeCommandError: refused at the queue, nothing changed
+            log.warning("console command %s refused: %s", type(command).__name__, exc)
+            self.session_panel.notice.content = f"**Refused {type(command).__name__}:** {exc}"
+            return
+        self.session_panel.notice.content = ""
+
+    def start(self) -> ConsoleApp:
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="console-scene", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=3.0)
+            self._thread = None
+        self.server.stop()
+
+    close = stop
+
+    def draw_once(self, dt_wall_s: float = 0.0, refresh_panels: bool = True) -> None:
+        """One scene update from the latest snapshot (the scene thread's body; tests call it directly)."""
+        snap = self.runtime.snapshot()
+        self.review_panel.tick(dt_wall_s)
+        if snap.seq != self.scene.last_seq:
+            self.scene.update(snap, draw_robot=not self.review_panel.active)
+        if refresh_panels:
+            for panel in self.panels:
+                panel.update(snap)
+
+    def _run(self) -> None:
+        period = 1.0 / self.config.scene_hz
+        panel_every = max(1, round(self.config.scene_hz / self.config.panel_hz))
+        tick = 0
+        next_t = last = time.perf_counter()
+        while not self._stop.is_set():
+            now = time.perf_counter()
+            try:
+                self.draw_once(now - last, refresh_panels=tick % panel_every == 0)
+                self.frames_drawn += 1
+            except Exception:  # one bad snapshot must not kill the console; count it and say what happened
+                self.draw_errors += 1
+                log.exception("console draw failed (%d so far)", self.draw_errors)
+            self.last_draw_ms = (time.perf_counter() - now) * 1e3
+            last, tick = now, tick + 1
+            next_t += period
+            delay = next_t - time.perf_counter()
+            if delay < -0.5:  # fell far behind (machine busy): resynchronise instead of bursting
+                next_t = time.perf_counter()
+            self._stop.wait(max(delay, 0.0))

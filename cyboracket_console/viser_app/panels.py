@@ -1,0 +1,259 @@
+"""Console control panels: one small class per panel, built once, refreshed with `update(snapshot)`.
+
+Every callback only submits a command to the runtime's queue (`submit`); none touches
+pipeline state. Programmatic value changes (syncing a widget to the snapshot) fire viser
+callbacks with `client=None`; those are ignored so a sync never echoes back as a command.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from cyboracket_console.runtime import commands as cmd
+from cyboracket_console.runtime.snapshot import SessionState, Snapshot
+
+log = logging.getLogger(__name__)
+
+Submit = Callable[[Any], None]
+USER_EDIT_HOLD_S = 1.5  # a widget the operator just moved is not overwritten by the snapshot for this long
+LAUNCH_PRESETS = ("easy", "standard", "hard")
+
+
+def _from_user(event) -> bool:
+    return getattr(event, "client", None) is not None
+
+
+class BackendPanel:
+    """Which backend runs (MuJoCo sim or a real G1 through the SONIC bridge) and the clock mode."""
+
+    def __init__(self, gui, submit: Submit, *, backend: str, sonic_host: str, command_port: int, state_port: int,
+                 g1_model: str | None = None) -> None:  # fmt: skip
+        self._submit = submit
+        with gui.add_folder("Backend"):
+            label = "MuJoCo simulation" if backend == "sim" else f"real G1 via SONIC ({sonic_host})"
+            self.info = gui.add_markdown(f"**Backend:** {label}")
+            self.host = gui.add_text("SONIC host", sonic_host, disabled=True,
+                                     hint="set with --sonic-host; switching backends restarts the console")  # fmt: skip
+            self.ports = gui.add_text("SONIC ports (cmd / state)", f"{command_port} / {state_port}", disabled=True)
+            self.model = gui.add_text("G1 model", g1_model or "resolved (env, mjlab or embedded)", disabled=True)
+            self.time_mode = gui.add_dropdown("Clock", ("real time", "lockstep"), initial_value="real time",
+                                              disabled=backend != "sim",
+                                              hint="lockstep runs the simulation as fast as the pipeline allows")  # fmt: skip
+        self.time_mode.on_update(self._on_time_mode)
+
+    def _on_time_mode(self, event) -> None:
+        if _from_user(event):
+            self._submit(cmd.SetTimeMode(realtime=self.time_mode.value == "real time"))
+
+    def update(self, snap: Snapshot) -> None:
+        want = "real time" if snap.realtime else "lockstep"
+        if self.time_mode.value != want:
+            self.time_mode.value = want
+        rtf = snap.metrics.real_time_factor
+        self.info.content = f"**Backend:** {snap.backend} &middot; t = {snap.t_s:.2f} s" + (
+            f" &middot; RTF {rtf:.2f}" if rtf is not None and math.isfinite(rtf) else "")  # fmt: skip
+
+
+class SessionPanel:
+    """Start, stop, pause/resume, the e-stop (always enabled) and its release."""
+
+    def __init__(self, gui, submit: Submit) -> None:
+        self._submit = submit
+        with gui.add_folder("Session"):
+            self.status = gui.add_markdown("**State:** idle")
+            self.start = gui.add_button("Start", color="green", icon="player-play")
+            self.pause = gui.add_button("Pause", icon="player-pause")
+            self.stop = gui.add_button("Stop", icon="player-stop")
+            self.estop = gui.add_button("E-STOP", color="red", icon="alert-octagon", hint="emergency stop, latched")
+            self.clear = gui.add_button("Release e-stop", disabled=True)
+            self.notice = gui.add_markdown("")
+        self.start.on_click(lambda _: self._submit(cmd.Start()))
+        self.stop.on_click(lambda _: self._submit(cmd.Stop(reason="console")))
+        self.estop.on_click(lambda _: self._submit(cmd.EStop(reason="console")))
+        self.clear.on_click(lambda _: self._submit(cmd.ClearEStop()))
+        self.pause.on_click(self._on_pause)
+        self._state = SessionState.IDLE
+
+    def _on_pause(self, _event) -> None:
+        self._submit(cmd.Resume() if self._state == SessionState.PAUSED else cmd.Pause())
+
+    def update(self, snap: Snapshot) -> None:
+        self._state = snap.state
+        errors = "".join(f"\n\n- {e}" for e in snap.errors[-3:])
+        self.status.content = f"**State:** {snap.state.value} &middot; **phase:** {snap.swing.phase}{errors}"
+        self.pause.label = "Resume" if snap.state == SessionState.PAUSED else "Pause"
+        self.clear.disabled = snap.state != SessionState.ESTOPPED
+        self.start.disabled = snap.state in (SessionState.RUNNING, SessionState.ESTOPPED)
+
+
+class ParamsPanel:
+    """A slider per registry parameter (grouped), live through SetParams; reset, save and load sets."""
+
+    def __init__(self, gui, submit: Submit, registry, params_dir: Path) -> None:
+        from cyboracket_console.params import PARAM_SET_FORMAT
+
+        self._submit, self._registry, self._format = submit, registry, PARAM_SET_FORMAT
+        self.params_dir = Path(params_dir)
+        self.sliders: dict[str, Any] = {}
+        self._edited_at: dict[str, float] = {}
+        self._values: dict[str, float] = dict(registry.defaults())
+        groups: dict[str, list] = {}
+        for spec in registry.specs:
+            groups.setdefault(spec.group, []).append(spec)
+        with gui.add_folder("Parameters", expand_by_default=False):
+            for group, specs in groups.items():
+                with gui.add_folder(group.capitalize(), expand_by_default=group == "prediction"):
+                    for spec in specs:
+                        unit = f" [{spec.unit}]" if spec.unit else ""
+                        step = 1 if spec.integer else spec.step
+                        slider = gui.add_slider(f"{spec.label}{unit}", min=spec.min, max=spec.max, step=step,
+                                                initial_value=spec.default, hint=f"{spec.name} ({spec.path})")  # fmt: skip
+                        slider.on_update(lambda event, name=spec.name: self._on_slider(name, event))
+                        self.sliders[spec.name] = slider
+            self.reset = gui.add_button("Reset to defaults", icon="restore")
+            self.set_name = gui.add_text("Set name", "my_params")
+            self.save = gui.add_button("Save set", icon="device-floppy")
+            self.saved = gui.add_dropdown("Saved sets", self._saved_names() or ("(none)",))
+            self.load = gui.add_button("Load set", icon="folder-open")
+            self.message = gui.add_markdown("")
+        self.reset.on_click(lambda _: self._submit(cmd.ResetParams()))
+        self.save.on_click(self._on_save)
+        self.load.on_click(self._on_load)
+
+    def _saved_names(self) -> tuple[str, ...]:
+        if not self.params_dir.is_dir():
+            return ()
+        return tuple(sorted(p.stem for p in self.params_dir.glob("*.json")))
+
+    def _on_slider(self, name: str, event) -> None:
+        if not _from_user(event):
+            return
+        from cyboracket_console.params import ParamError
+
+        try:
+            value = self._registry.validate(name, self.sliders[name].value)
+        except ParamError as exc:
+            self.message.content = f"**Refused:** {exc}"
+            return
+        self._edited_at[name] = time.monotonic()
+        self._submit(cmd.SetParams(values={name: value}))
+
+    def save_set(self, name: str) -> Path:
+        """Write the current values as a parameter set (the registry's format) to params_dir/<name>.json."""
+        safe = "".join(c for c in name if c.isalnum() or c in "-_") or "params"
+        self.params_dir.mkdir(parents=True, exist_ok=True)
+        path = self.params_dir / f"{safe}.json"
+        path.write_text(json.dumps({"format": self._format, "values": self._values}, indent=2, sort_keys=True) + "\n")
+        return path
+
+    def load_set(self, name: str) -> dict[str, float]:
+        """Validate a saved set (all or nothing) and submit it; returns the values."""
+        data = json.loads((self.params_dir / f"{name}.json").read_text())
+        if not isinstance(data, dict) or data.get("format") != self._format:
+            from cyboracket_console.params import ParamError
+
+            raise ParamError(f"{name}.json is not a parameter set in format {self._format!r}")
+        values = self._registry.validate_many(data.get("values", {}))
+        self._submit(cmd.SetParams(values=values))
+        return values
+
+    def _on_save(self, _event) -> None:
+        path = self.save_set(self.set_name.value)
+        self.saved.options = self._saved_names()
+        self.message.content = f"Saved `{path}`"
+
+    def _on_load(self, _event) -> None:
+        from cyboracket_console.params import ParamError
+
+        name = self.saved.value
+        try:
+            values = self.load_set(name)
+        except (OSError, ValueError, ParamError) as exc:
+            self.message.content = f"**Could not load {name}:** {exc}"
+            return
+        self.message.content = f"Loaded `{name}` ({len(values)} values)"
+
+    def update(self, snap: Snapshot) -> None:
+        now = time.monotonic()
+        self._values.update({k: v for k, v in snap.params.items() if k in self.sliders})
+        for name, slider in self.sliders.items():
+            if name not in snap.params or now - self._edited_at.get(name, -1e9) < USER_EDIT_HOLD_S:
+                continue
+            value = snap.params[name]
+            if isinstance(value, (int, float)) and math.isfinite(value) and abs(slider.value - value) > 1e-12:
+                slider.value = value
+
+
+class LaunchPanel:
+    """Ball launches: speed, elevation, azimuth, origin; presets, random draws and bursts of N."""
+
+    def __init__(self, gui, submit: Submit) -> None:
+        self._submit = submit
+        with gui.add_folder("Ball launcher"):
+            self.speed = gui.add_slider("Speed [m/s]", min=5.0, max=40.0, step=0.5, initial_value=14.0)
+            self.elevation = gui.add_slider("Elevation [deg]", min=-10.0, max=35.0, step=0.5, initial_value=7.0)
+            self.azimuth = gui.add_slider("Azimuth [deg]", min=150.0, max=210.0, step=0.5, initial_value=180.0,
+                                          hint="180 = straight at the robot's baseline (-x)")  # fmt: skip
+            self.origin = gui.add_vector3("Origin [m]", (20.0, 0.0, 1.0), step=0.1)
+            self.launch = gui.add_button("Launch", color="orange", icon="ball-tennis")
+            self.preset = gui.add_dropdown("Preset", LAUNCH_PRESETS, initial_value="standard")
+            self.random = gui.add_button("Random from preset", icon="dice-5")
+            self.count = gui.add_number("Burst size N", 5, min=1, max=50, step=1)
+            self.interval = gui.add_slider("Burst interval [s]", min=1.0, max=10.0, step=0.5, initial_value=3.0)
+            self.burst = gui.add_button("Launch burst", icon="repeat")
+        self.launch.on_click(lambda _: self._submit(self.manual_launch()))
+        self.random.on_click(lambda _: self._submit(cmd.Launch(preset=self.preset.value, count=1)))
+        self.burst.on_click(lambda _: self._submit(cmd.Launch(preset=self.preset.value, count=int(self.count.value),
+                                                              interval_s=float(self.interval.value))))  # fmt: skip
+
+    def manual_launch(self) -> cmd.Launch:
+        return cmd.Launch(speed_mps=float(self.speed.value), elevation_deg=float(self.elevation.value),
+                          azimuth_deg=float(self.azimuth.value), origin_world=tuple(float(c) for c in self.origin.value))  # fmt: skip
+
+    def update(self, snap: Snapshot) -> None:
+        self.launch.disabled = snap.backend != "sim" and snap.backend != "fake"
+
+
+class StatsPanel:
+    """Live session statistics: trials, hits, returns, misses by reason, loop rates and latency."""
+
+    def __init__(self, gui) -> None:
+        with gui.add_folder("Session stats"):
+            self.table = gui.add_markdown("No trials yet.")
+
+    @staticmethod
+    def render(snap: Snapshot) -> str:
+        s, m = snap.stats, snap.metrics
+        pct = (lambda k: f"{100.0 * k / s.trials:.0f} %") if s.trials else (lambda k: "-")
+        lines = ["| | count | rate |", "|---|---|---|", f"| trials | {s.trials} | |",
+                 f"| hits | {s.hits} | {pct(s.hits)} |", f"| returns | {s.returns} | {pct(s.returns)} |"]  # fmt: skip
+        for reason, n in sorted(s.misses.items()):
+            lines.append(f"| miss: {reason} | {n} | {pct(n)} |")
+        rates = ", ".join(f"{k} {v:.0f}/{m.targets_hz.get(k, float('nan')):.0f} Hz" for k, v in m.rates_hz.items())
+        lat = "-" if m.latency_ms_median is None else f"{m.latency_ms_median:.1f} ms median, {m.latency_ms_p99 or float('nan'):.1f} ms p99"
+        return "\n".join(lines) + f"\n\n**Loops:** {rates or '-'}\n\n**Latency:** {lat}"
+
+    def update(self, snap: Snapshot) -> None:
+        self.table.content = self.render(snap)
+
+
+class SceneTogglesPanel:
+    """Display toggles of the 3D scene (display state only, not pipeline state)."""
+
+    def __init__(self, gui, scene) -> None:
+        self._scene = scene
+        with gui.add_folder("Display", expand_by_default=False):
+            self.sigma = {k: gui.add_checkbox(f"{k}-sigma ellipsoid", True) for k in scene.ellipsoids}
+            self.camera_image = gui.add_image(scene.placeholder_image(), label="Head camera")
+        for k, box in self.sigma.items():
+            box.on_update(lambda _e, k=k: self._scene.set_sigma_visible(k, self.sigma[k].value))
+
+    def update(self, snap: Snapshot) -> None:
+        image = self._scene.camera_overlay(snap)
+        if image is not None:
+            self.camera_image.image = image
