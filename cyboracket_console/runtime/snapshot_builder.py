@@ -54,6 +54,7 @@ class SnapshotBuilder:
         self.returns = 0
         self.misses: Counter = Counter()
         self.last_outcome: dict[str, Any] | None = None
+        self.outcomes: list[dict[str, Any]] = []  # every trial of the session, in order
 
     # --- notes from the loops -------------------------------------------------------------------
     def note_camera(self, sample, result) -> None:
@@ -89,6 +90,7 @@ class SnapshotBuilder:
         if not ev.get("hit"):
             self.misses[str(ev.get("reason"))] += 1
         self.last_outcome = dict(ev)
+        self.outcomes.append(dict(ev))
 
     # --- helpers for the runtime ----------------------------------------------------------------
     def base_pose(self) -> BasePose:

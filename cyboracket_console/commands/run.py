@@ -1,0 +1,145 @@
+"""`cyboracket run`: a headless session on the simulator (lockstep or real time) or a real G1, printing the outcome table."""
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("run", help="headless session: sim launches or a real G1 over SONIC",
+                              description=__doc__)  # fmt: skip
+    p.add_argument("--backend", choices=("sim", "g1"), default="sim")
+    p.add_argument("--launches", type=int, default=5, help="balls to launch (sim)")
+    p.add_argument("--preset", default="standard", help="ball-machine preset (sim): easy, standard, hard")
+    p.add_argument("--interval", type=float, default=1.0, help="seconds between a trial's end and the next launch (sim)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--perception", choices=("truth", "noisy", "rendered"), default="noisy")
+    p.add_argument("--realtime", action="store_true", help="pace the simulation to wall time (default: lockstep, as fast as possible)")
+    p.add_argument("--record", type=Path, default=None, help="MCAP file to record the session to")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="set a tunable parameter")
+    p.add_argument("--params-file", type=Path, default=None, help="JSON parameter set to start from")
+    p.add_argument("--duration", type=float, default=None, help="g1: stop after this many seconds (default: Ctrl-C)")
+    p.add_argument("--sonic-host", default="localhost", help="g1: host of SONIC's deploy (g1_debug PUB)")
+    p.add_argument("--state-port", type=int, default=5557)
+    p.add_argument("--planner-port", type=int, default=5556)
+    p.add_argument("--camera", choices=("realsense", "zmq"), default="realsense", help="g1: camera source")
+    p.add_argument("--camera-endpoint", default="tcp://localhost:5558", help="g1 with --camera zmq")
+    p.add_argument("--g1-model", default=None, help="G1 MJCF path (default: resolve)")
+    p.set_defaults(func=run)
+
+
+def _config(args):
+    from cyboracket_console.params import DEFAULT_REGISTRY, ParamError
+    from pipeline.config import PipelineConfig
+
+    config = DEFAULT_REGISTRY.load(args.params_file) if args.params_file else PipelineConfig()
+    values = {}
+    for item in args.param:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ParamError(f"--param expects NAME=VALUE, got {item!r}")
+        values[name.strip()] = value.strip()
+    return DEFAULT_REGISTRY.apply(config, values) if values else config
+
+
+def outcome_table(rows: list[dict]) -> str:
+    """Plain-text table of trials plus totals."""
+    lines = [f"{'trial':>5}  {'speed m/s':>9}  {'outcome':<18} {'t_s':>8}"]
+    for r in rows:
+        v = r.get("launch", {}).get("v_world") or [0.0, 0.0, 0.0]
+        speed = sum(x * x for x in v) ** 0.5
+        lines.append(f"{r['index']:>5}  {speed:>9.1f}  {r['outcome']:<18} {r['t_s']:>8.2f}")
+    n = len(rows)
+    hits = sum(bool(r["hit"]) for r in rows)
+    rets = sum(bool(r["returned"]) for r in rows)
+    lines.append(f"trials {n}, hits {hits} ({hits / n:.0%}), returns {rets} ({rets / n:.0%})" if n else "no trials")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cyboracket_console.params import ParamError
+    from cyboracket_console.runtime import commands as C
+    from cyboracket_console.runtime.loops import Runtime, RuntimeCommandError
+
+    try:
+        config = _config(args)
+    except ParamError as exc:
+        print(f"error: {exc}")
+        return 2
+    if args.backend == "sim":
+        return _run_sim(args, config, Runtime, C)
+    from cyboracket_console.runtime.backends import BackendError, G1Backend, G1BackendConfig
+
+    try:
+        backend = G1Backend(G1BackendConfig(sonic_host=args.sonic_host, planner_port=args.planner_port,
+                                            state_port=args.state_port, camera=args.camera,
+                                            camera_endpoint=args.camera_endpoint, g1_mjcf=args.g1_model), config)  # fmt: skip
+    except (BackendError, OSError, RuntimeError) as exc:
+        print(f"error: cannot open the G1 backend: {exc}")
+        return 1
+    frontend = _frontend(config)
+    runtime = Runtime(backend, config, realtime=True, record_path=args.record, frontend=frontend)
+    try:
+        runtime.submit(C.Start())
+        runtime.start_background()
+        t_end = None if args.duration is None else time.monotonic() + args.duration
+        while t_end is None or time.monotonic() < t_end:
+            time.sleep(0.5)
+            s = runtime.snapshot()
+            print(f"\r{s.state.value:<8} swing {s.swing.phase:<15} rates {s.metrics.rates_hz} errors {len(s.errors)}", end="")
+    except KeyboardInterrupt:
+        pass
+    except RuntimeCommandError as exc:
+        print(f"error: {exc}")
+    finally:
+        runtime.close()
+        print()
+    return 0
+
+
+def _frontend(config):
+    from pipeline.perception.frontend import PerceptionFrontend
+
+    return PerceptionFrontend(config.perception)
+
+
+def _run_sim(args, config, Runtime, C) -> int:
+    from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
+
+    backend = SimBackend(SimBackendConfig(perception=args.perception, seed=args.seed, preset=args.preset,
+                                          g1_mjcf=args.g1_model), config)  # fmt: skip
+    frontend = _frontend(config) if args.perception == "rendered" else None
+    wall0 = time.perf_counter()
+    with Runtime(backend, config, realtime=args.realtime, record_path=args.record, frontend=frontend) as runtime:
+        runtime.submit(C.Start())
+        runtime.submit(C.Launch(preset=args.preset, count=args.launches, interval_s=args.interval))
+        budget_s = args.launches * (backend.config.max_trial_s + args.interval) + 5.0
+        if args.realtime:
+            runtime.start_background()
+            t_end = time.monotonic() + budget_s
+            while runtime.snapshot().stats.trials < args.launches and time.monotonic() < t_end:
+                time.sleep(0.2)
+            runtime.stop_background()
+        else:
+            runtime.run_until(lambda r: r.snapshot().stats.trials >= args.launches, budget_s)
+        snap = runtime.snapshot()
+        errors = snap.errors
+        rows = list(runtime.builder.outcomes)
+    print(outcome_table(rows) if rows else _stats_line(snap))
+    if args.record is not None:
+        print(f"recorded to {args.record} (replay: cyboracket replay {args.record})")
+    m = snap.metrics
+    print(f"sim {snap.t_s:.1f} s in {time.perf_counter() - wall0:.1f} s wall; rates {m.rates_hz} Hz; "
+          f"frame->command latency median {m.latency_ms_median} ms, p99 {m.latency_ms_p99} ms")  # fmt: skip
+    for e in errors:
+        print(f"error: {e}")
+    return 0 if snap.stats.trials >= args.launches else 1
+
+
+def _stats_line(snap) -> str:
+    s = snap.stats
+    return f"trials {s.trials}, hits {s.hits}, returns {s.returns}, misses {s.misses}"
