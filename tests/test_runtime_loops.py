@@ -1,0 +1,160 @@
+"""Runtime loops in lockstep: nominal rates on simulated time, determinism, command validation, e-stop from every state, snapshots."""
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from cyboracket_console.params import ParamError
+from cyboracket_console.runtime import commands as C
+from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
+from cyboracket_console.runtime.loops import Runtime, RuntimeCommandError
+from cyboracket_console.runtime.pipeline_core import reach_region_for
+from cyboracket_console.runtime.snapshot import SessionState
+
+# A ball from the far baseline at 13 m/s that bounces around x = 5 m, aimed at the robot's right.
+P0, V0 = (18.0, -0.3, 1.0), (-12.5, 0.0, 2.5)
+
+
+@pytest.fixture(scope="module")
+def reach():
+    backend = SimBackend(SimBackendConfig(perception="truth"))
+    region = reach_region_for(backend.kinematics)
+    backend.close()
+    return region
+
+
+def make_runtime(reach, tmp_path=None, perception="noisy", seed=0):
+    backend = SimBackend(SimBackendConfig(perception=perception, seed=seed))
+    return Runtime(backend, reach=reach, record_path=None if tmp_path is None else tmp_path / "s.mcap")
+
+
+def test_loops_run_at_their_nominal_rates_on_sim_time(reach):
+    with make_runtime(reach) as rt:
+        rt.submit(C.Start())
+        rt.run_for(2.0)
+        m = rt.metrics()
+        assert m.rates_hz["command"] == pytest.approx(100.0, rel=0.01)
+        assert m.rates_hz["planning"] == pytest.approx(50.0, rel=0.01)
+        assert m.jitter_ms["command"] < 0.01  # lockstep: exact periods
+        assert m.counters["published"] == pytest.approx(200, abs=2)
+        assert rt.snapshot().t_s == pytest.approx(2.0, abs=1e-6)
+
+
+def test_a_launched_ball_is_tracked_and_reaches_a_verdict(reach, tmp_path):
+    with make_runtime(reach, tmp_path) as rt:
+        rt.submit(C.Start())
+        rt.submit(C.Launch(p_world=P0, v_world=V0))
+        assert rt.run_until(lambda r: r.snapshot().stats.trials == 1, 6.0)
+        s = rt.snapshot()
+        m = s.metrics
+        assert m.rates_hz["perception"] == pytest.approx(60.0, rel=0.05)  # the camera rate
+        assert m.counters["ekf_updated"] > 20
+        # Frame-to-command latency on sim time: the frame waits at most one command period (10 ms).
+        assert 0.0 <= m.latency_ms_median <= 10.0 + 1e-6
+        assert s.stats.last_outcome["outcome"] in ("return", "hit", "no_valid_plan", "late", "swung_and_missed", "into_net", "out")
+        assert s.state == SessionState.RUNNING and not s.errors
+
+
+def test_lockstep_is_deterministic(reach):
+    def session():
+        with make_runtime(reach, seed=3) as rt:
+            rt.submit(C.Start())
+            rt.submit(C.Launch(p_world=P0, v_world=V0))
+            rt.run_for(1.6)
+            s = rt.snapshot()
+            return s.ball.p_world, [e["to_phase"] for e in s.swing.events], s.metrics.counters["ekf_updated"]
+
+    a, b = session(), session()
+    np.testing.assert_array_equal(a[0], b[0])
+    assert a[1:] == b[1:]
+
+
+def test_submit_rejects_invalid_commands_at_once(reach):
+    with make_runtime(reach) as rt:
+        with pytest.raises(ParamError, match="unknown parameter"):
+            rt.submit(C.SetParams(values={"nope": 1.0}))
+        with pytest.raises(ParamError, match="outside"):
+            rt.submit(C.SetParams(values={"restitution": 2.0}))
+        with pytest.raises(RuntimeCommandError, match="preset"):
+            rt.submit(C.Launch(preset="imaginary"))
+        with pytest.raises(RuntimeCommandError, match="not a runtime command"):
+            rt.submit("start")
+
+
+def test_params_apply_to_the_running_pipeline(reach):
+    with make_runtime(reach) as rt:
+        rt.submit(C.SetParams(values={"hit_height": 1.1, "gate_confidence": 0.99}))
+        rt.run_for(0.05)
+        assert rt.core.config.prediction.hit_height_m == 1.1
+        assert rt.core.filter.config.gate_confidence == 0.99
+        assert rt.snapshot().params["hit_height"] == 1.1
+        rt.submit(C.ResetParams())
+        rt.run_for(0.05)
+        assert rt.snapshot().params["hit_height"] == pytest.approx(0.95)
+
+
+@pytest.mark.parametrize("setup", ["idle", "running", "paused", "fault"])
+def test_estop_works_from_every_state_and_latches(reach, setup):
+    with make_runtime(reach) as rt:
+        if setup != "idle":
+            rt.submit(C.Start())
+            rt.run_for(0.1)
+        if setup == "paused":
+            rt.submit(C.Pause())
+            rt.run_for(0.05)
+        if setup == "fault":
+            rt.faults.set("loop_exception", loop="command")
+            rt.run_for(0.05)
+            assert rt.snapshot().state == SessionState.FAULT
+        rt.submit(C.EStop(reason="test"))  # applied at once without a background thread
+        assert rt.snapshot().state == SessionState.ESTOPPED
+        with pytest.raises(RuntimeCommandError, match="latched"):
+            rt.submit(C.Start())
+        rt.submit(C.ClearEStop())
+        rt.run_for(0.02)
+        assert rt.snapshot().state == SessionState.STOPPED
+        rt.submit(C.Start())
+        rt.run_for(0.1)
+        assert rt.snapshot().state == SessionState.RUNNING
+
+
+def test_safe_stop_commands_zero_velocity_and_ready_posture(reach):
+    with make_runtime(reach) as rt:
+        rt.submit(C.Start())
+        rt.run_for(0.2)
+        rt.submit(C.Stop())
+        rt.run_for(0.2)
+        held = rt.backend.executor.active
+        assert held.mode == 0 and np.allclose(held.movement[:2] * max(held.speed, 0.0), 0.0)
+        assert held.vr_position is not None  # the ready posture's VR points
+        published = rt.metrics().counters["published"]
+        rt.run_for(0.2)
+        assert rt.metrics().counters["published"] == published  # stopped: nothing more is streamed
+
+
+def test_background_scheduler_with_a_slow_snapshot_reader(reach):
+    rt = make_runtime(reach, perception="truth")
+    try:
+        rt.submit(C.Start())
+        seen, stop = [], threading.Event()
+
+        def slow_reader():
+            while not stop.is_set():
+                snap = rt.snapshot()
+                time.sleep(0.05)  # a slow console panel holding a snapshot
+                seen.append((snap.seq, snap.state))
+
+        reader = threading.Thread(target=slow_reader)
+        reader.start()
+        rt.start_background()  # not paced: as fast as possible
+        time.sleep(1.0)
+        stop.set()
+        reader.join()
+        rt.stop_background()
+        s = rt.snapshot()
+        assert s.t_s > 0.3 and s.state == SessionState.RUNNING and not s.errors
+        assert len({seq for seq, _ in seen}) > 3  # readers keep getting fresh snapshots
+        assert s.metrics.rates_hz["command"] == pytest.approx(100.0, rel=0.02)  # sim-time rate unaffected
+    finally:
+        rt.close()
