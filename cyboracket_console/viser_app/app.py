@@ -120,11 +120,16 @@ class ConsoleApp:
             self._thread.start()
         return self
 
-    def stop(self) -> None:
+    def stop_drawing(self) -> None:
+        """Stop the scene thread (the server keeps serving the last frame)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=3.0)
             self._thread = None
+        self._stop.clear()
+
+    def stop(self) -> None:
+        self.stop_drawing()
         self.server.stop()
 
     close = stop
