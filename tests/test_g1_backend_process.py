@@ -1,0 +1,98 @@
+"""The g1 backend end to end against the simulator running as a separate process in SONIC's deploy role.
+
+The process subscribes to our planner/command topics, publishes g1_debug and streams its head
+camera over ZMQ, so the bytes are those a real robot would exchange. Free high ports on
+127.0.0.1, bounded waits, the process killed in a finally.
+"""
+import os
+import socket
+import subprocess
+import sys
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from cyboracket_console.runtime import commands as C
+from cyboracket_console.runtime.backends import G1Backend, G1BackendConfig
+from cyboracket_console.runtime.loops import Runtime
+from cyboracket_console.runtime.snapshot import SessionState
+from pipeline.config import PipelineConfig, WatchdogConfig
+
+pytestmark = pytest.mark.slow
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class NoBallFrontend:
+    """Stands in for the perception front end (no detector weights in CI): frames arrive, no ball is found."""
+
+    def __init__(self):
+        self.frames = []
+
+    def process(self, frame, T_world_camera):
+        self.frames.append((frame, np.array(T_world_camera)))
+        return SimpleNamespace(measurement=None, tracked=None)
+
+
+def _wait(predicate, timeout_s):
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_g1_backend_against_the_simulator_process(tmp_path):
+    planner, state, camera = _free_port(), _free_port(), _free_port()
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim.executor_process", "--zmq-host", "127.0.0.1", "--zmq-port", str(planner),
+         "--state-port", str(state), "--camera-port", str(camera), "--launch-period", "0", "--duration", "60"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    runtime = None
+    try:
+        backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state, camera="zmq",
+                                            camera_endpoint=f"tcp://127.0.0.1:{camera}"))  # fmt: skip
+        frontend = NoBallFrontend()
+        # The simulator renders its camera in software on a shared CI core: allow it pauses of a second or so.
+        config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=2.0, bridge_stale_s=2.0, camera_stale_s=2.0))
+        runtime = Runtime(backend, config, realtime=True, frontend=frontend, record_path=tmp_path / "g1.mcap")
+        assert _wait(lambda: backend.robot_state() is not None, 30.0), "no g1_debug state from the simulator process"
+        runtime.submit(C.Start())
+        runtime.start_background()
+        assert _wait(lambda: len(frontend.frames) >= 5, 20.0), "no camera frames arrived"
+        time.sleep(1.0)
+        snap = runtime.snapshot()
+        assert snap.state == SessionState.RUNNING, snap.errors
+        assert snap.metrics.rates_hz["command"] > 50.0
+
+        # Pinocchio FK of the measured joints puts the camera where the simulator rendered it from.
+        frame, T_fk = frontend.frames[-1]
+        T_sim = frame.metadata["T_world_camera_sim"]
+        np.testing.assert_allclose(T_fk[:3, 3], T_sim[:3, 3], atol=0.03)
+        np.testing.assert_allclose(T_fk[:3, :3], T_sim[:3, :3], atol=0.05)
+
+        # Our planner bytes reached the deploy: it reports the VR targets we stream.
+        sent = backend.bridge.target.vr_position
+        assert _wait(lambda: len(backend.state.latest().raw.get("vr_3point_position", [])) == 9, 5.0)
+        np.testing.assert_allclose(backend.state.latest().raw["vr_3point_position"], sent, atol=0.05)
+
+        # Losing the robot: the state goes stale and the runtime safe-stops into FAULT, visibly.
+        proc.kill()
+        proc.wait(10)
+        assert _wait(lambda: runtime.snapshot().state == SessionState.FAULT, 8.0)
+        assert any("robot state stale" in e for e in runtime.snapshot().errors)
+    finally:
+        if runtime is not None:
+            runtime.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
