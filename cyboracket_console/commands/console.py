@@ -68,12 +68,10 @@ def _display_model(g1_model: str | None):
 
 
 def run(args: argparse.Namespace) -> int:
-    import threading
     import webbrowser
 
-    import uvicorn
-
     from cyboracket_console.api import ApiConfig, create_app
+    from cyboracket_console.api.server import ApiServer
     from cyboracket_console.api.config import TOKEN_ENV_VAR, is_loopback, resolve_token
     from cyboracket_console.runtime import commands as cmd
     from cyboracket_console.viser_app.app import ConsoleApp, ConsoleConfig
@@ -94,9 +92,7 @@ def run(args: argparse.Namespace) -> int:
     ).start()
     app = create_app(runtime, ApiConfig(host=args.host, port=args.api_port, token=token, sessions_dir=args.sessions_dir,
                                         console_url=console.url))  # fmt: skip
-    server = uvicorn.Server(uvicorn.Config(app, host=args.host, port=args.api_port, log_level="warning"))
-    api_thread = threading.Thread(target=server.run, name="api", daemon=True)
-    api_thread.start()
+    api = ApiServer(app, args.host, args.api_port).start()
 
     print(f"3D console:  {console.url}")
     print(f"Dashboard:   {api_url}" + (f"?token={token}" if token else ""))
@@ -110,14 +106,13 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_open:
         webbrowser.open(console.url)
     try:
-        while api_thread.is_alive():
-            api_thread.join(0.5)
+        while api.alive:
+            api.thread.join(0.5)
     except KeyboardInterrupt:
         print("stopping: safe stop, closing the recording")
     finally:
         runtime.submit(cmd.Stop(reason="console closed"))
-        server.should_exit = True
-        api_thread.join(timeout=3.0)
+        api.stop()
         console.stop()
         runtime.close()
     return 0

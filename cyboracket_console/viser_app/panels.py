@@ -195,11 +195,11 @@ class LaunchPanel:
     def __init__(self, gui, submit: Submit) -> None:
         self._submit = submit
         with gui.add_folder("Ball launcher"):
-            self.speed = gui.add_slider("Speed [m/s]", min=5.0, max=40.0, step=0.5, initial_value=14.0)
-            self.elevation = gui.add_slider("Elevation [deg]", min=-10.0, max=35.0, step=0.5, initial_value=7.0)
+            self.speed = gui.add_slider("Speed [m/s]", min=5.0, max=40.0, step=0.5, initial_value=18.0)
+            self.elevation = gui.add_slider("Elevation [deg]", min=-10.0, max=35.0, step=0.5, initial_value=12.0)
             self.azimuth = gui.add_slider("Azimuth [deg]", min=150.0, max=210.0, step=0.5, initial_value=180.0,
                                           hint="180 = straight at the robot's baseline (-x)")  # fmt: skip
-            self.origin = gui.add_vector3("Origin [m]", (20.0, 0.0, 1.0), step=0.1)
+            self.origin = gui.add_vector3("Origin [m]", (23.5, 0.0, 1.0), step=0.1)
             self.launch = gui.add_button("Launch", color="orange", icon="ball-tennis")
             self.preset = gui.add_dropdown("Preset", LAUNCH_PRESETS, initial_value="standard")
             self.random = gui.add_button("Random from preset", icon="dice-5")
@@ -216,7 +216,9 @@ class LaunchPanel:
                           azimuth_deg=float(self.azimuth.value), origin_world=tuple(float(c) for c in self.origin.value))  # fmt: skip
 
     def update(self, snap: Snapshot) -> None:
-        self.launch.disabled = snap.backend != "sim" and snap.backend != "fake"
+        simulated = snap.backend != "g1"  # launches need the simulated ball machine
+        for button in (self.launch, self.random, self.burst):
+            button.disabled = not simulated
 
 
 class StatsPanel:

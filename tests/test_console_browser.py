@@ -1,0 +1,92 @@
+"""Headless-browser test of the 3D console and the dashboard: Launch, see estimate and plan, tune a slider."""
+from __future__ import annotations
+
+import json
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-background-networking"]  # fmt: skip
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not CHROMIUM.exists(), reason="needs /usr/bin/chromium (apt install chromium)"),
+]
+
+
+def _get(url: str) -> dict:
+    with urllib.request.urlopen(url, timeout=5) as r:
+        return json.load(r)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    from tests.console_stack import console_stack
+
+    with console_stack(tmp_path_factory.mktemp("browser"), runtime_kind="fake") as s:
+        yield s
+
+
+def test_launch_shows_estimate_and_plan_and_slider_tunes(browser, stack, tmp_path):
+    runtime, console, api_url, console_url = stack
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.goto(console_url, wait_until="domcontentloaded")
+    launch = page.get_by_role("button", name="Launch", exact=True)
+    launch.wait_for(timeout=30_000)
+    n_before = len(runtime.submitted)
+    launch.click(no_wait_after=True)
+    deadline = time.time() + 20
+    state = _get(f"{api_url}/api/state")
+    while not (state["ball"] and state["ball"]["p_world"] and state["plan"] and state["plan"]["valid"]):
+        assert time.time() < deadline, f"no estimate and plan 20 s after Launch: {state['ball']} {state['plan']}"
+        time.sleep(0.1)
+        state = _get(f"{api_url}/api/state")
+    assert any(type(c).__name__ == "Launch" for c in runtime.submitted[n_before:])
+    # the console drew them: the estimate marker sits at an estimate, the footprint at a plan
+    assert console.scene.estimate.position[2] > -50 and console.scene.hit_marker.position[2] > -50
+
+    # move the hit-height slider with the keyboard; the runtime's parameter follows, seen through the API
+    page.get_by_text("Parameters", exact=True).click(no_wait_after=True)
+    thumb = page.locator("xpath=//*[normalize-space(text())='hit height z0 [m]']"
+                         "/ancestor::*[.//*[@role='slider']][1]//*[@role='slider']").first  # fmt: skip
+    thumb.wait_for(timeout=10_000)
+    before = _get(f"{api_url}/api/params")["values"]["hit_height"]
+    thumb.focus()
+    for _ in range(5):
+        page.keyboard.press("ArrowRight")
+    deadline = time.time() + 10
+    after = before
+    while abs(after - (before + 0.05)) > 1e-6 and time.time() < deadline:
+        time.sleep(0.1)
+        after = _get(f"{api_url}/api/params")["values"]["hit_height"]
+    assert after == pytest.approx(before + 0.05, abs=1e-6)
+    page.screenshot(path=str(tmp_path / "console.png"), timeout=30_000)
+    assert (tmp_path / "console.png").stat().st_size > 10_000
+    page.close()
+
+
+def test_dashboard_receives_telemetry(browser, stack, tmp_path):
+    runtime, console, api_url, console_url = stack
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.goto(f"{api_url}/dashboard")
+    page.wait_for_function("window.cyboracketDashboard && window.cyboracketDashboard.frames > 20", timeout=15_000)
+    assert page.get_by_text("live", exact=True).is_visible()
+    link = page.get_by_role("link", name="Open the 3D console →")
+    assert link.get_attribute("href") == console_url
+    last = page.evaluate("window.cyboracketDashboard.last")
+    assert last["state"] == runtime.snapshot().state.value and "lat_med" in last
+    page.screenshot(path=str(tmp_path / "dashboard.png"))
+    page.close()
