@@ -6,6 +6,7 @@ planner message exactly as the bridge would put it on the wire.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 
@@ -14,6 +15,7 @@ from pipeline.estimation.prediction import PredictionConfig, export_gate, rollou
 from pipeline.kinematics.g1 import G1Kinematics
 from pipeline.kinematics.reach import ReachConfig, build_reach_region
 from pipeline.planning.base_motion import BasePose
+from pipeline.planning.contacts import contact_candidates
 from pipeline.planning.intercept import RACKET_CENTRE_IN_WRIST_M, InterceptPlanner, PlannerConfig
 from pipeline.planning.swing import SwingConfig, SwingPhase, SwingStateMachine
 from pipeline.planning.targets import TargetConfig, compute_task_command
@@ -54,6 +56,15 @@ class CyboRacketPipeline:
         self._prev_nav = None
         self._t_prev: float | None = None
         self._phase = SwingPhase.READY
+        self._clear_last()
+
+    def _clear_last(self) -> None:
+        # The last tick's intermediate results, for diagnostics and the operator console (read-only).
+        self.last_estimate = None
+        self.last_prediction = None
+        self.last_gate = None
+        self.last_plan = None
+        self.last_status = None
 
     def reset(self) -> None:
         self.filter.reset()
@@ -62,6 +73,7 @@ class CyboRacketPipeline:
         self._prev_nav = None
         self._t_prev = None
         self._phase = SwingPhase.READY
+        self._clear_last()
 
     def step(self, inp: PipelineInput) -> PipelineOutput:
         cfg = self.config
@@ -70,8 +82,14 @@ class CyboRacketPipeline:
             self.filter.step(t_meas, z_world, R_world)
         estimate = self.filter.predict_to(inp.t_s) if self.filter.initialised else None
         crossings: tuple = ()
+        prediction = gate = None
         if estimate is not None:
             prediction = rollout(inp.t_s, estimate.x, cfg.ekf.model, cfg.prediction)
+            # The hitting height is designated per ball from a band (pipeline.planning.contacts); the
+            # paper's export gate (covariance, reaction window, workspace) runs on that candidate set.
+            candidates = contact_candidates(prediction.times_s, prediction.p_world, prediction.v_world,
+                                            prediction.bounce_times_s, cfg.planner.contact_heights_m)  # fmt: skip
+            prediction = dataclasses.replace(prediction, crossings=candidates)
             gate = export_gate(prediction, estimate.P_pos, inp.t_s, inp.T_world_pelvis, cfg.prediction)
             if gate.ok:
                 crossings = prediction.crossings
@@ -79,6 +97,8 @@ class CyboRacketPipeline:
         plan = self.planner.update(inp.t_s, crossings, pose, self._phase)
         status, _ = self.swing.step(inp.t_s, plan, pose)
         self._phase = status.phase
+        self.last_estimate, self.last_prediction, self.last_gate, self.last_plan, self.last_status = (
+            estimate, prediction, gate, plan, status)  # fmt: skip
         dt = None if self._t_prev is None else inp.t_s - self._t_prev
         self._t_prev = inp.t_s
         command = compute_task_command(plan, status, estimate, inp.T_world_pelvis, cfg.targets,

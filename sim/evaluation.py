@@ -151,8 +151,12 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
 
 
 def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: EvalConfig, rng: np.random.Generator,
-              index: int = 0) -> TrialResult:  # fmt: skip
-    """One launch, closed loop, until the referee has decided (or max_trial_s)."""
+              index: int = 0, observer=None) -> TrialResult:  # fmt: skip
+    """One launch, closed loop, until the referee has decided (or max_trial_s).
+
+    observer: optional ``observer(world, pipeline, inp, out, contacts)`` called after every control tick
+    (diagnostics; it must not change the world).
+    """
     wall0 = time.perf_counter()
     world.reset()
     executor.reset()
@@ -179,11 +183,14 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
             _, t_meas, p, R = pending.pop(0)
             delivered = (t_meas, p, R)
             n_meas += 1
-        out = pipeline.step(PipelineInput(t_s=t, measurement=delivered, T_world_pelvis=world.base_pose(), q_joints=world.joint_q()))
+        inp = PipelineInput(t_s=t, measurement=delivered, T_world_pelvis=world.base_pose(), q_joints=world.joint_q())
+        out = pipeline.step(inp)
         plan_valid, swing_active = out.plan_valid, out.swing_active
         if out.planner_bytes is not None:
             executor.receive(out.planner_bytes, t)
         contacts = world.step(steps_per_tick, pre_step=executor.pre_step)
+        if observer is not None:
+            observer(world, pipeline, inp, out, contacts)
         p_ball, _ = world.ball_state()
         referee.observe(world.t_s, p_ball, contacts, plan_valid, swing_active)
         if referee.decided():

@@ -132,6 +132,7 @@ class WholeBodyExecutor:
         self.q_target = q.copy()  # (29,) IK solution, MuJoCo order
         self._dq_target = np.zeros_like(q)
         self._next_ik_s = -math.inf
+        self._t_ik_s = 0.0
         w = self.world
         w.data.qpos[w.joint_qadr] = q
         w.data.qvel[w.joint_dadr] = 0.0
@@ -162,13 +163,17 @@ class WholeBodyExecutor:
             self.active = None
         self._advance_base(dt)
         self._write_base_and_legs(world)
+        period = 1.0 / self.config.ik_rate_hz
         if t >= self._next_ik_s:
-            period = 1.0 / self.config.ik_rate_hz
             self._next_ik_s = t + period - 1e-9
             q_new = self._solve_upper_body()
             self._dq_target = (q_new - self.q_target) / period
             self.q_target = q_new
-        q_ref = self.q_target[self._upper] + self._kv_over_kp * self._dq_target[self._upper]
+            self._t_ik_s = t
+        # First-order hold between IK solutions (the joint reference keeps moving at the last IK
+        # velocity instead of holding a stair step), plus the velocity feed-forward of the PD.
+        hold = min(max(t - self._t_ik_s, 0.0), period)
+        q_ref = self.q_target[self._upper] + (hold + self._kv_over_kp) * self._dq_target[self._upper]
         world.data.ctrl[self._act] = q_ref
 
     def _advance_base(self, dt: float) -> None:

@@ -157,3 +157,32 @@ def test_committed_crossing_is_kept_inside_t_min(reach):
     assert plan.valid and not plan.is_fallback and plan.mode == SwingPhase.CONTACT
     fresh = InterceptPlanner(reach).update(0.9, [_crossing(1.0, 0.3, -0.9)], HOME)
     assert not fresh.valid  # a new candidate 0.1 s out is below the reaction window
+
+
+def _at(t, x, y, z, vx=-8.0, vz=1.0, after_bounce=True):
+    return Crossing(t, np.array([x, y, z]), np.array([vx, 0.0, vz]), after_bounce, vz < 0)
+
+
+def test_low_ball_is_planned_on_a_lower_hitting_height(reach):
+    # A ball whose post-bounce apex stays below z0 only crosses lower planes: it must still be playable,
+    # with the pelvis lowered so that the template reaches down to it.
+    planner = InterceptPlanner(reach)
+    plan = planner.update(0.0, [_at(0.8, 0.3, -0.7, 0.75, vz=0.5)], HOME)
+    assert plan.valid, plan.reasons
+    assert plan.p_world_hit[2] == pytest.approx(0.75)
+    assert plan.base_height_m == pytest.approx(max(0.75 - CONTACT_TEMPLATE_M[2], PlannerConfig().min_pelvis_height_m))
+    assert plan.base_height_m < PlannerConfig().nominal_pelvis_height_m
+
+
+def test_among_feasible_heights_the_one_leaving_more_base_time_wins_then_the_nominal(reach):
+    cfg = PlannerConfig()
+    # Both reachable without hurry: the nominal height is preferred.
+    planner = InterceptPlanner(reach, cfg)
+    easy = [_at(0.9, 0.3, -0.7, 1.15), _at(0.95, 0.3, -0.7, 0.95)]
+    assert planner.update(0.0, easy, HOME).p_world_hit[2] == pytest.approx(0.95)
+    # The nominal-height contact is 1 m away with 0.6 s left; a later, higher one at the same place leaves
+    # the base more time: that one is taken.
+    planner = InterceptPlanner(reach, cfg)
+    tight = [_at(0.6, 0.3, -1.7, 0.95), _at(1.0, 0.3, -1.7, 1.05)]
+    plan = planner.update(0.0, tight, HOME)
+    assert plan.valid and plan.p_world_hit[2] == pytest.approx(1.05)

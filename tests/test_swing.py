@@ -99,3 +99,14 @@ def test_same_ball_is_not_chased_again_after_contact():
 def test_paper_modes():
     assert SwingPhase.CONTACT.paper_mode == "SWING" and SwingPhase.APPROACH.paper_mode == "APPROACH"
     assert math.isclose(CFG.lead_time_s, CFG.backswing_s + CFG.forward_swing_s)
+
+
+def test_last_chance_commit_swings_even_with_the_base_short_of_its_target():
+    # The base never gets within tolerance; the plan is valid (the arm covers the gap), so the swing
+    # still starts at the last moment that leaves the minimum backswing, and contact stays on t_hit.
+    t_hit = 1.2
+    short = BasePose(0.5, 0.0, 0.0)
+    entered, _, sm = _run(lambda t: _plan(t_hit), 2.0, pose=lambda t: short)
+    latest = t_hit - CFG.forward_swing_s - CFG.min_backswing_s - CFG.last_chance_margin_s
+    assert latest - DT - 1e-9 <= entered[SwingPhase.COCK] <= latest + 1e-9
+    assert sm.timeline.t_contact_s == t_hit

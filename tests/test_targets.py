@@ -19,7 +19,7 @@ from pipeline.planning.targets import (
     right_wrist_target,
 )
 
-CFG = TargetConfig()
+CFG = TargetConfig(tracking_lead_s=0.0)  # keyframe geometry without the controller-delay preview
 T_HIT = 1.0
 
 
@@ -87,6 +87,30 @@ def test_wrist_moves_at_planned_racket_speed_through_contact():
     v_expected = T[:3, :3].T @ (plan.racket_speed_mps * plan.d_swing_world)
     np.testing.assert_allclose(v_before, v_expected, rtol=0.02, atol=0.05)
     np.testing.assert_allclose(v_after, v_expected, rtol=0.02, atol=0.05)
+
+
+def test_tracking_lead_previews_the_stroke_by_the_controller_delay():
+    # What is sent at t is where the racket must be at t + lead: a pure time shift of the same stroke.
+    plan, T = _plan(speed=5.0), _pelvis()
+    lead = 0.06
+    led = TargetConfig(tracking_lead_s=lead)
+    tl = make_timeline(T_HIT - CFG.swing.lead_time_s, T_HIT, CFG.swing)
+    for t in (T_HIT - 0.15, T_HIT - lead, T_HIT - 0.01, T_HIT + 0.05):
+        got = right_wrist_target(_status(t, _phase_at(t, tl), plan), T, led)
+        want = right_wrist_target(_status(t + lead, _phase_at(t + lead, tl), plan), T, CFG)
+        np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_ready_phase_walks_to_the_ready_position_and_holds_it_there():
+    from pipeline.planning.swing import SwingStatus as S
+
+    cfg = TargetConfig(p_world_ready_xy=(0.0, 0.6))
+    idle = S(0.5, SwingPhase.READY, 0.0, math.nan, None, None)
+    away = compute_task_command(None, idle, None, np.eye(4), cfg)
+    assert away.nav.speed_mps > 0.0
+    np.testing.assert_allclose(away.nav.movement_world[:2], [0.0, 1.0], atol=1e-12)  # straight to +y
+    there = make_transform(np.eye(3), np.array([0.0, 0.6, 0.79]))
+    assert compute_task_command(None, idle, None, there, cfg).nav.speed_mps == 0.0
 
 
 def test_se3_midpoint_rotation_is_the_geodesic():

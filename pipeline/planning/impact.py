@@ -28,6 +28,7 @@ short integration, keeping the elevation.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -48,26 +49,32 @@ class ImpactConfig:
 
     strings_restitution: normal restitution e_r of ball on strings, racket clamped [-]
     ball_mass_kg: ball mass [kg]
-    racket_effective_mass_kg: racket effective mass at the impact point M_eff [kg]
+    racket_effective_mass_kg: racket effective mass at the impact point M_eff [kg]; 0.24 kg (e_A = 0.50)
+        matches the apparent restitution measured on the simulated racket held by the servoed arm
     tangential_retention: k_t, kept fraction of the relative tangential velocity [-]
     p_world_target: return target on the opponent's court, world frame (3,) [m]
     net_clearance_m: height above the net tape at which the return should cross the net [m]
     drag_k2_per_m: quadratic drag coefficient of the returned ball k2 = rho Cd A / (2 m) [1/m]
-    max_racket_speed_mps: fastest racket (contact point) speed the swing can produce [m/s]
+    max_racket_speed_mps: fastest racket (contact point) speed the swing can produce [m/s]; 7 m/s is what
+        the G1's torque-limited arm (25 N m shoulder/elbow, 5 N m wrist) reaches with the 0.3 kg racket in
+        the simulator (benchmarks/closed_loop_diagnostics.py)
     drag_iterations: secant iterations that correct the outgoing speed for drag [-]
     flight_dt_s: integration step of the return flight [s]
+    aim_options: alternative (target x [m], net clearance [m]) pairs that plan_return_slowest tries
+        besides (p_world_target, net_clearance_m); it keeps the one needing the slowest racket
     """
 
     strings_restitution: float = 0.85
     ball_mass_kg: float = 0.057
-    racket_effective_mass_kg: float = 0.18
+    racket_effective_mass_kg: float = 0.24
     tangential_retention: float = 0.6
     p_world_target: tuple[float, float, float] = (18.0, 0.0, 0.0)
     net_clearance_m: float = 0.6
     drag_k2_per_m: float = 0.0186
-    max_racket_speed_mps: float = 12.0
+    max_racket_speed_mps: float = 7.0
     drag_iterations: int = 3
     flight_dt_s: float = 0.01
+    aim_options: tuple[tuple[float, float], ...] = ((16.0, 1.0), (16.0, 2.0), (18.0, 1.5))
 
     def __post_init__(self) -> None:
         if not 0.0 < self.strings_restitution <= 1.0:
@@ -236,3 +243,27 @@ def plan_return(
     """Aim the return: outgoing velocity for the target, then the racket normal and speed that produce it."""
     v_out = solve_return_velocity(p_world_hit, config, court)
     return solve_racket(v_world_in, v_out, config)
+
+
+def plan_return_slowest(
+    p_world_hit: np.ndarray, v_world_in: np.ndarray, config: ImpactConfig, court: Court = Court()
+) -> RacketSolution:
+    """plan_return over the nominal aim and every ``config.aim_options`` (target depth, net clearance):
+    the feasible solution with the slowest racket, else the slowest of all (flagged infeasible).
+
+    A torque-limited arm reaches only moderate racket speeds; a deeper arc (a higher net crossing,
+    a target nearer the service line) lets the ball's own rebound do more of the work."""
+    options = [(config.p_world_target, config.net_clearance_m)]
+    options += [((float(x), config.p_world_target[1], config.p_world_target[2]), float(c)) for x, c in config.aim_options]
+    best: RacketSolution | None = None
+    for target, clearance in options:
+        cfg = dataclasses.replace(config, p_world_target=tuple(target), net_clearance_m=clearance)
+        try:
+            sol = plan_return(p_world_hit, v_world_in, cfg, court)
+        except ImpactModelError:
+            continue
+        if best is None or (sol.feasible, -sol.racket_speed_mps) > (best.feasible, -best.racket_speed_mps):
+            best = sol
+    if best is None:
+        raise ImpactModelError(f"no return aim reaches the opponent's court from {np.round(p_world_hit, 2).tolist()}")
+    return best

@@ -37,7 +37,7 @@ import numpy as np
 from pipeline.court import Court
 from pipeline.frames import rot_z, wrap_angle
 from pipeline.planning.base_motion import BaseMotionLimits, BasePose, check_base_motion, reachable_pose
-from pipeline.planning.impact import ImpactConfig, ImpactModelError, plan_return, racket_orientation
+from pipeline.planning.impact import ImpactConfig, ImpactModelError, plan_return_slowest, racket_orientation
 from pipeline.planning.swing import SwingPhase
 
 log = logging.getLogger(__name__)
@@ -103,6 +103,11 @@ class PlannerConfig:
     replan_position_m / replan_time_s: a matched crossing replaces the plan only beyond these [m, s]
     match_time_tolerance_s: a crossing within this of the plan's t_hit is the same contact [s]
     fallback_max_age_s: how long after the last valid cycle the fallback plan may be used [s]
+    contact_heights_m: the band of hitting heights the pipeline intersects the rollout with
+        (pipeline.planning.contacts); (z0,) alone is the paper's single designated height [m]
+    nominal_hit_height_m: the contact template's own height, preferred when several fit [m]
+    margin_cap_s: base-time margin beyond which a candidate counts as "enough time" [s]
+    height_weight_s_per_m: score lost per metre away from the nominal hitting height [s/m]
     limits: base motion limits; impact: racket model and return target; court: court geometry
     """
 
@@ -120,6 +125,10 @@ class PlannerConfig:
     replan_time_s: float = 0.02
     match_time_tolerance_s: float = 0.15
     fallback_max_age_s: float = 0.3
+    contact_heights_m: tuple[float, ...] = (0.75, 0.85, 0.95, 1.05, 1.15, 1.25)
+    nominal_hit_height_m: float = 0.95
+    margin_cap_s: float = 0.25
+    height_weight_s_per_m: float = 0.3
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     impact: ImpactConfig = field(default_factory=ImpactConfig)
     court: Court = field(default_factory=Court)
@@ -243,11 +252,17 @@ class InterceptPlanner:
                 reasons.extend(why)
             else:
                 reasons.append("crossing of the current plan no longer predicted")
+        best, best_key = None, None
         for index in self._order(crossings):
             plan, why = self._evaluate(t_s, index, crossings[index], base_pose, phase, keep=False)
-            if plan is not None:
-                return self._accept(t_s, self._finish(plan), replaced=cur is not None)
-            reasons.extend(why)
+            if plan is None:
+                reasons.extend(why)
+                continue
+            key = self._score(plan)
+            if best_key is None or key > best_key:
+                best, best_key = plan, key
+        if best is not None:
+            return self._accept(t_s, self._finish(best), replaced=cur is not None)
         if not crossings:
             reasons.append("no crossing of the hit plane z0 in the horizon")
         if self.current is not None:
@@ -267,11 +282,21 @@ class InterceptPlanner:
         self._t_last_valid = t_s
         return plan
 
+    def _score(self, plan: InterceptPlan) -> tuple[bool, float]:
+        """Ranking of a feasible candidate: post-bounce first (when preferred), then the time margin the base
+        move leaves (capped: beyond it more time does not matter) less a penalty away from the nominal height."""
+        cfg = self.config
+        margin = (plan.t_hit_s - plan.t_plan_s) - plan.t_base_required_s
+        score = min(margin, cfg.margin_cap_s) - cfg.height_weight_s_per_m * abs(float(plan.p_world_hit[2]) - cfg.nominal_hit_height_m)
+        return (plan.after_bounce if cfg.prefer_after_bounce else True, score)
+
     def _match(self, cur: InterceptPlan, crossings: Sequence[CrossingLike]) -> int | None:
+        """The crossing that is the current plan's contact: same side of the bounce, same hitting height, nearest t."""
         best, best_dt = None, self.config.match_time_tolerance_s
         for i, c in enumerate(crossings):
             dt = abs(float(c.t_s) - cur.t_hit_s)
-            if bool(c.after_bounce) == cur.after_bounce and dt <= best_dt:
+            same_height = abs(float(c.p_world[2]) - float(cur.p_world_hit[2])) < 1e-6
+            if bool(c.after_bounce) == cur.after_bounce and same_height and dt <= best_dt:
                 best, best_dt = i, dt
         return best
 
@@ -324,7 +349,7 @@ class InterceptPlanner:
     def _finish(self, plan: InterceptPlan) -> InterceptPlan:
         """Add the racket geometry (impact model) to an accepted candidate."""
         try:
-            sol = plan_return(plan.p_world_hit, plan.v_world_hit, self.config.impact, self.config.court)
+            sol = plan_return_slowest(plan.p_world_hit, plan.v_world_hit, self.config.impact, self.config.court)
         except ImpactModelError as exc:
             log.warning("return aiming failed (%s); swinging along the heading instead", exc)
             n = rot_z(plan.psi_des_rad) @ np.array([1.0, 0.0, 0.0])

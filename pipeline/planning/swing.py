@@ -11,7 +11,8 @@ half width of the impact window (also the forward-swing duration, cock pose -> c
     t_recover_end      ready pose again, READY
 
 The machine commits from APPROACH to COCK when the base is within tolerance of its target
-and t_hit - now <= lead_time_s; a late commit compresses the backswing (never below
+and t_hit - now <= lead_time_s, or at the last moment a swing still fits whatever the base
+error (the plan is valid, so the arm covers the rest); a late commit compresses the backswing (never below
 min_backswing_s). Until CONTACT begins it re-times the swing onto the plan's t_hit; from
 CONTACT on the timeline is frozen. Once swinging it always finishes (plan loss is ignored);
 only an e-stop interrupts, into STOPPED, which returns to READY when the e-stop is released.
@@ -66,18 +67,22 @@ class SwingConfig:
     approach_timeout_s: time in APPROACH without a valid plan before falling back to READY [s]
     retime_limit_s: largest t_hit change accepted during COCK; bigger jumps keep the old timing [s]
     min_ball_separation_s: a plan whose t_hit is this close to the last contact is the same ball [s]
+    last_chance_margin_s: once t_hit - now <= forward_swing_s + min_backswing_s + this, a valid plan is
+        committed even with the base outside tolerance: the planner has found the contact within the
+        arm's reach from where the base gets to, and waiting longer only leaves no swing at all [s]
     """
 
-    backswing_s: float = 0.30
-    forward_swing_s: float = 0.12
-    follow_through_s: float = 0.18
+    backswing_s: float = 0.45
+    forward_swing_s: float = 0.20
+    follow_through_s: float = 0.10
     recover_s: float = 0.40
-    min_backswing_s: float = 0.12
+    min_backswing_s: float = 0.15
     position_tolerance_m: float = 0.30
     yaw_tolerance_rad: float = 0.35
     approach_timeout_s: float = 0.5
     retime_limit_s: float = 0.06
     min_ball_separation_s: float = 0.6
+    last_chance_margin_s: float = 0.03
 
     @property
     def lead_time_s(self) -> float:
@@ -191,7 +196,8 @@ class SwingStateMachine:
                 if lead < -cfg.forward_swing_s:
                     go(SwingPhase.READY, "contact time passed without a swing")
                 return
-            if lead <= cfg.lead_time_s and self._base_in_tolerance(plan, pose):
+            last_chance = lead <= cfg.forward_swing_s + cfg.min_backswing_s + cfg.last_chance_margin_s
+            if lead <= cfg.lead_time_s and (last_chance or self._base_in_tolerance(plan, pose)):
                 # A commit later than t_hit - lead_time_s starts now with a compressed backswing.
                 self.timeline = make_timeline(t, plan.t_hit_s, cfg)
                 self.committed_plan = plan

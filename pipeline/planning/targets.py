@@ -53,6 +53,13 @@ class TargetConfig:
     turn_speed_mps: speed sent with SLOW_WALK while only turning in place [m/s]
     limits: speed and acceleration saturation of u_nav; swing: template timing (shared with swing.py)
     compliance: VR compliance for left arm, right arm, head [-]
+    tracking_lead_s: the right-wrist swing is previewed by this much: the target sent at t is the
+        keyframe pose for t + tracking_lead_s, so that the whole-body controller's command-to-motion
+        delay (message latency, IK/policy period, servo lag) puts the racket there at that time [s]
+    p_world_ready_xy / ready_yaw_rad: where the base waits for a ball in READY (a player's ready
+        position; None: stay where it is) [m, rad]. With a forehand-only swing the racket contact sits
+        to the robot's right, so the position that centres the reachable band on the court is left of
+        the centre mark.
     """
 
     p_pelvis_ready_m: tuple[float, float, float] = (0.4506, -0.2580, 0.1110)
@@ -75,6 +82,9 @@ class TargetConfig:
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     swing: SwingConfig = field(default_factory=SwingConfig)
     compliance: tuple[float, float, float] = (0.5, 0.5, 0.0)
+    tracking_lead_s: float = 0.06
+    p_world_ready_xy: tuple[float, float] | None = (0.0, 0.6)
+    ready_yaw_rad: float = 0.0
 
 
 def _se3(T: np.ndarray) -> pin.SE3:
@@ -148,6 +158,7 @@ def right_wrist_target(
     if plan is None or tl is None or not (status.phase.is_swinging or status.phase == SwingPhase.RECOVER):
         return ready
     k = SwingKeyframes(plan, invert_transform(T_world_pelvis), config)
+    t = t + config.tracking_lead_s
     if t < tl.t_cock_s:
         return interpolate_pose(k.ready, k.cock, minimum_jerk(_frac(t, tl.t_start_s, tl.t_cock_s)))
     if t < tl.t_contact_s:
@@ -208,6 +219,11 @@ def nav_command(
     return NavCommand(movement_world=movement, facing_world=facing, speed_mps=float(speed), mode=mode)
 
 
+def t_before_contact(status: SwingStatus) -> bool:
+    """True while the swing of ``status`` has not reached its contact time."""
+    return status.timeline is not None and status.t_s < status.timeline.t_contact_s
+
+
 def compute_task_command(
     plan: InterceptPlan | None,
     swing_status: SwingStatus,
@@ -237,10 +253,15 @@ def compute_task_command(
     )
     T_right = right_wrist_target(swing_status, T_world_pelvis, config)
     height = active.base_height_m if active is not None else NOMINAL_PELVIS_HEIGHT_M
-    if phase == SwingPhase.APPROACH and active is not None:
+    stepping_in = phase in (SwingPhase.COCK, SwingPhase.CONTACT) and t_before_contact(swing_status)
+    if active is not None and (phase == SwingPhase.APPROACH or stepping_in):
+        # Approach, and keep closing on the base target through the backswing and forward swing (the
+        # wrist keyframes are anchored in the world, so the arm takes up whatever the base has not).
         nav = nav_command(T_world_pelvis, active.p_world_base_des, active.psi_des_rad, config, previous_nav, dt_s)
+    elif phase == SwingPhase.READY and active is None and config.p_world_ready_xy is not None:
+        nav = nav_command(T_world_pelvis, np.asarray(config.p_world_ready_xy), config.ready_yaw_rad, config, previous_nav, dt_s)
     else:
-        # Swinging, recovering, ready or stopped: hold the base and its current heading (no turning mid-swing).
+        # After contact, recovering, ready or stopped: hold the base and its current heading.
         nav = nav_command(T_world_pelvis, None, None, config, previous_nav, dt_s)
     return TaskSpaceCommand(
         T_pelvis_head=T_head, T_pelvis_left_wrist=T_left, T_pelvis_right_wrist=T_right,
