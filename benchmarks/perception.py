@@ -27,6 +27,7 @@ from pipeline.perception.geometry import backproject_pixel  # noqa: E402
 from pipeline.perception.task_filter import TaskFilter  # noqa: E402
 from pipeline.sources.base import RgbdFrame  # noqa: E402
 from sim.detector_dataset import DatasetConfig, DetectorDatasetRenderer  # noqa: E402
+from sim.rgbd_camera import RgbdCameraConfig  # noqa: E402
 
 BINS = [(1, 4), (4, 8), (8, 12), (12, 16), (16, 20)]
 
@@ -38,10 +39,14 @@ def _bin(r: float) -> int:
     return len(BINS)  # unknown / out of range
 
 
-def main(frames: int = 400, seed: int = 20261, weights: str = str(DEFAULT_WEIGHTS), crop_jitter_px: float = 4.0) -> None:
+def main(
+    frames: int = 400, seed: int = 20261, weights: str = str(DEFAULT_WEIGHTS), crop_jitter_px: float = 4.0,
+    width: int = 424, height: int = 240,
+) -> None:
+    """width, height: render resolution [px]; full-frame search always letterboxes to the detector's input size."""
     torch.set_num_threads(1)
     rng = np.random.default_rng(seed)
-    renderer = DetectorDatasetRenderer(DatasetConfig(), seed=seed)
+    renderer = DetectorDatasetRenderer(DatasetConfig(camera=RgbdCameraConfig(width=width, height=height)), seed=seed)
     detector = BallDetector(weights=weights)
     task_filter = TaskFilter()
     frontend = PerceptionFrontend(weights=weights)
@@ -123,5 +128,7 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=20261)
     ap.add_argument("--weights", default=str(DEFAULT_WEIGHTS))
     ap.add_argument("--crop-jitter-px", type=float, default=4.0)
+    ap.add_argument("--width", type=int, default=424)
+    ap.add_argument("--height", type=int, default=240)
     a = ap.parse_args()
-    main(frames=a.frames, seed=a.seed, weights=a.weights, crop_jitter_px=a.crop_jitter_px)
+    main(frames=a.frames, seed=a.seed, weights=a.weights, crop_jitter_px=a.crop_jitter_px, width=a.width, height=a.height)

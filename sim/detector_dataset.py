@@ -23,7 +23,7 @@ import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pipeline.frames import matrix_to_quat_wxyz  # noqa: E402
+from pipeline.frames import matrix_to_quat_wxyz, rot_z  # noqa: E402
 from pipeline.perception.geometry import CameraIntrinsics  # noqa: E402
 from sim.rgbd_camera import (  # noqa: E402
     R_MJCAM_OPTICAL,
@@ -244,11 +244,10 @@ class DetectorDatasetRenderer:
         T[:3, :3], T[:3, 3] = R, p_cam_world
         self._place("camera_rig", p_cam_world, matrix_to_quat_wxyz(R @ R_MJCAM_OPTICAL))
         for i in range(N_CLUTTER):
+            # Props somewhere in view (some floating: appearance variety matters more than realism here).
             p = self._random_visible_point(T, (4.0, 30.0)) if rng.random() < 0.6 else np.array([0, 0, -50.0])
-            p[2] = max(p[2], 0.0) if p[2] > -10 else p[2]
             self.model.geom_size[self._geom[f"clutter{i}"]] = rng.uniform([0.05, 0.05, 0.1], [1.5, 1.5, 1.5])
-            self._place(f"clutter{i}", p, matrix_to_quat_wxyz(np.array(
-                [[np.cos(a := rng.uniform(0, np.pi)), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])))
+            self._place(f"clutter{i}", p, matrix_to_quat_wxyz(rot_z(rng.uniform(0, np.pi))))
         has_ball = rng.random() >= c.p_empty
         p_ball = self._random_visible_point(T, c.range_m) if has_ball else np.array([0, 0, -50.0])
         self._place("ball", p_ball)

@@ -211,10 +211,13 @@ class HeadRgbdCamera:
         r.update_scene(data, camera=self.camera_id, scene_option=self._option)
         rgb = r.render().copy()
         r.enable_depth_rendering()
+        sky = r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0  # the sky has no depth; drawing it costs ~1/3 of a pass
         try:
             r.update_scene(data, camera=self.camera_id, scene_option=self._option)
             depth = r.render().copy()
         finally:
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = sky
             r.disable_depth_rendering()
         far = self.model.stat.extent * self.model.vis.map.zfar
         depth[depth >= 0.999 * far] = np.inf  # sky: no return

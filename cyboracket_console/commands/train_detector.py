@@ -132,11 +132,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _evaluate(net, x_val, heat_val) -> dict:
-    """Crop-level precision/recall on the held-out crops (a ball = a heatmap peak within 1 cell)."""
+    """Crop-level precision/recall on held-out crops: a ball counts as found when a decoded centre
+    (score >= 0.5) lies within 1.5 cells of its centre cell; peaks on ignored cells are not counted."""
     import numpy as np
     import torch
 
-    from pipeline.perception.detector_net import decode_output
+    from pipeline.perception.detector_net import STRIDE, decode_output
 
     net.eval()
     tp = fp = fn = 0
@@ -144,17 +145,16 @@ def _evaluate(net, x_val, heat_val) -> dict:
         for i in range(0, len(x_val), 256):
             out = net(x_val[i : i + 256].float() / 255.0).numpy()
             for o, heat in zip(out, heat_val[i : i + 256].numpy()):
-                truth = np.argwhere(heat >= 1.0)
+                truth_cells = np.argwhere(heat >= 1.0)[:, ::-1] + 0.5  # (k, 2) as (x, y) cell centres
                 boxes, _ = decode_output(o, 0.5, max_detections=5)
-                centres = np.stack([(boxes[:, 0] + boxes[:, 2]) / 8, (boxes[:, 1] + boxes[:, 3]) / 8], 1) if len(boxes) else np.zeros((0, 2))
-                matched = 0
-                for ty, tx in truth:
-                    if len(centres) and np.min(np.hypot(centres[:, 0] - tx - 0.5, centres[:, 1] - ty - 0.5)) <= 1.5:
-                        matched += 1
-                tp += matched
-                fn += len(truth) - matched
-                ignore = heat < 0
-                extra = [c for c in centres if not (np.min(np.hypot(truth[:, 1] + 0.5 - c[0], truth[:, 0] + 0.5 - c[1])) <= 1.5 if len(truth) else False)
-                         and not ignore[min(int(c[1]), heat.shape[0] - 1), min(int(c[0]), heat.shape[1] - 1)]]
-                fp += len(extra)
+                found = np.zeros(len(truth_cells), bool)
+                for b in boxes:
+                    c = np.array([(b[0] + b[2]) / 2, (b[1] + b[3]) / 2]) / STRIDE
+                    d = np.hypot(*(truth_cells - c).T) if len(truth_cells) else np.zeros(0)
+                    if d.size and d.min() <= 1.5:
+                        found[int(np.argmin(d))] = True
+                    elif heat[min(int(c[1]), heat.shape[0] - 1), min(int(c[0]), heat.shape[1] - 1)] >= 0:
+                        fp += 1
+                tp += int(found.sum())
+                fn += int((~found).sum())
     return {"val_crops": int(len(x_val)), "val_precision": tp / max(tp + fp, 1), "val_recall": tp / max(tp + fn, 1)}
