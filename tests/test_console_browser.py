@@ -42,11 +42,12 @@ def stack(tmp_path_factory):
 
 def test_launch_shows_estimate_and_plan_and_slider_tunes(browser, stack, tmp_path):
     runtime, console, api_url, console_url = stack
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page = browser.new_page(viewport={"width": 900, "height": 560})
     page.goto(console_url, wait_until="domcontentloaded")
     launch = page.get_by_role("button", name="Launch", exact=True)
     launch.wait_for(timeout=30_000)
     n_before = len(runtime.submitted)
+    t_start = time.perf_counter()
     launch.click(no_wait_after=True)
     deadline = time.time() + 20
     state = _get(f"{api_url}/api/state")
@@ -54,9 +55,13 @@ def test_launch_shows_estimate_and_plan_and_slider_tunes(browser, stack, tmp_pat
         assert time.time() < deadline, f"no estimate and plan 20 s after Launch: {state['ball']} {state['plan']}"
         time.sleep(0.1)
         state = _get(f"{api_url}/api/state")
+    print(f"estimate and plan {time.perf_counter() - t_start:.1f} s after Launch")
     assert any(type(c).__name__ == "Launch" for c in runtime.submitted[n_before:])
-    # the console drew them: the estimate marker sits at an estimate, the footprint at a plan
-    assert console.scene.estimate.position[2] > -50 and console.scene.hit_marker.position[2] > -50
+    # the console drew them: the estimate marker and the planned contact leave their hidden spot below the floor
+    deadline = time.time() + 5
+    while not (console.scene.estimate.position[2] > -50 and console.scene.hit_marker.position[2] > -50):
+        assert time.time() < deadline, "the console never drew the estimate and the plan"
+        time.sleep(0.02)
 
     # move the hit-height slider with the keyboard; the runtime's parameter follows, seen through the API
     page.get_by_text("Parameters", exact=True).click(no_wait_after=True)
@@ -73,7 +78,9 @@ def test_launch_shows_estimate_and_plan_and_slider_tunes(browser, stack, tmp_pat
         time.sleep(0.1)
         after = _get(f"{api_url}/api/params")["values"]["hit_height"]
     assert after == pytest.approx(before + 0.05, abs=1e-6)
+    print(f"slider applied {time.perf_counter() - t_start:.1f} s after Launch")
     page.screenshot(path=str(tmp_path / "console.png"), timeout=30_000)
+    print(f"screenshot done {time.perf_counter() - t_start:.1f} s after Launch")
     assert (tmp_path / "console.png").stat().st_size > 10_000
     page.close()
 

@@ -32,7 +32,8 @@ class Plot {
     if (ymax - ymin < 1e-9) { ymax = ymin + 1; }
     const t1 = Math.max(...ts), t0 = Math.max(Math.min(...ts), t1 - (this.opts.window ?? 20));
     const X = (t) => pad + ((t - t0) / Math.max(t1 - t0, 1e-9)) * (w - pad - 6);
-    const Y = (y) => h - 18 - ((y - ymin) / (ymax - ymin)) * (h - 26);
+    // Values beyond a fixed range are drawn at its edge (a gated outlier must not flatten the plot).
+    const Y = (y) => h - 18 - ((Math.min(Math.max(y, ymin), ymax) - ymin) / (ymax - ymin)) * (h - 26);
     ctx.strokeStyle = "#2a3a48"; ctx.fillStyle = "#8aa"; ctx.font = "11px sans-serif"; ctx.lineWidth = 1;
     for (let i = 0; i <= 4; i++) {
       const y = ymin + ((ymax - ymin) * i) / 4;
@@ -60,7 +61,7 @@ class Plot {
 
 const plots = {
   latency: new Plot("plot-latency", 2, { ymin: 0, digits: 1 }),
-  d2: new Plot("plot-d2", 1, { ymin: 0, hline: 14.16, digits: 1 }),
+  d2: new Plot("plot-d2", 1, { ymin: 0, ymax: 30, hline: 14.16, digits: 1 }),
   rates: new Plot("plot-rates", 2, { ymin: 0, ymax: 1, digits: 2 }),
 };
 window.cyboracketDashboard = { plots, frames: 0, last: null };
