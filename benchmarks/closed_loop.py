@@ -6,7 +6,7 @@ import json
 import platform
 import time
 
-from sim.closed_loop_pipeline import CyboRacketPipeline
+from pipeline.core import PipelineCore
 from sim.evaluation import EvalConfig, PerceptionConfig, run_evaluation, write_outputs
 from sim.executor import WholeBodyExecutor
 from sim.world import SimWorld
@@ -16,7 +16,7 @@ def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", percepti
     t0 = time.perf_counter()
     world = SimWorld()
     executor = WholeBodyExecutor(world)
-    pipeline = CyboRacketPipeline(executor.kin)
+    pipeline = PipelineCore.for_kinematics(executor.kin)
     setup_s = time.perf_counter() - t0
     config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception))
     results, summary = run_evaluation(world, executor, pipeline, config, progress=True)

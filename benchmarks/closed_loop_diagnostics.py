@@ -22,7 +22,7 @@ from collections import Counter
 import numpy as np
 
 from sim.ball_machine import BallMachine
-from sim.closed_loop_pipeline import CyboRacketPipeline
+from pipeline.core import PipelineCore
 from sim.evaluation import EvalConfig, PerceptionConfig, run_trial, summarize
 from sim.executor import WholeBodyExecutor
 from sim.racket import STRINGS_GEOM
@@ -49,7 +49,10 @@ class TrialProbe:
 
     def __call__(self, world, pipeline, inp, out, contacts) -> None:
         p_ball, v_ball = world.ball_state()
-        plan, status, gate = pipeline.last_plan, pipeline.last_status, pipeline.last_gate
+        cycle, cmd = pipeline.last_plan, pipeline.last_command
+        plan = cycle.plan if cycle is not None else None
+        gate = cycle.export if cycle is not None else None
+        status = cmd.status if cmd is not None else None
         if gate is not None and not gate.ok:
             for r in gate.reasons:
                 self.gate_reasons[_generic(r)] += 1
@@ -152,7 +155,7 @@ def main(*, trials: int = 30, seed: int = 0, preset: str = "standard", perceptio
          verbose: bool = False, pipeline_config=None, executor_config=None, world: SimWorld | None = None) -> list[dict]:  # fmt: skip
     world = world or SimWorld()
     executor = WholeBodyExecutor(world, executor_config)
-    pipeline = CyboRacketPipeline(executor.kin, pipeline_config)
+    pipeline = PipelineCore.for_kinematics(executor.kin, pipeline_config)
     config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception))
     machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court)
     rng = np.random.default_rng(config.seed + 1_000_003)

@@ -16,7 +16,7 @@ import time
 from cyboracket_console.runtime import commands as C
 from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 from cyboracket_console.runtime.loops import Runtime
-from cyboracket_console.runtime.pipeline_core import reach_region_for
+from pipeline.core import racket_reach_region
 
 
 def _report(label: str, rt: Runtime, wall_s: float) -> None:
@@ -41,7 +41,7 @@ def main(*, launches: int = 4, realtime_s: float = 8.0, perception: str = "noisy
     print(f"runtime benchmark on {platform.processor() or platform.machine()} ({cores} core(s) usable), "
           f"python {platform.python_version()}, perception {perception}")  # fmt: skip
     backend = SimBackend(SimBackendConfig(perception=perception, seed=seed))
-    reach = reach_region_for(backend.kinematics)
+    reach = racket_reach_region(backend.kinematics)
     with Runtime(backend, reach=reach) as rt:
         rt.submit(C.Start())
         rt.submit(C.Launch(preset="standard", count=launches, interval_s=0.5))

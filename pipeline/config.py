@@ -104,6 +104,11 @@ class WatchdogConfig:
     grace_s: float = 1.0
 
 
+# The band of hitting heights intersected besides z0 (PredictionConfig.extra_hit_heights_m): the
+# hitting height is designated per ball, so low post-bounce balls still get a contact [m].
+HIT_HEIGHT_BAND_M: tuple[float, ...] = (0.75, 0.85, 1.05, 1.15, 1.25)
+
+
 @dataclass(frozen=True, kw_only=True)
 class PipelineConfig:
     """Everything the perception-to-action pipeline and its runtime are tuned by."""
@@ -111,7 +116,7 @@ class PipelineConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     estimation: EkfConfig = field(default_factory=EkfConfig)
-    prediction: PredictionConfig = field(default_factory=PredictionConfig)
+    prediction: PredictionConfig = field(default_factory=lambda: PredictionConfig(extra_hit_heights_m=HIT_HEIGHT_BAND_M))
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     swing: SwingConfig = field(default_factory=SwingConfig)
     targets: TargetConfig = field(default_factory=TargetConfig)

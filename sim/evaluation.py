@@ -1,7 +1,7 @@
 """Batch closed-loop evaluation: ball machine -> perception -> pipeline step -> SONIC bytes -> executor -> referee.
 
 The per-trial loop takes any object with ``reset()`` and ``step(PipelineInput) -> PipelineOutput``
-(:class:`PipelineStep`); :class:`CyboRacketPipeline` is the paper's chain (EKF, rollout and
+(:class:`PipelineStep`); ``pipeline.core.PipelineCore`` is the paper's chain (EKF, rollout and
 export gate, interception planner, swing state machine, task-space targets, SONIC mapping,
 encoded planner bytes). The pipeline sees only what its perception produces, never the true
 ball state: ``truth`` hands it the true position (tiny covariance), ``noisy`` makes a D455-like

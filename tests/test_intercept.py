@@ -40,7 +40,7 @@ def reach(kinematics):
 
 
 def _crossing(t, x, y, vx=-8.0, vy=0.0, vz=-1.0, after_bounce=True):
-    return Crossing(t, np.array([x, y, Z0]), np.array([vx, vy, vz]), after_bounce, vz < 0)
+    return Crossing(t, np.array([x, y, Z0]), np.array([vx, vy, vz]), after_bounce, vz < 0, Z0)
 
 
 def test_contact_template_is_the_racket_centre_at_the_contact_posture():
@@ -160,7 +160,7 @@ def test_committed_crossing_is_kept_inside_t_min(reach):
 
 
 def _at(t, x, y, z, vx=-8.0, vz=1.0, after_bounce=True):
-    return Crossing(t, np.array([x, y, z]), np.array([vx, 0.0, vz]), after_bounce, vz < 0)
+    return Crossing(t, np.array([x, y, z]), np.array([vx, 0.0, vz]), after_bounce, vz < 0, z)
 
 
 def test_low_ball_is_planned_on_a_lower_hitting_height(reach):

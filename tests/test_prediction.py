@@ -66,3 +66,32 @@ def test_no_crossing_is_reported():
     pred = rollout(0.0, np.array([5.0, 0.0, 0.5, -3.0, 0.0, 0.0]), model, PredictionConfig(hit_height_m=1.5))
     decision = export_gate(pred, 0.01 * np.eye(3), 0.0, np.eye(4), PredictionConfig(hit_height_m=1.5))
     assert not decision.ok and "no crossing" in decision.reasons[-1]
+
+
+def test_band_of_hit_heights_matches_closed_form_for_every_plane():
+    """Drag-free: each plane z_k is crossed where 0.5 + 6 t - g t^2 / 2 = z_k, in time order."""
+    model = BallModel(k2_per_m=0.0)
+    heights = (0.8, 1.0, 1.2)
+    cfg = PredictionConfig(hit_height_m=1.0, extra_hit_heights_m=(0.8, 1.2), horizon_s=1.5)
+    assert cfg.hit_heights_m == heights
+    g = model.gravity_mps2
+    pred = rollout(0.0, np.array([10.0, 0.0, 0.5, -8.0, 1.0, 6.0]), model, cfg)
+    pre_bounce = [c for c in pred.crossings if not c.after_bounce]
+    expected = sorted((r, z) for z in heights for r in np.roots([-0.5 * g, 6.0, 0.5 - z]))
+    assert [c.height_m for c in pre_bounce] == [z for _, z in expected]
+    for c, (t_rel, z) in zip(pre_bounce, expected):
+        assert c.t_s == pytest.approx(t_rel, abs=1e-9)
+        assert c.p_world[2] == z and c.v_world[2] == pytest.approx(6.0 - g * t_rel, abs=1e-9)
+    times = [c.t_s for c in pred.crossings]
+    assert times == sorted(times)
+
+
+def test_low_bounce_still_gets_a_lower_plane():
+    """A post-bounce apex below z0 crosses no z0, but a lower plane of the band catches it."""
+    model = BallModel()
+    x0 = np.array([10.0, 0.0, 0.8, -14.0, 0.0, -3.0])
+    single = rollout(0.0, x0, model, PredictionConfig(hit_height_m=0.95))
+    band = rollout(0.0, x0, model, PredictionConfig(hit_height_m=0.95, extra_hit_heights_m=(0.55, 0.75)))
+    assert not [c for c in single.crossings if c.after_bounce]
+    low = [c for c in band.crossings if c.after_bounce]
+    assert low and {c.height_m for c in low} <= {0.55, 0.75}

@@ -31,7 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sim.ball_machine import PRESETS
-    from sim.closed_loop_pipeline import CyboRacketPipeline
+    from pipeline.core import PipelineCore
     from sim.evaluation import EvalConfig, EvaluationError, PerceptionConfig, run_evaluation, write_outputs
     from sim.executor import WholeBodyExecutor
     from sim.scene import SceneConfig
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     world = SimWorld(SceneConfig(g1_mjcf=args.g1_model))
     executor = WholeBodyExecutor(world)
-    pipeline = CyboRacketPipeline(executor.kin)
+    pipeline = PipelineCore.for_kinematics(executor.kin)
     results, summary = run_evaluation(world, executor, pipeline, config, progress=True)
     if args.out is not None:
         write_outputs(args.out, results, summary, config)

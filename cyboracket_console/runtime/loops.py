@@ -31,7 +31,7 @@ from cyboracket_console.runtime import commands as C
 from cyboracket_console.runtime.backends import BackendError, RobotBackend, RobotSample
 from cyboracket_console.runtime.faults import FaultInjector
 from cyboracket_console.runtime.metrics import MetricsTracker
-from cyboracket_console.runtime.pipeline_core import PipelineCore, plan_summary
+from pipeline.core import PipelineCore, plan_summary
 from cyboracket_console.runtime.recording import SessionRecorder
 from cyboracket_console.runtime.snapshot import LoopMetrics, SessionState, Snapshot
 from cyboracket_console.runtime.snapshot_builder import SnapshotBuilder
@@ -62,9 +62,9 @@ class Runtime:
         self.faults = faults or FaultInjector()
         self.frontend = frontend
         if reach is None:
-            from cyboracket_console.runtime.pipeline_core import reach_region_for
+            from pipeline.core import racket_reach_region
 
-            reach = reach_region_for(backend.kinematics)
+            reach = racket_reach_region(backend.kinematics)
         self.core = PipelineCore(self.config, reach)
         self.watchdog = Watchdog(self.config.watchdog)
         loops = self.config.loops

@@ -13,7 +13,10 @@ from pipeline.estimation.dynamics import BallModel, roots_in_interval, time_to_h
 class PredictionConfig:
     """Rollout and export-gate parameters.
 
-    hit_height_m: height z0 of the hit plane [m]
+    hit_height_m: height z0 of the designated hit plane [m]
+    extra_hit_heights_m: further hitting heights intersected with the same rollout [m]. Empty
+        is the paper's single plane; a band around z0 lets the planner designate the hitting
+        height per ball (a ball whose post-bounce apex stays below z0 still gets candidates)
     horizon_s: how far ahead the rollout runs [s]
     dt_s: rollout step Delta t_pred [s]
     max_pos_sigma_m: export only when sqrt(max eig(P_pos)) is below this [m]
@@ -23,6 +26,7 @@ class PredictionConfig:
     """
 
     hit_height_m: float = 0.95
+    extra_hit_heights_m: tuple[float, ...] = ()
     horizon_s: float = 1.5
     dt_s: float = 0.01
     max_pos_sigma_m: float = 0.15
@@ -33,20 +37,29 @@ class PredictionConfig:
     def __post_init__(self) -> None:
         if self.dt_s <= 0 or self.horizon_s <= 0:
             raise ValueError(f"dt_s and horizon_s must be positive, got {self.dt_s}, {self.horizon_s}")
+        if not all(math.isfinite(h) and h > 0 for h in (self.hit_height_m, *self.extra_hit_heights_m)):
+            raise ValueError(f"hit heights must be finite and positive, got {self.hit_height_m}, {self.extra_hit_heights_m}")
         lo, hi = self.reaction_window_s
         if not 0 <= lo < hi:
             raise ValueError(f"reaction_window_s must satisfy 0 <= min < max, got {self.reaction_window_s}")
 
 
+    @property
+    def hit_heights_m(self) -> tuple[float, ...]:
+        """Every hitting height the rollout intersects, ascending, z0 included [m]."""
+        return tuple(sorted({float(self.hit_height_m), *(float(h) for h in self.extra_hit_heights_m)}))
+
+
 @dataclass(frozen=True)
 class Crossing:
-    """One crossing of the hit plane z = z0: time [s, absolute], position and velocity (world)."""
+    """One crossing of a hit plane z = height_m: time [s, absolute], position and velocity (world)."""
 
     t_s: float
     p_world: np.ndarray
     v_world: np.ndarray
     after_bounce: bool
     descending: bool
+    height_m: float
 
 
 @dataclass(frozen=True)
@@ -84,14 +97,15 @@ class ExportDecision:
 def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionConfig) -> Prediction:
     """Roll the flight model forward from (t0, x0) over the horizon, bounce included.
 
-    Crossings of z0 and the ground contact are located inside each step by solving the step's
-    own polynomial p_z(tau) = p_z + v_z tau + a_z tau^2 / 2, so times are not snapped to samples.
-    Plain float arithmetic: this runs every planning cycle.
+    Crossings of every hit height and the ground contact are located inside each step by
+    solving the step's own polynomial p_z(tau) = p_z + v_z tau + a_z tau^2 / 2, so times are not
+    snapped to samples. Crossings come out in time order. Plain float arithmetic: this runs
+    every planning cycle.
     """
     px, py, pz, vx, vy, vz = (float(c) for c in x0)
     g, k1, k2 = model.gravity_mps2, model.k1_per_s, model.k2_per_m
     e, mu, grip, zb = model.restitution, model.bounce_friction, model.grip_ratio, model.bounce_height_m
-    z0 = config.hit_height_m
+    heights = config.hit_heights_m
     dt = config.dt_s
     n = int(math.ceil(config.horizon_s / dt))
     times = np.empty(n + 1)
@@ -115,8 +129,18 @@ def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionCon
             if tau_b is not None and vz + az * tau_b >= 0.0:
                 tau_b = None
             h = tau_b if tau_b is not None else remaining
-            # Hit-plane crossings inside [0, h].
-            for tau_c in roots_in_interval(pz - z0, vz, 0.5 * az, h):
+            # Hit-plane crossings inside [0, h]: only heights within the step's z range.
+            z_end = pz + vz * h + 0.5 * az * h * h
+            z_lo, z_hi = (pz, z_end) if pz <= z_end else (z_end, pz)
+            if az != 0.0 and 0.0 < -vz / az < h:  # the step holds an apex (or a trough)
+                z_ext = pz - 0.5 * vz * vz / az
+                z_lo, z_hi = min(z_lo, z_ext), max(z_hi, z_ext)
+            step_crossings = []
+            for z0 in heights:
+                if z_lo <= z0 <= z_hi:
+                    for tau_c in roots_in_interval(pz - z0, vz, 0.5 * az, h):
+                        step_crossings.append((tau_c, z0))
+            for tau_c, z0 in sorted(step_crossings):
                 vzc = vz + az * tau_c
                 crossings.append(
                     Crossing(
@@ -125,6 +149,7 @@ def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionCon
                         np.array([vx + ax * tau_c, vy + ay * tau_c, vzc]),
                         bool(bounces),
                         vzc < 0.0,
+                        z0,
                     )
                 )
             px += vx * h + 0.5 * ax * h * h

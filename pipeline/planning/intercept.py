@@ -103,8 +103,6 @@ class PlannerConfig:
     replan_position_m / replan_time_s: a matched crossing replaces the plan only beyond these [m, s]
     match_time_tolerance_s: a crossing within this of the plan's t_hit is the same contact [s]
     fallback_max_age_s: how long after the last valid cycle the fallback plan may be used [s]
-    contact_heights_m: the band of hitting heights the pipeline intersects the rollout with
-        (pipeline.planning.contacts); (z0,) alone is the paper's single designated height [m]
     nominal_hit_height_m: the contact template's own height, preferred when several fit [m]
     margin_cap_s: base-time margin beyond which a candidate counts as "enough time" [s]
     height_weight_s_per_m: score lost per metre away from the nominal hitting height [s/m]
@@ -125,7 +123,6 @@ class PlannerConfig:
     replan_time_s: float = 0.02
     match_time_tolerance_s: float = 0.15
     fallback_max_age_s: float = 0.3
-    contact_heights_m: tuple[float, ...] = (0.75, 0.85, 0.95, 1.05, 1.15, 1.25)
     nominal_hit_height_m: float = 0.95
     margin_cap_s: float = 0.25
     height_weight_s_per_m: float = 0.3

@@ -1,11 +1,11 @@
-"""The pipeline's per-loop stepping, split by the paper's three loops (V-B), pure of threads and IO.
+"""The paper's chain sequenced once, split by its three loops (V-B); pure of threads and IO.
 
 ``perceive`` (perception loop, per camera frame): 3D measurement -> BallFilter.
-``plan`` (planning loop): estimate at now -> rollout -> export gate -> interception planner
-(current + fallback plan). ``command`` (command loop): swing state machine -> task-space
-targets -> SONIC PlannerMessage. ``step`` runs all three for one tick, which makes the class
-a drop-in for sim.evaluation's single-rate PipelineStep (same sequencing as
-sim.closed_loop_pipeline.CyboRacketPipeline).
+``plan`` (planning loop): estimate at now -> rollout over the band of hitting heights ->
+export gate -> interception planner (current + fallback plan). ``command`` (command loop):
+swing state machine -> task-space targets -> SONIC PlannerMessage. ``step`` runs all three for
+one tick: the single-rate form that sim.evaluation drives. The runtime's loops and the batch
+evaluation both use this class, so what is evaluated is what runs in the console.
 """
 from __future__ import annotations
 
@@ -61,6 +61,11 @@ class StepOutput:
 
 class PipelineCore:
     """Owns filter, planner and swing machine; one thread (the runtime's loop) calls it."""
+
+    @classmethod
+    def for_kinematics(cls, kinematics, config: PipelineConfig | None = None) -> "PipelineCore":
+        """A core whose reach region is the racket contact point's, sampled from the G1 kinematics."""
+        return cls(config or PipelineConfig(), racket_reach_region(kinematics))
 
     def __init__(self, config: PipelineConfig, reach: ReachRegion) -> None:
         self.config = config
@@ -168,8 +173,8 @@ def plan_summary(plan: InterceptPlan | None) -> dict | None:
     }  # fmt: skip
 
 
-def reach_region_for(kinematics) -> ReachRegion:
-    """The right arm's contact reach region, with the racket centre as the contact point (as the sim pipeline builds it)."""
+def racket_reach_region(kinematics) -> ReachRegion:
+    """The right arm's reach region for the racket's string-bed centre (the planner's contact point)."""
     from pipeline.kinematics.reach import ReachConfig, build_reach_region
     from pipeline.planning.intercept import RACKET_CENTRE_IN_WRIST_M
 
