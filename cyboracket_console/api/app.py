@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import logging
-from importlib import resources
+import os
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +22,11 @@ log = logging.getLogger(__name__)
 
 
 def web_dir() -> Path:
-    """Folder of the static dashboard (cyboracket_console/web)."""
-    return Path(str(resources.files("cyboracket_console") / "web"))
+    """Folder of the static dashboard: $CYBORACKET_WEB_DIR, else the repository's top-level web/."""
+    override = os.environ.get("CYBORACKET_WEB_DIR")
+    if override:
+        return Path(override)
+    return Path(__file__).resolve().parents[2] / "web"
 
 
 def create_app(runtime: Any, config: ApiConfig | None = None, registry: Any | None = None) -> FastAPI:
