@@ -193,6 +193,11 @@ def test_telemetry_websocket_pushes_frames(client, runtime):
     seqs = [f["seq"] for f in frames]
     assert seqs == sorted(seqs) and len(set(seqs)) == 3
     assert {"t", "state", "phase", "d2", "lat_med", "rates", "stats"} <= set(frames[0])
+    # The dashboard's gate line is the chi-square quantile at the live gate confidence (3 dof).
+    from scipy.stats import chi2
+
+    conf = runtime.params["gate_confidence"]
+    assert frames[0]["gate_d2"] == pytest.approx(chi2.ppf(conf, 3), abs=1e-3)
 
 
 def test_token_required_when_not_loopback(runtime, tmp_path):

@@ -61,7 +61,7 @@ class Plot {
 
 const plots = {
   latency: new Plot("plot-latency", 2, { ymin: 0, digits: 1 }),
-  d2: new Plot("plot-d2", 1, { ymin: 0, ymax: 30, hline: 14.16, digits: 1 }),
+  d2: new Plot("plot-d2", 1, { ymin: 0, ymax: 30, digits: 1 }),
   rates: new Plot("plot-rates", 2, { ymin: 0, ymax: 1, digits: 2 }),
 };
 window.cyboracketDashboard = { plots, frames: 0, last: null };
@@ -100,6 +100,10 @@ function onFrame(f) {
   plots.latency.series[0].push(t, f.lat_med);
   plots.latency.series[1].push(t, f.lat_p99);
   plots.d2.series[0].push(t, f.d2);
+  if (typeof f.gate_d2 === "number") {
+    plots.d2.opts.hline = f.gate_d2;
+    document.getElementById("gate-d2").textContent = f.gate_d2.toFixed(2);
+  }
   plots.rates.series[0].push(t, f.stats ? f.stats.hit_rate : null);
   plots.rates.series[1].push(t, f.stats ? f.stats.return_rate : null);
   setPill("state", `state: ${f.state}`, f.state === "estopped" || f.state === "fault" ? "bad" : f.state === "running" ? "ok" : "");

@@ -108,9 +108,20 @@ def snapshot_to_telemetry(snap: Snapshot) -> dict[str, Any]:
         "state": snap.state.value, "phase": snap.swing.phase,
         "p": None if b is None else to_jsonable(b.p_world, 3),
         "d2": to_jsonable(d2, 3),
+        "gate_d2": to_jsonable(_gate_threshold(snap.params), 3),
         "plan": None if plan is None or not getattr(plan, "valid", False) else {
             "t_hit": to_jsonable(plan.t_hit_s, 3), "p_hit": to_jsonable(plan.p_world_hit, 3)},
         "lat_med": to_jsonable(m.latency_ms_median, 2), "lat_p99": to_jsonable(m.latency_ms_p99, 2),
         "rates": to_jsonable(m.rates_hz, 1), "targets": to_jsonable(m.targets_hz, 1), "rtf": to_jsonable(m.real_time_factor, 3),
         "stats": stats_dict(snap.stats),
     }  # fmt: skip
+
+
+def _gate_threshold(params: dict[str, Any]) -> float | None:
+    """The EKF's chi-square gate (3 dof) at the live gate confidence, for the dashboard's line."""
+    conf = params.get("gate_confidence")
+    if not isinstance(conf, (int, float)) or not 0.0 < conf < 1.0:
+        return None
+    from pipeline.estimation.ekf import chi2_gate_threshold
+
+    return chi2_gate_threshold(float(conf), 3)
