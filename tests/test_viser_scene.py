@@ -186,6 +186,29 @@ def test_panels_submit_commands_only_for_user_events(console):
     assert isinstance(rt.submitted[-1], cmd.SetParams) and rt.submitted[-1].values == values
 
 
+def test_param_slider_follows_outside_changes_but_not_a_stale_runtime_value(console, monkeypatch):
+    """Under load the runtime reports the old value for a while after an edit: that must not revert it."""
+    import dataclasses
+
+    import cyboracket_console.viser_app.panels as panels
+
+    app, rt = console
+    panel = app.params_panel
+    monkeypatch.setattr(panels, "USER_EDIT_HOLD_S", 0.0)  # no grace time: only the change test protects
+    snap = rt.snapshot()
+    base = dict(snap.params)
+    panel.update(dataclasses.replace(snap, params=base))
+    slider = panel.sliders["hit_height"]
+    assert slider.value == pytest.approx(base["hit_height"])
+    slider.value = base["hit_height"] + 0.05  # the operator's edit, not yet applied by the runtime
+    for _ in range(3):
+        panel.update(dataclasses.replace(snap, params=base))  # stale value, unchanged since last seen
+    assert slider.value == pytest.approx(base["hit_height"] + 0.05)
+    moved = dict(base, hit_height=base["hit_height"] - 0.1)  # changed elsewhere (API, reset, loaded set)
+    panel.update(dataclasses.replace(snap, params=moved))
+    assert slider.value == pytest.approx(moved["hit_height"])
+
+
 # --- review ---------------------------------------------------------------------------------
 class _Ev:
     def __init__(self, t_s, to_phase):

@@ -101,6 +101,7 @@ class ParamsPanel:
         self.params_dir = Path(params_dir)
         self.sliders: dict[str, Any] = {}
         self._edited_at: dict[str, float] = {}
+        self._seen: dict[str, float] = {}  # runtime values at the last update
         self._values: dict[str, float] = dict(registry.defaults())
         groups: dict[str, list] = {}
         for spec in registry.specs:
@@ -179,13 +180,23 @@ class ParamsPanel:
         self.message.content = f"Loaded `{name}` ({len(values)} values)"
 
     def update(self, snap: Snapshot) -> None:
+        """Follow changes made elsewhere (API, reset, loaded sets) without fighting the user's drag.
+
+        A slider is moved only when the runtime's value changed since the last snapshot seen:
+        while the user's own edits are queued, the runtime still reports the old value, and
+        pushing that back into the slider would undo keystrokes under load.
+        """
         now = time.monotonic()
         self._values.update({k: v for k, v in snap.params.items() if k in self.sliders})
         for name, slider in self.sliders.items():
-            if name not in snap.params or now - self._edited_at.get(name, -1e9) < USER_EDIT_HOLD_S:
+            value = snap.params.get(name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
                 continue
-            value = snap.params[name]
-            if isinstance(value, (int, float)) and math.isfinite(value) and abs(slider.value - value) > 1e-12:
+            changed = self._seen.get(name) != value
+            self._seen[name] = value
+            if not changed or now - self._edited_at.get(name, -1e9) < USER_EDIT_HOLD_S:
+                continue
+            if abs(slider.value - value) > 1e-12:
                 slider.value = value
 
 
