@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import platform
 import time
 
@@ -52,7 +53,7 @@ def main(*, balls: int = 20, dt_s: float = 0.01, sigma_m: float = 0.01, seed: in
             t = i * dt_s
             cycles += 1
             crossings = [
-                type(c)(c.t_s + rng.normal(0, 0.002), c.p_world + rng.normal(0, sigma_m, 3) * [1, 1, 0], c.v_world, c.after_bounce, c.descending)
+                dataclasses.replace(c, t_s=c.t_s + rng.normal(0, 0.002), p_world=c.p_world + rng.normal(0, sigma_m, 3) * [1, 1, 0])
                 for c in pred.crossings
                 if c.t_s > t
             ]  # fmt: skip
