@@ -24,9 +24,9 @@ def reach():
     return region
 
 
-def make_runtime(reach, tmp_path=None, perception="noisy", seed=0):
+def make_runtime(reach, tmp_path=None, perception="noisy", seed=0, realtime=False):
     backend = SimBackend(SimBackendConfig(perception=perception, seed=seed))
-    return Runtime(backend, reach=reach, record_path=None if tmp_path is None else tmp_path / "s.mcap")
+    return Runtime(backend, reach=reach, record_path=None if tmp_path is None else tmp_path / "s.mcap", realtime=realtime)
 
 
 def test_loops_run_at_their_nominal_rates_on_sim_time(reach):
@@ -39,6 +39,23 @@ def test_loops_run_at_their_nominal_rates_on_sim_time(reach):
         assert m.jitter_ms["command"] < 0.01  # lockstep: exact periods
         assert m.counters["published"] == pytest.approx(200, abs=2)
         assert rt.snapshot().t_s == pytest.approx(2.0, abs=1e-6)
+
+
+def test_real_time_rates_and_jitter_are_measured_on_the_wall_clock(reach):
+    """Paced to wall time, the scheduler's lateness is real jitter; rates are wall-clock rates."""
+    with make_runtime(reach, realtime=True) as rt:
+        rt.submit(C.Start())
+        rt.start_background()
+        try:
+            time.sleep(2.5)
+            m = rt.metrics()
+        finally:
+            rt.stop_background()
+    assert m.rates_hz["command"] == pytest.approx(100.0, rel=0.15)
+    assert m.rates_hz["planning"] == pytest.approx(50.0, rel=0.15)
+    # Sleeping threads never wake exactly on time: a wall-clock jitter of exactly 0 means the
+    # runtime clock (the scheduled due times) was measured instead.
+    assert m.jitter_ms["command"] > 0.0
 
 
 def test_a_launched_ball_is_tracked_and_reaches_a_verdict(reach, tmp_path):

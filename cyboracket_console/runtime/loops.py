@@ -238,7 +238,9 @@ class Runtime:
             self._fault(f"{name} loop: {exc!r}")
             return
         if did_work is not False:
-            self.tracker.loops[name].tick(t, time.perf_counter() - t0)
+            t1 = time.perf_counter()
+            paced = self.realtime and self.background_running  # wall-clock pacing only then
+            self.tracker.loops[name].tick(t0 if paced else t, t1 - t0)
 
     # ================================================================ the three loops
     def _perception(self, t: float) -> bool:
@@ -414,6 +416,8 @@ class Runtime:
             self._launch(cmd)
         elif isinstance(cmd, C.SetTimeMode):
             self.realtime = bool(cmd.realtime)
+            for clock in self.tracker.loops.values():
+                clock.clear()  # rates and jitter switch between wall and runtime clock
             self.session_event("time_mode", "realtime" if self.realtime else "lockstep")
 
     def _set_config(self, config: PipelineConfig, values: dict, source: str) -> None:

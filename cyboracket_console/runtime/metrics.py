@@ -9,7 +9,12 @@ from cyboracket_console.runtime.snapshot import LoopMetrics
 
 
 class LoopClock:
-    """Run times of one loop (runtime clock [s]) and compute durations (perf_counter [s]) in a window."""
+    """Run times of one loop and compute durations (perf_counter [s]) in a sliding window.
+
+    Run times are taken on the runtime clock in lockstep (simulated time: what the pipeline
+    experiences) and on the wall clock in real time, where lateness of the scheduler is real
+    jitter that the runtime clock would hide.
+    """
 
     def __init__(self, target_hz: float, window_s: float) -> None:
         self.target_hz = target_hz
@@ -18,10 +23,15 @@ class LoopClock:
         self.compute_s: deque[float] = deque(maxlen=2000)
 
     def tick(self, t_s: float, compute_s: float) -> None:
+        """Record one run at time t_s [s] (clock chosen by the caller) that computed for compute_s [s]."""
         self.runs.append(t_s)
         self.compute_s.append(compute_s)
         while self.runs and self.runs[0] < t_s - self.window_s:
             self.runs.popleft()
+
+    def clear(self) -> None:
+        """Forget the run times (the clock they were taken on changed)."""
+        self.runs.clear()
 
     def rate_hz(self) -> float:
         r = self.runs
