@@ -13,7 +13,11 @@ the bridge's bytes with pipeline.sonic.protocol) and realises it with simple, do
 - Upper body: the waist and both arms track the three VR points through Pinocchio IK
   (pipeline.kinematics.g1.G1Kinematics) at ``ik_rate_hz``; torque-limited PD servos with
   gravity compensation (sim.scene) make the arm physically simulated, so racket-ball contact is
-  real MuJoCo contact.
+  real MuJoCo contact. Between IK solutions the joint reference is a second-order hold
+  (position, velocity and acceleration from the last three solutions), and the servos get a
+  computed-torque feed-forward tau_ff = M(q) qdd_ref + c(q, qd) - g_comp (MuJoCo's own mass
+  matrix and bias forces of the last step, so the 0.3 kg racket is included) folded into the
+  position target; the actuators clip the total to the G1's torque limits.
 - Latency: every message takes effect ``command_latency_s`` after it is received; with no
   message for ``command_timeout_s`` the executor drops to IDLE with the ready arm posture, as
   the deploy does after 1 s.
@@ -30,6 +34,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from pipeline.frames import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
@@ -57,18 +62,25 @@ class ExecutorConfig:
 
     command_latency_s: delay from message receipt to effect [s] (SONIC: 10 Hz planner, 50 Hz policy)
     command_timeout_s: no message for this long -> IDLE [s] (the deploy's 1 s)
-    max_accel_mps2: planar acceleration limit of the pelvis [m/s^2]
+    max_accel_mps2: planar acceleration limit of the pelvis [m/s^2] (a humanoid sprint start reaches 3-5)
     max_yaw_rate_radps: turning rate limit [rad/s]
     height_rate_mps: vertical speed limit of the pelvis [m/s]
     min_height_m: lowest pelvis height the stance allows [m]
     thigh_length_m, shank_length_m: leg lengths used to bend the knees for a lower pelvis [m]
     ik_rate_hz: upper-body IK rate [Hz] (SONIC's policy runs at 50 Hz)
     ik: IK settings (warm-started every tick, so few iterations suffice)
+    torque_feedforward: add the inverse-dynamics torque of the joint reference to the servos [-]; off by
+        default: it tracks a smooth joint reference 4x closer (tests/test_executor.py), but the closed loop's
+        reference comes from 50 Hz IK whose second differences are noisy (40 standard trials, seed 0:
+        hit 50 % without, 32.5 % with)
+    max_ref_accel_radps2: clip of the reference joint acceleration (finite differences of IK) [rad/s^2]
+    max_ref_speed_radps: the joint reference moves at most this fast (a jump of the IK solution, e.g. to
+        another branch, becomes a ramp the torque-limited servos can follow) [rad/s]
     """
 
     command_latency_s: float = 0.04
     command_timeout_s: float = 1.0
-    max_accel_mps2: float = 4.0
+    max_accel_mps2: float = 5.0
     max_yaw_rate_radps: float = 3.0
     height_rate_mps: float = 0.5
     min_height_m: float = 0.55
@@ -76,6 +88,9 @@ class ExecutorConfig:
     shank_length_m: float = 0.30
     ik_rate_hz: float = 50.0
     ik: IkConfig = field(default_factory=lambda: IkConfig(max_iterations=12, max_step_rad=0.4))
+    torque_feedforward: bool = False
+    max_ref_accel_radps2: float = 400.0
+    max_ref_speed_radps: float = 15.0
 
 
 def planar_velocity_command(msg: PlannerMessage) -> np.ndarray:
@@ -109,6 +124,10 @@ class WholeBodyExecutor:
         kp = world.model.actuator_gainprm[self._act, 0]
         kv = -world.model.actuator_biasprm[self._act, 2]
         self._kv_over_kp = kv / kp
+        self._kp = kp
+        self._dadr_upper = np.asarray(world.joint_dadr[self._upper])
+        self._qacc_scratch = np.zeros(world.model.nv)
+        self._Mqdd = np.zeros(world.model.nv)
         self._right = np.array([self.kin.joint_index(n) for n in arm_joint_names("right")])
         self._left = np.array([self.kin.joint_index(n) for n in arm_joint_names("left")])
         self._waist = np.array([self.kin.joint_index(n) for n in WAIST_JOINT_NAMES])
@@ -131,6 +150,7 @@ class WholeBodyExecutor:
         q = self.kin.ready_q()
         self.q_target = q.copy()  # (29,) IK solution, MuJoCo order
         self._dq_target = np.zeros_like(q)
+        self._ddq_target = np.zeros_like(q)
         self._next_ik_s = -math.inf
         self._t_ik_s = 0.0
         w = self.world
@@ -138,8 +158,6 @@ class WholeBodyExecutor:
         w.data.qvel[w.joint_dadr] = 0.0
         self._write_base_and_legs(w)
         w.data.ctrl[self._act] = q[self._upper]
-        import mujoco
-
         mujoco.mj_forward(w.model, w.data)
 
     def receive(self, data: bytes, t_s: float) -> PlannerMessage:
@@ -167,14 +185,39 @@ class WholeBodyExecutor:
         if t >= self._next_ik_s:
             self._next_ik_s = t + period - 1e-9
             q_new = self._solve_upper_body()
-            self._dq_target = (q_new - self.q_target) / period
+            step = self.config.max_ref_speed_radps * period
+            q_new = self.q_target + np.clip(q_new - self.q_target, -step, step)
+            dq_new = (q_new - self.q_target) / period
+            a_max = self.config.max_ref_accel_radps2
+            self._ddq_target = np.clip((dq_new - self._dq_target) / period, -a_max, a_max)
+            self._dq_target = dq_new
             self.q_target = q_new
             self._t_ik_s = t
-        # First-order hold between IK solutions (the joint reference keeps moving at the last IK
-        # velocity instead of holding a stair step), plus the velocity feed-forward of the PD.
+        world.data.ctrl[self._act] = self._servo_targets(world, t, period)
+
+    def _servo_targets(self, world, t: float, period: float) -> np.ndarray:
+        """Position targets of the upper-body servos: second-order hold of the IK reference, the
+        velocity feed-forward of the PD (kv/kp dq_ref) and the computed torque over kp.
+
+        A position servo applies kp (ctrl - q) - kv qd, so ctrl = q_ref + kv/kp qd_ref + tau_ff/kp
+        gives kp (q_ref - q) + kv (qd_ref - qd) + tau_ff.
+        """
+        up = self._upper
         hold = min(max(t - self._t_ik_s, 0.0), period)
-        q_ref = self.q_target[self._upper] + (hold + self._kv_over_kp) * self._dq_target[self._upper]
-        world.data.ctrl[self._act] = q_ref
+        ddq = self._ddq_target[up]
+        dq_ref = self._dq_target[up] + hold * ddq
+        q_ref = self.q_target[up] + hold * self._dq_target[up] + 0.5 * hold * hold * ddq
+        ctrl = q_ref + self._kv_over_kp * dq_ref
+        if self.config.torque_feedforward:
+            d = world.data
+            self._qacc_scratch[:] = 0.0
+            self._qacc_scratch[self._dadr_upper] = ddq
+            mujoco.mj_mulM(world.model, d, self._Mqdd, self._qacc_scratch)
+            # qfrc_bias holds Coriolis, centrifugal and gravity; the servos' gravity compensation
+            # (actgravcomp) already supplies qfrc_gravcomp, the racket's weight is left to the feed-forward.
+            tau = self._Mqdd[self._dadr_upper] + d.qfrc_bias[self._dadr_upper] - d.qfrc_gravcomp[self._dadr_upper]
+            ctrl = ctrl + tau / self._kp
+        return ctrl
 
     def _advance_base(self, dt: float) -> None:
         cfg, msg = self.config, self.active

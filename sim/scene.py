@@ -125,7 +125,9 @@ def _make_upper_body_servos(spec: mujoco.MjSpec, gains: ServoGains) -> None:
             kp, kv = gains.arm_kp, gains.arm_kv
         torque = float(max(abs(actuator.ctrlrange[0]), abs(actuator.ctrlrange[1])))
         actuator.set_to_position(kp=kp, kv=kv)
-        actuator.ctrlrange = list(joint.range)
+        # The target may lie up to a full torque's worth beyond the joint range, so that a torque
+        # feed-forward folded into the target (sim/executor.py) is not clipped near a joint limit.
+        actuator.ctrlrange = [joint.range[0] - torque / kp, joint.range[1] + torque / kp]
         actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         actuator.forcerange = [-torque, torque]
         actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE

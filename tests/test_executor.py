@@ -144,3 +144,45 @@ def test_executor_process_consumes_planner_bytes_and_publishes_g1_debug():
         pub.close(0)
         sub.close(0)
         ctx.term()
+
+
+def _track_scripted_move(world, ex, q_from, q_to, duration_s: float, hold_s: float = 0.15) -> tuple[float, float]:
+    """Stream VR targets of a minimum-jerk joint move at 100 Hz; (max, final) right VR point error [m]."""
+    world.reset()
+    ex.reset()
+    world.data.qpos[world.joint_qadr] = q_from
+    ex.q_target = q_from.copy()
+    errors = []
+    n_ticks = int(round((duration_s + hold_s) / 0.01))
+    for k in range(n_ticks):
+        t = world.t_s
+        tau = min(max(t / duration_s, 0.0), 1.0)
+        s = tau**3 * (10 - 15 * tau + 6 * tau * tau)
+        q = q_from + s * (q_to - q_from)
+        ex.receive(encode_planner(_vr_message(ex.kin, q)), t - ex.config.command_latency_s)  # effective now
+        world.step(10, pre_step=ex.pre_step)
+        tau_now = min(world.t_s / duration_s, 1.0)
+        s_now = tau_now**3 * (10 - 15 * tau_now + 6 * tau_now * tau_now)
+        target = ex.kin.sonic_vr_points(q_from + s_now * (q_to - q_from)).T_pelvis_right_wrist[:3, 3]
+        errors.append(float(np.linalg.norm(_right_vr_point_in_pelvis(world) - target)))
+        limits = world.model.actuator_forcerange[:, 1]
+        assert np.all(np.abs(world.data.actuator_force) <= limits + 1e-6)
+    return max(errors), errors[-1]
+
+
+def test_computed_torque_tracks_a_fast_stroke_within_torque_limits(rig):
+    """A 0.3 s shoulder/elbow stroke (0.52 m, peak hand speed 3.3 m/s): with the inverse-dynamics feed-forward the
+    right VR point stays within 6 cm of the moving reference; PD alone lags by more than twice as much."""
+    world, ex = rig
+    q_from = ex.kin.ready_q()
+    q_to = q_from.copy()
+    for name, dq in (("right_shoulder_pitch_joint", -0.9), ("right_shoulder_yaw_joint", 0.5), ("right_elbow_joint", -0.5)):
+        q_to[ex.kin.joint_index(name)] += dq
+    ex_ff = WholeBodyExecutor(world, ExecutorConfig(torque_feedforward=True), kinematics=ex.kin)
+    err_ff, final_ff = _track_scripted_move(world, ex_ff, q_from, q_to, 0.3)
+    ex_pd = WholeBodyExecutor(world, ExecutorConfig(torque_feedforward=False), kinematics=ex.kin)
+    err_pd, _ = _track_scripted_move(world, ex_pd, q_from, q_to, 0.3)
+    ex.reset()
+    assert final_ff < 0.02
+    assert err_ff < 0.06
+    assert err_pd > 2.0 * err_ff
