@@ -122,3 +122,22 @@ def test_racket_orientation_is_a_rotation_with_x_on_the_normal():
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
     assert np.linalg.det(R) == pytest.approx(1.0)
     np.testing.assert_allclose(R[:, 0], np.array([0.9, 0.1, 0.2]) / np.linalg.norm([0.9, 0.1, 0.2]))
+
+
+def test_swing_along_a_given_direction_reproduces_the_requested_return():
+    """A horizontal stroke (racket velocity fixed in direction, not along n): the solved face normal and
+    speed give exactly v_out through the impact law, and along the flat solution's own normal the
+    speed equals the flat closed form."""
+    from pipeline.planning.impact import ImpactConfig, ball_velocity_after_impact, solve_racket, solve_racket_along
+
+    cfg = ImpactConfig(max_racket_speed_mps=20.0)
+    v_in, v_out = np.array([-10.0, 0.5, 2.0]), np.array([12.0, 0.3, 6.0])
+    d = np.array([0.9, 0.43, 0.0]) / np.linalg.norm([0.9, 0.43, 0.0])
+    sol = solve_racket_along(v_in, v_out, d, cfg)
+    assert sol.feasible
+    np.testing.assert_allclose(sol.v_world_racket / sol.racket_speed_mps, d, atol=1e-12)
+    np.testing.assert_allclose(ball_velocity_after_impact(v_in, sol.n_world, sol.v_world_racket, cfg), v_out, atol=1e-6)
+    flat = solve_racket(v_in, v_out, cfg)
+    along = solve_racket_along(v_in, v_out, flat.n_world, cfg)
+    assert along.racket_speed_mps == pytest.approx(flat.racket_speed_mps, abs=1e-6)
+    assert sol.racket_speed_mps > flat.racket_speed_mps  # a swing off the normal wastes speed

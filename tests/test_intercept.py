@@ -64,7 +64,7 @@ def test_ball_to_the_right_places_the_template_on_the_contact(reach):
     cfg = PlannerConfig()
     planner = InterceptPlanner(reach, cfg)
     p_template_world = np.array(CONTACT_TEMPLATE_M[:2])
-    # 0.8 m at 3 m/s^2 takes 2 sqrt(0.8 / 3) + 0.15 s latency = 1.18 s: give it 1.4 s.
+    # 0.8 m at the default limits takes well under a second: give it 1.4 s.
     c = _crossing(1.4, p_template_world[0], p_template_world[1] - 0.8, vx=-8.0, vy=0.5)
     plan = planner.update(0.0, [c], HOME)
     assert plan.valid, plan.reasons
@@ -79,17 +79,43 @@ def test_ball_to_the_right_places_the_template_on_the_contact(reach):
     assert plan.d_swing_world[0] > 0.8  # swinging towards the opponent
 
 
+def _tangent_angle(cfg):
+    r = np.array(cfg.r_hit_m) - np.array(cfg.swing_axis_m)
+    return math.atan2(r[0], -r[1])  # heading of z x r: the stroke's swing direction at contact
+
+
 def test_yaw_bisects_incoming_and_return_directions():
+    """The swing (the waist stroke's tangent at the contact template) runs along the bisector of the
+    reversed incoming direction and the return direction; the base turns right by the tangent's angle."""
     cfg = PlannerConfig()
-    # Ball arriving along -x, target straight ahead: face the net.
-    assert desired_yaw(np.array([0.0, 0.0, Z0]), np.array([-10.0, 0.0, 0.0]), cfg) == pytest.approx(0.0)
+    off = _tangent_angle(cfg)
+    assert 0.3 < off < 0.6  # the template's contact sits right of and ahead of the waist axis
+    # Ball arriving along -x, target straight ahead: swing towards the net.
+    assert desired_yaw(np.array([0.0, 0.0, Z0]), np.array([-10.0, 0.0, 0.0]), cfg) == pytest.approx(-off)
     # Ball arriving diagonally from the left (moving to -y), target straight ahead: bisector half way.
     v = np.array([-10.0, -10.0 * math.tan(0.4), 0.0])
     target_dir = math.atan2(-0.0, 18.0)
     psi = desired_yaw(np.array([0.0, 0.0, Z0]), v, cfg)
-    assert psi == pytest.approx(0.5 * (0.4 + target_dir), abs=1e-9)
+    assert psi == pytest.approx(0.5 * (0.4 + target_dir) - off, abs=1e-9)
     # A wild angle is clipped to the band.
-    assert desired_yaw(np.array([0.0, 0.0, Z0]), np.array([-1.0, -20.0, 0.0]), cfg) == pytest.approx(cfg.yaw_band_rad)
+    assert desired_yaw(np.array([0.0, 0.0, Z0]), np.array([-1.0, 20.0, 0.0]), cfg) == pytest.approx(-cfg.yaw_band_rad)
+
+
+def test_swing_direction_is_the_stroke_tangent_and_the_face_solves_the_return(reach):
+    """The plan's racket moves horizontally along the stroke tangent; its face normal and speed give the
+    planned outgoing ball velocity through the impact law."""
+    from pipeline.planning.impact import ball_velocity_after_impact
+
+    cfg = PlannerConfig()
+    planner = InterceptPlanner(reach, cfg)
+    c = _crossing(1.4, CONTACT_TEMPLATE_M[0], CONTACT_TEMPLATE_M[1] - 0.3, vx=-9.0, vz=-1.0)
+    plan = planner.update(0.0, [c], HOME)
+    assert plan.valid, plan.reasons
+    assert plan.d_swing_world[2] == pytest.approx(0.0)
+    assert math.atan2(plan.d_swing_world[1], plan.d_swing_world[0]) == pytest.approx(plan.psi_des_rad + _tangent_angle(cfg))
+    v_out = ball_velocity_after_impact(c.v_world, plan.n_world_racket, plan.racket_speed_mps * plan.d_swing_world, cfg.impact)
+    np.testing.assert_allclose(v_out, plan.v_world_out, atol=1e-6)
+    assert v_out[0] > 8.0 and v_out[2] > 0.0  # towards the opponent, rising
 
 
 def test_far_ball_with_little_time_is_invalid_with_reason(reach):

@@ -17,6 +17,7 @@ from pipeline.planning.targets import (
     interpolate_pose,
     nav_command,
     right_wrist_target,
+    turn_about_axis,
 )
 
 CFG = TargetConfig(tracking_lead_s=0.0)  # keyframe geometry without the controller-delay preview
@@ -57,7 +58,8 @@ def test_interpolation_passes_exactly_through_templates_at_phase_boundaries():
     plan, T = _plan(), _pelvis()
     k = SwingKeyframes(plan, invert_transform(T), CFG)
     tl = make_timeline(T_HIT - CFG.swing.lead_time_s, T_HIT, CFG.swing)
-    for t, expected in [(tl.t_start_s, k.ready), (tl.t_cock_s, k.cock), (tl.t_contact_s, k.contact),
+    # Swing start: the contact posture turned by the torso's ball-looking yaw (0 here), taken in APPROACH.
+    for t, expected in [(tl.t_start_s, k.turned(0.0)), (tl.t_cock_s, k.cock), (tl.t_contact_s, k.contact),
                         (tl.t_follow_end_s, k.follow), (tl.t_recover_end_s, k.ready)]:  # fmt: skip
         got = right_wrist_target(_status(t, _phase_at(t, tl), plan), T, CFG)
         np.testing.assert_allclose(got, expected, atol=1e-9)
@@ -75,18 +77,40 @@ def test_contact_keyframe_puts_string_centre_on_ball_with_face_on_normal():
 
 
 def test_wrist_moves_at_planned_racket_speed_through_contact():
-    plan, T = _plan(speed=5.0), _pelvis()  # stroke lengths inside their ranges with slopes <= 3
+    """The stroke turns the racket about the vertical waist axis: at contact the string-bed centre moves
+    horizontally, perpendicular to its lever arm, at the planned racket speed, from both sides."""
+    plan, T = _plan(speed=5.0), _pelvis()  # stroke angles inside their ranges with slopes <= 3
+    k = SwingKeyframes(plan, invert_transform(T), CFG)
     h = 1e-4
+    offset = np.array(CFG.racket_centre_in_wrist_m) - np.array(SONIC_RIGHT_WRIST_OFFSET_M)
 
     def p(t):
         tl = make_timeline(T_HIT - CFG.swing.lead_time_s, T_HIT, CFG.swing)
-        return right_wrist_target(_status(t, _phase_at(t, tl), plan), T, CFG)[:3, 3]
+        T_vr = right_wrist_target(_status(t, _phase_at(t, tl), plan), T, CFG)
+        return T_vr[:3, :3] @ offset + T_vr[:3, 3]  # string-bed centre, pelvis frame
 
     v_before = (p(T_HIT) - p(T_HIT - h)) / h
     v_after = (p(T_HIT + h) - p(T_HIT)) / h
-    v_expected = T[:3, :3].T @ (plan.racket_speed_mps * plan.d_swing_world)
-    np.testing.assert_allclose(v_before, v_expected, rtol=0.02, atol=0.05)
-    np.testing.assert_allclose(v_after, v_expected, rtol=0.02, atol=0.05)
+    lever = p(T_HIT)[:2] - np.array(CFG.p_pelvis_swing_axis_m)[:2]
+    tangent = np.array([-lever[1], lever[0], 0.0]) / np.linalg.norm(lever)
+    for v in (v_before, v_after):
+        np.testing.assert_allclose(v, plan.racket_speed_mps * tangent, rtol=0.02, atol=0.05)
+    np.testing.assert_allclose(k.tangent, tangent, atol=1e-9)
+
+
+def test_stroke_is_a_torso_turn_carrying_a_fixed_arm():
+    """From cock to follow the wrist target is the contact pose turned by the head's yaw about the waist axis,
+    so the arm joints relative to the torso do not move; the support arm turns with it."""
+    plan, T = _plan(speed=6.0), _pelvis()
+    k = SwingKeyframes(plan, invert_transform(T), CFG)
+    tl = make_timeline(T_HIT - CFG.swing.lead_time_s, T_HIT, CFG.swing)
+    axis = np.array(CFG.p_pelvis_swing_axis_m)
+    for t in np.linspace(tl.t_cock_s, tl.t_follow_end_s - 1e-6, 9):
+        status = _status(t, _phase_at(t, tl), plan)
+        cmd = compute_task_command(plan, status, None, T, CFG)
+        yaw = math.atan2(cmd.T_pelvis_head[1, 0], cmd.T_pelvis_head[0, 0])
+        np.testing.assert_allclose(turn_about_axis(cmd.T_pelvis_right_wrist, -yaw, axis), k.contact, atol=1e-9)
+    assert k.theta_back > 0.3 and k.theta_follow > k.theta_back  # a real backswing, a longer follow-through
 
 
 def test_tracking_lead_previews_the_stroke_by_the_controller_delay():
@@ -155,8 +179,11 @@ def test_task_command_approach_walks_and_swing_holds():
     goal = plan.p_world_base_des[:2] - T[:2, 3]
     np.testing.assert_allclose(cmd.nav.movement_world[:2], goal / np.linalg.norm(goal))
     assert cmd.nav.speed_mps > 0 and cmd.base_height_m == plan.base_height_m
-    ready = make_transform(np.eye(3), np.array(CFG.p_pelvis_ready_m))
-    np.testing.assert_allclose(cmd.T_pelvis_right_wrist[:3, 3], ready[:3, 3])
+    # Approaching, the arm already holds its contact posture (turned with the torso towards the ball: no
+    # ball estimate here, so the head looks at the planned contact).
+    k = SwingKeyframes(plan, invert_transform(T), CFG)
+    yaw = math.atan2(cmd.T_pelvis_head[1, 0], cmd.T_pelvis_head[0, 0])
+    np.testing.assert_allclose(cmd.T_pelvis_right_wrist, k.turned(yaw), atol=1e-12)
     swing = compute_task_command(plan, _status(T_HIT, SwingPhase.CONTACT, plan), None, T, CFG)
     assert swing.nav.speed_mps == 0.0 and swing.t_s == T_HIT
     # The contact target is fixed in the world: the same world pose whatever the pelvis pose.

@@ -22,17 +22,17 @@ from pipeline.frames import wrap_angle, yaw_of_matrix
 class BaseMotionLimits:
     """Limits of the base motion used for feasibility and for saturating u_nav.
 
-    max_speed_mps: planar speed limit [m/s] (SONIC WALK tops at 2.5, RUN at 7.5)
-    max_accel_mps2: planar acceleration / deceleration limit [m/s^2]; 4 is what the whole-body
-        executor (sim/executor.py, SONIC's stand-in) realises, about a tennis player's lateral push-off
+    max_speed_mps: planar speed limit [m/s] (SONIC WALK tops at 2.5, RUN at 7.5; 3 is a short sprint)
+    max_accel_mps2: planar acceleration / deceleration limit [m/s^2]; 5 is what the whole-body
+        executor (sim/executor.py, SONIC's stand-in) realises, within a humanoid's sprint start (3-5 m/s^2)
     max_yaw_rate_radps: yaw-rate limit [rad/s]
     max_yaw_accel_radps2: yaw acceleration limit [rad/s^2]
     command_latency_s: delay before a new navigation command moves the base [s]; 0.06 = the executor's
         0.04 s message latency + one 100 Hz command period + margin
     """
 
-    max_speed_mps: float = 2.5
-    max_accel_mps2: float = 4.0
+    max_speed_mps: float = 3.0
+    max_accel_mps2: float = 5.0
     max_yaw_rate_radps: float = 2.0
     max_yaw_accel_radps2: float = 6.0
     command_latency_s: float = 0.06

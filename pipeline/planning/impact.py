@@ -21,7 +21,13 @@ Solving for a flat swing (V_r = V n, no tangential racket velocity) gives the cl
     v_out - k_t v_in = n [(1 + e_A) V - (e_A + k_t) (v_in.n)]
     => n = w / |w| with w = v_out - k_t v_in,  V = (|w| + (e_A + k_t) (v_in.n)) / (1 + e_A)
 
-so the swing direction d_swing equals n. The outgoing velocity itself is aimed with a
+so the swing direction d_swing equals n. For a swing whose direction d is given by the stroke
+(a torso rotation moves the racket horizontally), the same relations give
+
+    v_out - k_t v_in - (1 - k_t) V d = (e_A + k_t) ((V d - v_in).n) n
+
+so n = w' / |w'| with w' the left side, and V is the root of the scalar equation
+(e_A + k_t) (V d - v_in).n = |w'|, found by bisection (solve_racket_along). The outgoing velocity itself is aimed with a
 drag-free two-point ballistic solution (over the net with a clearance, down on the
 target) whose speed is then corrected for quadratic air drag by a secant search on a
 short integration, keeping the elevation.
@@ -150,6 +156,57 @@ def solve_racket(v_world_in: np.ndarray, v_world_out: np.ndarray, config: Impact
     return RacketSolution(n, speed * n, float(speed), v_out.copy(), reason == "", reason)
 
 
+def solve_racket_along(
+    v_world_in: np.ndarray, v_world_out: np.ndarray, d_world_swing: np.ndarray, config: ImpactConfig,
+    max_speed_search_mps: float = 40.0,
+) -> RacketSolution:
+    """String normal and racket speed V for a racket moving along the unit direction d (V_r = V d)."""
+    v_in = np.asarray(v_world_in, dtype=float)
+    v_out = np.asarray(v_world_out, dtype=float)
+    d = np.asarray(d_world_swing, dtype=float)
+    d = d / np.linalg.norm(d)
+    e_a, k_t = config.apparent_restitution, config.tangential_retention
+    base = v_out - k_t * v_in
+
+    def residual(speed: float) -> tuple[float, np.ndarray]:
+        w = base - (1.0 - k_t) * speed * d
+        w_norm = float(np.linalg.norm(w))
+        if w_norm < 1e-9:
+            raise ImpactModelError("degenerate swing: the string normal is undefined")
+        n = w / w_norm
+        return (e_a + k_t) * float((speed * d - v_in) @ n) - w_norm, n
+
+    # The residual is not monotone (for a fast racket w' turns against d): take the first sign change
+    # from a racket too slow to one fast enough on a 0.25 m/s grid, then bisect.
+    r_prev, n = residual(0.0)
+    if r_prev > 0.0:
+        return RacketSolution(n, np.zeros(3), 0.0, v_out.copy(), False, "needs a racket moving backwards along the swing")
+    lo = hi = None
+    for speed in np.arange(0.25, max_speed_search_mps + 1e-9, 0.25):
+        r, _ = residual(float(speed))
+        if r >= 0.0:
+            lo, hi = float(speed) - 0.25, float(speed)
+            break
+    if lo is None:
+        return RacketSolution(n, np.zeros(3), math.inf, v_out.copy(), False,
+                              f"no racket speed below {max_speed_search_mps:.0f} m/s along the swing")  # fmt: skip
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        r_mid, _ = residual(mid)
+        if r_mid < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    speed = 0.5 * (lo + hi)
+    _, n = residual(speed)
+    reason = ""
+    if float((v_in - speed * d) @ n) >= 0.0:
+        reason = "ball does not approach the strings"
+    elif speed > config.max_racket_speed_mps:
+        reason = f"racket speed {speed:.2f} m/s exceeds max {config.max_racket_speed_mps:.2f} m/s"
+    return RacketSolution(n, speed * d, float(speed), v_out.copy(), reason == "", reason)
+
+
 def simulate_flight_to_ground(
     p_world: np.ndarray, v_world: np.ndarray, k2_per_m: float, dt_s: float = 0.005, t_max_s: float = 5.0
 ) -> tuple[np.ndarray, float]:
@@ -238,15 +295,20 @@ def racket_orientation(n_world: np.ndarray, up_hint_world: np.ndarray = np.array
 
 
 def plan_return(
-    p_world_hit: np.ndarray, v_world_in: np.ndarray, config: ImpactConfig, court: Court = Court()
+    p_world_hit: np.ndarray, v_world_in: np.ndarray, config: ImpactConfig, court: Court = Court(),
+    d_world_swing: np.ndarray | None = None,
 ) -> RacketSolution:
-    """Aim the return: outgoing velocity for the target, then the racket normal and speed that produce it."""
+    """Aim the return: outgoing velocity for the target, then the racket normal and speed that produce it
+    (a flat swing, or a swing along ``d_world_swing`` when given)."""
     v_out = solve_return_velocity(p_world_hit, config, court)
-    return solve_racket(v_world_in, v_out, config)
+    if d_world_swing is None:
+        return solve_racket(v_world_in, v_out, config)
+    return solve_racket_along(v_world_in, v_out, d_world_swing, config)
 
 
 def plan_return_slowest(
-    p_world_hit: np.ndarray, v_world_in: np.ndarray, config: ImpactConfig, court: Court = Court()
+    p_world_hit: np.ndarray, v_world_in: np.ndarray, config: ImpactConfig, court: Court = Court(),
+    d_world_swing: np.ndarray | None = None,
 ) -> RacketSolution:
     """plan_return over the nominal aim and every ``config.aim_options`` (target depth, net clearance):
     the feasible solution with the slowest racket, else the slowest of all (flagged infeasible).
@@ -259,7 +321,7 @@ def plan_return_slowest(
     for target, clearance in options:
         cfg = dataclasses.replace(config, p_world_target=tuple(target), net_clearance_m=clearance)
         try:
-            sol = plan_return(p_world_hit, v_world_in, cfg, court)
+            sol = plan_return(p_world_hit, v_world_in, cfg, court, d_world_swing)
         except ImpactModelError:
             continue
         if best is None or (sol.feasible, -sol.racket_speed_mps) > (best.feasible, -best.racket_speed_mps):

@@ -12,9 +12,11 @@ that passes
   reachable region (an injected, Pinocchio-derived ReachRegion) measured from the pelvis
   pose the base actually reaches; when the base arrives short, the arm may still cover it.
 
-Desired yaw rule: face along the bisector of the reversed incoming ball direction and the
-return direction (the mirror direction a flat racket face needs when e_A ~ k_t), clipped to a
-band of +/- yaw_band_rad around facing the net (+x). Base height: the pelvis drops below its
+Desired yaw rule: swing along the bisector of the reversed incoming ball direction and the
+return direction (the mirror direction a flat racket face needs when e_A ~ k_t): the stroke
+turns the racket about the waist, so the base heading is the bisector less the angle of the
+stroke tangent z x r_hit from the heading; clipped to a band of +/- yaw_band_rad around
+facing the net (+x). Base height: the pelvis drops below its
 nominal height so the template's contact height matches a low hit plane, down to a minimum.
 
 Hysteresis: the crossing matching the current plan (same side of the bounce, t_hit within
@@ -106,6 +108,8 @@ class PlannerConfig:
     nominal_hit_height_m: the contact template's own height, preferred when several fit [m]
     margin_cap_s: base-time margin beyond which a candidate counts as "enough time" [s]
     height_weight_s_per_m: score lost per metre away from the nominal hitting height [s/m]
+    swing_axis_m: a point of the vertical axis the stroke turns the racket about (the waist yaw), pelvis
+        frame [m]: the racket moves along z x (r_hit - axis) at contact (pipeline.planning.targets)
     limits: base motion limits; impact: racket model and return target; court: court geometry
     """
 
@@ -126,6 +130,7 @@ class PlannerConfig:
     nominal_hit_height_m: float = 0.95
     margin_cap_s: float = 0.25
     height_weight_s_per_m: float = 0.3
+    swing_axis_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     impact: ImpactConfig = field(default_factory=ImpactConfig)
     court: Court = field(default_factory=Court)
@@ -200,7 +205,10 @@ def desired_yaw(p_world_hit: np.ndarray, v_world_hit: np.ndarray, config: Planne
     bisector = (u_in / n_in if n_in > 1e-9 else 0.0) + (u_out / n_out if n_out > 1e-9 else 0.0)
     if float(np.hypot(*bisector)) < 1e-6:
         bisector = u_out if n_out > 1e-9 else np.array([math.cos(config.net_yaw_rad), math.sin(config.net_yaw_rad)])
-    psi = math.atan2(bisector[1], bisector[0])
+    # The stroke moves the racket along its tangent z x (r_hit - axis), which points that much left of the
+    # heading: turn the base right by it, so that the swing runs along the bisector (nearly a flat swing).
+    r = np.asarray(config.r_hit_m, dtype=float) - np.asarray(config.swing_axis_m, dtype=float)
+    psi = math.atan2(bisector[1], bisector[0]) - math.atan2(r[0], -r[1])
     offset = float(np.clip(wrap_angle(psi - config.net_yaw_rad), -config.yaw_band_rad, config.yaw_band_rad))
     return wrap_angle(config.net_yaw_rad + offset)
 
@@ -343,10 +351,18 @@ class InterceptPlanner:
         )  # fmt: skip
         return plan, []
 
+    def swing_direction(self, psi_rad: float) -> np.ndarray:
+        """World direction (3,) of the racket at contact for a base heading: the stroke turns the template's
+        contact point about the vertical axis, so it moves horizontally along z x (r_hit - axis)."""
+        r = np.asarray(self.config.r_hit_m, dtype=float) - np.asarray(self.config.swing_axis_m, dtype=float)
+        t = np.array([-r[1], r[0], 0.0])
+        return rot_z(psi_rad) @ (t / np.linalg.norm(t))
+
     def _finish(self, plan: InterceptPlan) -> InterceptPlan:
         """Add the racket geometry (impact model) to an accepted candidate."""
+        d_swing = self.swing_direction(plan.psi_des_rad)
         try:
-            sol = plan_return_slowest(plan.p_world_hit, plan.v_world_hit, self.config.impact, self.config.court)
+            sol = plan_return_slowest(plan.p_world_hit, plan.v_world_hit, self.config.impact, self.config.court, d_swing)
         except ImpactModelError as exc:
             log.warning("return aiming failed (%s); swinging along the heading instead", exc)
             n = rot_z(plan.psi_des_rad) @ np.array([1.0, 0.0, 0.0])
@@ -356,7 +372,7 @@ class InterceptPlanner:
             )  # fmt: skip
         reasons = () if sol.feasible else (f"return not achievable: {sol.reason}",)
         return dataclasses.replace(
-            plan, d_swing_world=sol.n_world.copy(), n_world_racket=sol.n_world.copy(),
+            plan, d_swing_world=d_swing, n_world_racket=sol.n_world.copy(),
             R_world_racket=racket_orientation(sol.n_world), racket_speed_mps=sol.racket_speed_mps,
             v_world_out=sol.v_world_out, reasons=reasons,
         )  # fmt: skip

@@ -1,25 +1,34 @@
 """Task-space targets (paper V-C): the plan and swing phase become u_plan = (T_head, T_wrist^L, T_wrist^R, h_base, u_nav).
 
-Right (racket) wrist: SONIC's right VR point follows SE(3) keyframes interpolated on the
-manifold with Pinocchio (pin.SE3.Interpolate, i.e. A exp(s log(A^-1 B))):
+Right (racket) wrist: SONIC's right VR point follows keyframes in the pelvis frame:
 
-    ready --(COCK, minimum-jerk)--> cock --(cubic ease-in)--> contact at t_hit
-          --(cubic ease-out)--> follow at the end of FOLLOW_THROUGH --(RECOVER, minimum-jerk)--> ready
+    ready --(APPROACH: contact pose turned by the torso's ball-looking yaw)
+          --(COCK, minimum-jerk torso turn)--> cock
+          --(rotation about the waist-yaw axis, cubic ease-in)--> contact at t_hit
+          --(rotation about the waist-yaw axis, cubic ease-out)--> follow at the end of FOLLOW_THROUGH
+          --(RECOVER, minimum-jerk geodesic)--> ready
 
 The contact keyframe puts the racket's string-bed centre on p_hit with the face normal on
 the impact model's n and the shaft along the contact template's shaft direction. Cock and
-follow are the contact pose moved back / forward along d_swing by the distances a
-constant-acceleration stroke needs to reach, then shed, the planned racket speed V at
-contact: L = V T / 2, clipped to a range; the cubic ease-in / ease-out end slopes
-k = V T / L (k = 2 is the constant-acceleration stroke, k <= 3 keeps the stroke monotone)
-give velocity V d_swing at t_hit from both sides whenever k <= 3. Ready and the left-wrist support pose are the VR points of the
-kinematics' READY_ARM_POSTURE. The head (torso) target turns its forward axis towards the
-ball within yaw / pitch limits. All poses are in the current pelvis frame.
+follow are the contact pose turned rigidly about the vertical waist-yaw axis by -theta_b and
++theta_f: the stroke is a torso rotation that carries a fixed arm, so the weak wrist
+(5 N m) and the 25 N m shoulder only hold the posture while the 88 N m waist yaw drives the
+racket. With r the horizontal distance of the string-bed centre from the axis, the racket
+speed V at contact needs a waist rate V / r; a constant-acceleration stroke over the forward
+swing time T turns theta_b = V T / (2 r) (clipped to a range; the cubic end slope
+k = V T / (r theta_b) <= 3 keeps it monotone), and the racket then moves horizontally along
+z x (p_centre - p_axis), the swing direction the planner solves the impact for. The head
+(torso) target turns with the stroke (its yaw is the stroke angle, blended in over the
+backswing and out over the recovery) and so does the left-wrist support pose, so the
+whole-body controller realises the stroke with the waist. Outside the swing the head
+target turns its forward axis towards the ball within yaw / pitch limits. Ready and the
+left-wrist support pose are the VR points of the kinematics' READY_ARM_POSTURE.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -48,7 +57,9 @@ class TargetConfig:
     face_axis_wrist / shaft_axis_wrist: racket face normal and shaft in the wrist frame [-]
     shaft_heading_frame: preferred shaft direction at contact in the base heading frame [-]
         (from CONTACT_ARM_POSTURE: pointing to the robot's right)
-    backswing_range_m / follow_range_m: (min, max) cock and follow distances along d_swing [m]
+    backswing_range_rad / follow_range_rad: (min, max) stroke angles before / after contact about the
+        waist-yaw axis [rad]
+    p_pelvis_swing_axis_m: a point of the vertical stroke axis (the waist-yaw joint) [m]
     arrive_tolerance_m / yaw_tolerance_rad: nav stops inside these [m, rad]
     turn_speed_mps: speed sent with SLOW_WALK while only turning in place [m/s]
     limits: speed and acceleration saturation of u_nav; swing: template timing (shared with swing.py)
@@ -74,8 +85,9 @@ class TargetConfig:
     face_axis_wrist: tuple[float, float, float] = (0.0, 1.0, 0.0)
     shaft_axis_wrist: tuple[float, float, float] = (1.0, 0.0, 0.0)
     shaft_heading_frame: tuple[float, float, float] = (0.027, -0.995, -0.092)
-    backswing_range_m: tuple[float, float] = (0.15, 0.50)
-    follow_range_m: tuple[float, float] = (0.15, 0.60)
+    backswing_range_rad: tuple[float, float] = (0.25, 1.1)
+    follow_range_rad: tuple[float, float] = (0.25, 1.5)
+    p_pelvis_swing_axis_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     arrive_tolerance_m: float = 0.05
     yaw_tolerance_rad: float = 0.08
     turn_speed_mps: float = 0.1
@@ -118,13 +130,19 @@ def _frac(t: float, t0: float, t1: float) -> float:
     return 1.0 if t1 <= t0 else min(max((t - t0) / (t1 - t0), 0.0), 1.0)
 
 
+def swing_tangent_pelvis(p_pelvis_centre: np.ndarray, p_pelvis_axis: np.ndarray) -> np.ndarray:
+    """Unit horizontal direction (3,) of a racket point turning positively about the vertical axis through p_axis."""
+    r = np.asarray(p_pelvis_centre, dtype=float)[:2] - np.asarray(p_pelvis_axis, dtype=float)[:2]
+    t = np.array([-r[1], r[0], 0.0])
+    return t / max(float(np.linalg.norm(t)), 1e-9)
+
+
 class SwingKeyframes:
-    """The right-wrist keyframe poses (4, 4), pelvis frame, for one plan and pelvis pose."""
+    """The right-wrist keyframe poses (4, 4), pelvis frame, for one plan and pelvis pose, and the stroke angles."""
 
     def __init__(self, plan: InterceptPlan, T_pelvis_world: np.ndarray, config: TargetConfig) -> None:
         R_pw = T_pelvis_world[:3, :3]
         n = R_pw @ plan.n_world_racket
-        d_swing = R_pw @ plan.d_swing_world
         shaft = R_pw @ (rot_z(plan.psi_des_rad) @ np.asarray(config.shaft_heading_frame))
         # Racket-centre frame in wrist axes: face axis -> n, shaft axis -> shaft made orthogonal to n.
         shaft = shaft - (shaft @ n) * n
@@ -135,41 +153,85 @@ class SwingKeyframes:
         p_centre = T_pelvis_world[:3, :3] @ plan.p_world_hit + T_pelvis_world[:3, 3]
         p_vr_from_centre = np.asarray(SONIC_RIGHT_WRIST_OFFSET_M) - np.asarray(config.racket_centre_in_wrist_m)
         self.contact = make_transform(R_pelvis_wrist, p_centre + R_pelvis_wrist @ p_vr_from_centre)
+        self.p_axis = np.asarray(config.p_pelvis_swing_axis_m, dtype=float)
+        self.radius_m = max(float(np.hypot(*(p_centre[:2] - self.p_axis[:2]))), 0.2)
+        self.tangent = swing_tangent_pelvis(p_centre, self.p_axis)
         speed = plan.racket_speed_mps if np.isfinite(plan.racket_speed_mps) else 0.0
         sw = config.swing
-        back = float(np.clip(0.5 * speed * sw.forward_swing_s, *config.backswing_range_m))
-        follow = float(np.clip(0.5 * speed * (sw.forward_swing_s + sw.follow_through_s), *config.follow_range_m))
-        self.cock = self.contact.copy()
-        self.cock[:3, 3] -= back * d_swing
-        self.follow = self.contact.copy()
-        self.follow[:3, 3] += follow * d_swing
+        t_in, t_out = sw.forward_swing_s, sw.forward_swing_s + sw.follow_through_s
+        rate = speed / self.radius_m  # waist rate at contact [rad/s]
+        self.theta_back = float(np.clip(0.5 * rate * t_in, *config.backswing_range_rad))
+        self.theta_follow = float(np.clip(0.5 * rate * t_out, *config.follow_range_rad))
         # Normalised end slopes of the strokes that give speed V at contact (<= 3 keeps them monotone).
-        self.slope_in = min(speed * sw.forward_swing_s / back, 3.0)
-        self.slope_out = min(speed * (sw.forward_swing_s + sw.follow_through_s) / follow, 3.0)
+        self.slope_in = min(rate * t_in / self.theta_back, 3.0)
+        self.slope_out = min(rate * t_out / self.theta_follow, 3.0)
+        self.cock = self.turned(-self.theta_back)
+        self.follow = self.turned(self.theta_follow)
         self.ready = make_transform(quat_wxyz_to_matrix(np.asarray(config.q_pelvis_ready_wxyz)), np.asarray(config.p_pelvis_ready_m))
+
+    def turned(self, angle_rad: float, T: np.ndarray | None = None) -> np.ndarray:
+        """A pose (default: the contact pose) turned rigidly by angle_rad about the vertical stroke axis."""
+        return turn_about_axis(self.contact if T is None else T, angle_rad, self.p_axis)
+
+
+def turn_about_axis(T: np.ndarray, angle_rad: float, p_axis: np.ndarray) -> np.ndarray:
+    """T (4, 4) turned by angle_rad about the vertical axis through p_axis (3,)."""
+    R = rot_z(angle_rad)
+    A = make_transform(R, np.asarray(p_axis, dtype=float) - R @ np.asarray(p_axis, dtype=float))
+    return A @ T
+
+
+class StrokeTarget(NamedTuple):
+    """Right VR wrist target (4, 4) and the stroke's torso yaw (None outside the swing) with its blend weight."""
+
+    T_pelvis_right_wrist: np.ndarray
+    yaw_rad: float | None
+    blend: float
+
+
+def stroke_target(
+    status: SwingStatus, T_world_pelvis: np.ndarray, config: TargetConfig, *,
+    approach_plan: InterceptPlan | None = None, look_yaw_rad: float = 0.0,
+) -> StrokeTarget:
+    """Right VR wrist target and torso (head) yaw of the stroke for the swing status (ready pose when idle).
+
+    In APPROACH with a plan the arm takes its contact posture early (the contact pose turned by the torso's
+    ball-looking yaw ``look_yaw_rad``), so that the backswing only turns the torso."""
+    ready = make_transform(quat_wxyz_to_matrix(np.asarray(config.q_pelvis_ready_wxyz)), np.asarray(config.p_pelvis_ready_m))
+    plan, tl, t = status.committed_plan, status.timeline, status.t_s
+    if status.phase == SwingPhase.APPROACH and approach_plan is not None and approach_plan.valid:
+        k = SwingKeyframes(approach_plan, invert_transform(T_world_pelvis), config)
+        return StrokeTarget(k.turned(look_yaw_rad), None, 0.0)
+    if plan is None or tl is None or not (status.phase.is_swinging or status.phase == SwingPhase.RECOVER):
+        return StrokeTarget(ready, None, 0.0)
+    k = SwingKeyframes(plan, invert_transform(T_world_pelvis), config)
+    t = t + config.tracking_lead_s
+    if t < tl.t_cock_s:
+        s = minimum_jerk(_frac(t, tl.t_start_s, tl.t_cock_s))
+        angle = (1.0 - s) * look_yaw_rad - s * k.theta_back
+        return StrokeTarget(k.turned(angle), angle, 1.0)
+    if t < tl.t_contact_s:
+        angle = -k.theta_back * (1.0 - ease_in(_frac(t, tl.t_cock_s, tl.t_contact_s), k.slope_in))
+        return StrokeTarget(k.turned(angle), angle, 1.0)
+    if t < tl.t_follow_end_s:
+        angle = k.theta_follow * ease_out(_frac(t, tl.t_contact_s, tl.t_follow_end_s), k.slope_out)
+        return StrokeTarget(k.turned(angle), angle, 1.0)
+    s = minimum_jerk(_frac(t, tl.t_follow_end_s, tl.t_recover_end_s))
+    return StrokeTarget(interpolate_pose(k.follow, k.ready, s), k.theta_follow, 1.0 - s)
 
 
 def right_wrist_target(
     status: SwingStatus, T_world_pelvis: np.ndarray, config: TargetConfig
 ) -> np.ndarray:
     """Right VR wrist target (4, 4) in the pelvis frame for the swing status (ready pose when idle)."""
-    ready = make_transform(quat_wxyz_to_matrix(np.asarray(config.q_pelvis_ready_wxyz)), np.asarray(config.p_pelvis_ready_m))
-    plan, tl, t = status.committed_plan, status.timeline, status.t_s
-    if plan is None or tl is None or not (status.phase.is_swinging or status.phase == SwingPhase.RECOVER):
-        return ready
-    k = SwingKeyframes(plan, invert_transform(T_world_pelvis), config)
-    t = t + config.tracking_lead_s
-    if t < tl.t_cock_s:
-        return interpolate_pose(k.ready, k.cock, minimum_jerk(_frac(t, tl.t_start_s, tl.t_cock_s)))
-    if t < tl.t_contact_s:
-        return interpolate_pose(k.cock, k.contact, ease_in(_frac(t, tl.t_cock_s, tl.t_contact_s), k.slope_in))
-    if t < tl.t_follow_end_s:
-        return interpolate_pose(k.contact, k.follow, ease_out(_frac(t, tl.t_contact_s, tl.t_follow_end_s), k.slope_out))
-    return interpolate_pose(k.follow, k.ready, minimum_jerk(_frac(t, tl.t_follow_end_s, tl.t_recover_end_s)))
+    return stroke_target(status, T_world_pelvis, config).T_pelvis_right_wrist
 
 
-def head_target(p_pelvis_look: np.ndarray | None, config: TargetConfig) -> np.ndarray:
-    """Head (torso + 0.35 m) target (4, 4): forward axis towards a pelvis-frame point, within the limits."""
+def head_target(
+    p_pelvis_look: np.ndarray | None, config: TargetConfig, stroke_yaw_rad: float | None = None, blend: float = 0.0
+) -> np.ndarray:
+    """Head (torso + 0.35 m) target (4, 4): forward axis towards a pelvis-frame point, within the limits;
+    during a stroke its yaw is blended (weight ``blend``) onto the stroke's torso yaw, level."""
     p_torso = np.asarray(config.p_pelvis_torso_m)
     head_offset = np.asarray(config.p_pelvis_head_m) - p_torso
     yaw = pitch = 0.0
@@ -177,6 +239,9 @@ def head_target(p_pelvis_look: np.ndarray | None, config: TargetConfig) -> np.nd
         d = np.asarray(p_pelvis_look, dtype=float) - np.asarray(config.p_pelvis_head_m)
         yaw = float(np.clip(math.atan2(d[1], d[0]), -config.head_yaw_limit_rad, config.head_yaw_limit_rad))
         pitch = float(np.clip(math.atan2(-d[2], math.hypot(d[0], d[1])), -config.head_pitch_limit_rad, config.head_pitch_limit_rad))
+    if stroke_yaw_rad is not None:
+        w = min(max(float(blend), 0.0), 1.0)
+        yaw, pitch = (1.0 - w) * yaw + w * float(stroke_yaw_rad), (1.0 - w) * pitch
     c, s = math.cos(pitch), math.sin(pitch)
     R = rot_z(yaw) @ np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
     return make_transform(R, p_torso + R @ head_offset)
@@ -247,11 +312,17 @@ def compute_task_command(
     elif active is not None:
         look_world = active.p_world_hit
     look_pelvis = None if look_world is None else T_pelvis_world[:3, :3] @ look_world + T_pelvis_world[:3, 3]
-    T_head = head_target(look_pelvis, config)
+    T_look = head_target(look_pelvis, config)
+    look_yaw = math.atan2(T_look[1, 0], T_look[0, 0])
+    stroke = stroke_target(swing_status, T_world_pelvis, config, approach_plan=active, look_yaw_rad=look_yaw)
+    T_head = head_target(look_pelvis, config, stroke.yaw_rad, stroke.blend)
     T_left = make_transform(
         quat_wxyz_to_matrix(np.asarray(config.q_pelvis_left_support_wxyz)), np.asarray(config.p_pelvis_left_support_m)
     )
-    T_right = right_wrist_target(swing_status, T_world_pelvis, config)
+    if stroke.yaw_rad is not None:
+        # The support arm turns with the torso.
+        T_left = turn_about_axis(T_left, stroke.blend * stroke.yaw_rad, np.asarray(config.p_pelvis_swing_axis_m))
+    T_right = stroke.T_pelvis_right_wrist
     height = active.base_height_m if active is not None else NOMINAL_PELVIS_HEIGHT_M
     stepping_in = phase in (SwingPhase.COCK, SwingPhase.CONTACT) and t_before_contact(swing_status)
     if active is not None and (phase == SwingPhase.APPROACH or stepping_in):
