@@ -192,8 +192,11 @@ def test_param_slider_follows_outside_changes_but_not_a_stale_runtime_value(cons
 
     import cyboracket_console.viser_app.panels as panels
 
+    from cyboracket_console.params import DEFAULT_REGISTRY
+
     app, rt = console
-    panel = app.params_panel
+    # A panel of its own, so the console's drawing thread cannot update it meanwhile.
+    panel = panels.ParamsPanel(app.server.gui, lambda c: None, DEFAULT_REGISTRY, app.config.params_dir)
     monkeypatch.setattr(panels, "USER_EDIT_HOLD_S", 0.0)  # no grace time: only the change test protects
     snap = rt.snapshot()
     base = dict(snap.params)
