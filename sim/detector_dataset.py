@@ -108,7 +108,6 @@ def build_scene(fovy_deg: float, width: int, height: int) -> mujoco.MjModel:
     spec = mujoco.MjSpec()
     spec.visual.global_.offwidth = max(width, 640)
     spec.visual.global_.offheight = max(height, 480)
-    spec.visual.quality.offsamples = 4
     spec.stat.extent = 40.0
     spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
                      rgb1=[0.6, 0.75, 0.95], rgb2=[0.95, 0.95, 1.0], width=64, height=64)
@@ -338,8 +337,32 @@ class TrainingCrop:
     ignore: tuple[np.ndarray, ...]
 
 
-def training_crops(sample: DatasetSample, crop_size: int, rng: np.random.Generator) -> list[TrainingCrop]:
-    """Crops for training: one around the ball (random placement), one anywhere, one on a distractor."""
+def hard_negative_centre(rgb: np.ndarray, crop_size: int, rng: np.random.Generator, candidates: int = 12) -> tuple[float, float]:
+    """Of ``candidates`` random crop centres, the one whose crop looks most like clutter a ball could hide in:
+    most pixels of tennis-like hue (yellow-green, saturated) plus the strongest texture (gradient energy)."""
+    h, w = rgb.shape[:2]
+    small = cv2.resize(rgb, (w // 4, h // 4), interpolation=cv2.INTER_AREA)
+    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV_FULL).astype(np.float32)
+    hue_deg = hsv[..., 0] * 360.0 / 256.0
+    ballish = ((hue_deg >= 40) & (hue_deg <= 110) & (hsv[..., 1] >= 64) & (hsv[..., 2] >= 50)).astype(np.float32)
+    grey = cv2.cvtColor(small, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    texture = np.abs(cv2.Laplacian(grey, cv2.CV_32F)) / 255.0
+    score_map = ballish + texture
+    best, best_score = (w / 2, h / 2), -1.0
+    q = max(crop_size // 8, 1)  # half crop in the quarter-resolution map
+    for _ in range(candidates):
+        cu, cv = rng.uniform(0, w), rng.uniform(0, h)
+        x, y = int(cu / 4), int(cv / 4)
+        score = float(score_map[max(y - q, 0) : y + q, max(x - q, 0) : x + q].mean())
+        if score > best_score:
+            best, best_score = (cu, cv), score
+    return best
+
+
+def training_crops(sample: DatasetSample, crop_size: int, rng: np.random.Generator,
+                   hard_negatives: bool = True) -> list[TrainingCrop]:  # fmt: skip
+    """Crops for training: one around the ball (random placement), one anywhere, one on a distractor,
+    and (``hard_negatives``) one on the most ball-coloured / textured patch of the frame."""
     h, w = sample.rgb.shape[:2]
     centres = []
     margin = 6
@@ -347,6 +370,8 @@ def training_crops(sample: DatasetSample, crop_size: int, rng: np.random.Generat
         cu, cv = (sample.ball.box[0] + sample.ball.box[2]) / 2, (sample.ball.box[1] + sample.ball.box[3]) / 2
         centres.append((cu + rng.uniform(-1, 1) * (crop_size / 2 - margin), cv + rng.uniform(-1, 1) * (crop_size / 2 - margin)))
     centres.append((rng.uniform(0, w), rng.uniform(0, h)))
+    if hard_negatives:
+        centres.append(hard_negative_centre(sample.rgb, crop_size, rng))
     if sample.distractors:
         d = sample.distractors[rng.integers(len(sample.distractors))]
         centres.append(((d.box[0] + d.box[2]) / 2 + rng.uniform(-20, 20), (d.box[1] + d.box[3]) / 2 + rng.uniform(-20, 20)))

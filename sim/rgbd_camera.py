@@ -42,6 +42,7 @@ log = logging.getLogger(__name__)
 ROBOT_MESH_GROUP = 2
 ROBOT_PRIMITIVE_GROUP = 3
 R_MJCAM_OPTICAL = np.diag([1.0, -1.0, -1.0])  # optical axes expressed in MuJoCo's camera axes
+SKY_FRACTION_OF_ZFAR = 0.25  # planar depth beyond this fraction of the far plane is the skybox: no return
 
 
 class CameraConfigError(ValueError):
@@ -65,7 +66,9 @@ class RgbdCameraConfig:
     motion_blur_px: length of a global linear blur (camera motion) [px], 0 disables;
     motion_blur_angle_rad: its direction in the image [rad];
     shadows, reflections: MuJoCo render effects; off by default, as shadow maps dominate software
-    (EGL/llvmpipe) render time and a D455 colour stream gains nothing the detector needs from them.
+    (EGL/llvmpipe) render time and a D455 colour stream gains nothing the detector needs from them;
+    msaa_samples: multisample anti-aliasing of the offscreen buffer [-]; 0 by default, as 4x MSAA
+    costs 2-3x the render time in software and the detector is trained on the same setting.
     """
 
     width: int = 424
@@ -87,10 +90,13 @@ class RgbdCameraConfig:
     motion_blur_angle_rad: float = 0.0
     shadows: bool = False
     reflections: bool = False
+    msaa_samples: int = 0
 
     def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0 or self.rate_hz <= 0:
             raise CameraConfigError(f"width, height and rate_hz must be positive, got {self}")
+        if self.msaa_samples < 0 or self.max_shadow_px < 0:
+            raise CameraConfigError(f"msaa_samples and max_shadow_px must be >= 0, got {self.msaa_samples}, {self.max_shadow_px}")
         if not 0 < self.min_range_m < self.max_range_m:
             raise CameraConfigError(f"need 0 < min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}")
 
@@ -109,38 +115,70 @@ def camera_pose_world(data: mujoco.MjData, camera_id: int) -> np.ndarray:
     return T
 
 
+def stereo_shadow_mask(z_m: np.ndarray, fx_px: float, max_shadow_px: int) -> np.ndarray:
+    """Background pixels the right imager cannot see (H, W) bool, for planar depth ``z_m`` [m].
+
+    Pixel j is occluded when some pixel k = 1..max_shadow_px columns to its right has a disparity
+    larger by more than k + 0.5 px (it hides j). max_k (disp[j + k] - k) is a dilation with a
+    sloped structuring element, built in log2(max_shadow_px) steps by window doubling:
+    M_n covers k in 1..n and M_2n[j] = max(M_n[j], M_n[j + n] - n).
+    """
+    h, w = z_m.shape
+    if max_shadow_px <= 0 or w < 2:
+        return np.zeros((h, w), bool)
+    disp = (fx_px * D455_BASELINE_M) / np.maximum(z_m, 1e-6)
+    reach = np.full((h, w), -np.inf, dtype=disp.dtype)  # M_n[j] = max_{k=1..n} disp[j + k] - k
+    reach[:, :-1] = disp[:, 1:] - 1.0
+    n = 1
+    while 2 * n <= max_shadow_px:
+        if n < w:
+            np.maximum(reach[:, :-n], reach[:, n:] - n, out=reach[:, :-n])
+        n *= 2
+    if n < max_shadow_px:  # cover n+1..max_shadow_px with a shifted copy of M_n (max is idempotent)
+        r = max_shadow_px - n
+        if r < w:
+            reach[:, :-r] = np.maximum(reach[:, :-r], reach[:, r:] - r)
+    return reach > disp + 0.5
+
+
 def apply_depth_model(
     depth_true_m: np.ndarray, config: RgbdCameraConfig, fx_px: float, rng: np.random.Generator
 ) -> np.ndarray:
-    """Corrupt a perfect planar depth image (H, W) [m] like a D455; returns float32 with 0 = invalid."""
-    z = depth_true_m.astype(np.float64)
-    valid = (z >= config.min_range_m) & (z <= config.max_range_m) & np.isfinite(z)
-    z = np.where(np.isfinite(z), z, 1e6)  # no return (sky) behaves as very far for the edge tests
+    """Corrupt a perfect planar depth image (H, W) [m] like a D455; returns float32 with 0 = invalid.
+
+    Vectorised (a few passes over the image): the random draws touch only the pixels they can
+    change (edge holes: the foreground rim; dropouts: a binomial count of random pixels).
+    """
+    z = np.asarray(depth_true_m, dtype=np.float32)
+    finite = np.isfinite(z)
+    valid = finite & (z >= config.min_range_m) & (z <= config.max_range_m)
+    z = np.where(finite, z, np.float32(1e6))  # no return (sky) behaves as very far for the edge tests
     h, w = z.shape
     if config.stereo_shadow:
-        # The right imager cannot see background just left of a nearer object: pixel j is occluded if
-        # some pixel k columns to its right has a disparity larger by more than k (it hides j).
-        disp = fx_px * D455_BASELINE_M / np.maximum(z, 1e-6)
-        shadow = np.zeros_like(valid)
-        for k in range(1, config.max_shadow_px + 1):
-            shadow[:, : w - k] |= disp[:, k:] - k > disp[:, : w - k] + 0.5
-        valid &= ~shadow
+        valid &= ~stereo_shadow_mask(z, fx_px, config.max_shadow_px)
     if config.edge_hole_prob > 0:
         jump = np.zeros_like(valid)
-        rel = config.edge_jump_rel
-        dx = np.abs(np.diff(z, axis=1)) > rel * np.minimum(z[:, 1:], z[:, :-1])
-        dy = np.abs(np.diff(z, axis=0)) > rel * np.minimum(z[1:], z[:-1])
+        rel = np.float32(config.edge_jump_rel)
+        zl, zr = z[:, :-1], z[:, 1:]
+        dx = np.abs(zr - zl) > rel * np.minimum(zr, zl)
+        zu, zd = z[:-1], z[1:]
+        dy = np.abs(zd - zu) > rel * np.minimum(zd, zu)
         # Mark only the nearer side of each jump: the foreground rim that stereo matching erodes.
-        jump[:, 1:] |= dx & (z[:, 1:] < z[:, :-1])
-        jump[:, :-1] |= dx & (z[:, :-1] < z[:, 1:])
-        jump[1:] |= dy & (z[1:] < z[:-1])
-        jump[:-1] |= dy & (z[:-1] < z[1:])
-        valid &= ~(jump & (rng.random((h, w)) < config.edge_hole_prob))
+        jump[:, 1:] |= dx & (zr < zl)
+        jump[:, :-1] |= dx & (zl < zr)
+        jump[1:] |= dy & (zd < zu)
+        jump[:-1] |= dy & (zu < zd)
+        rim = np.flatnonzero(jump & valid)
+        valid.flat[rim[rng.random(rim.size) < config.edge_hole_prob]] = False
     if config.dropout_prob > 0:
-        valid &= rng.random((h, w)) >= config.dropout_prob
+        n_drop = rng.binomial(h * w, config.dropout_prob)
+        valid.flat[rng.integers(0, h * w, n_drop)] = False
+    out = np.zeros((h, w), np.float32)
+    zv = z[valid]
     if config.depth_noise:
-        z = z + rng.standard_normal((h, w)) * d455_depth_sigma_m(np.where(valid, z, 0.0), focal_px=config.stereo_focal_px)
-    out = np.where(valid & (z > 0), z, 0.0).astype(np.float32)
+        sigma = d455_depth_sigma_m(zv, focal_px=config.stereo_focal_px).astype(np.float32)
+        zv = zv + rng.standard_normal(zv.size, dtype=np.float32) * sigma
+    out[valid] = np.maximum(zv, 0.0)
     return out
 
 
@@ -166,6 +204,25 @@ def linear_blur_kernel(length_px: float, angle_rad: float) -> np.ndarray:
         x, y = c + t * np.cos(angle_rad), c + t * np.sin(angle_rad)
         k[int(round(y)), int(round(x))] += 1.0
     return k / k.sum()
+
+
+def _make_offscreen_context(model: mujoco.MjModel, width: int, height: int, msaa_samples: int):
+    """An EGL/OSMesa GL context and an offscreen MjrContext with ``msaa_samples`` (model left unchanged)."""
+    from mujoco import gl_context
+
+    if gl_context.GLContext is None:
+        raise CameraConfigError("no OpenGL backend for offscreen rendering (set MUJOCO_GL=egl or osmesa)")
+    gl = gl_context.GLContext(width, height)
+    gl.make_current()
+    saved = model.vis.quality.offsamples
+    model.vis.quality.offsamples = msaa_samples
+    try:
+        context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
+    finally:
+        model.vis.quality.offsamples = saved
+    mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, context)
+    context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # read back reverse-Z: 1 at near, 0 at far
+    return gl, context
 
 
 class HeadRgbdCamera:
@@ -194,34 +251,50 @@ class HeadRgbdCamera:
         self.camera_id = cam_id
         self.camera_name = camera_name
         self.intrinsics = intrinsics_from_fovy(float(model.cam_fovy[cam_id]), config.width, config.height)
-        self._renderer = mujoco.Renderer(model, config.height, config.width)
-        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(config.shadows)
-        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = int(config.reflections)
+        self._gl, self._context = _make_offscreen_context(model, config.width, config.height, config.msaa_samples)
+        self._scene = mujoco.MjvScene(model, maxgeom=max(1000, 2 * model.ngeom))
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(config.shadows)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = int(config.reflections)
+        self._mjv_camera = mujoco.MjvCamera()
+        self._mjv_camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._mjv_camera.fixedcamid = cam_id
+        self._rect = mujoco.MjrRect(0, 0, config.width, config.height)
         self._option = mujoco.MjvOption()
         self._option.geomgroup[ROBOT_MESH_GROUP] = 0
         self._option.geomgroup[ROBOT_PRIMITIVE_GROUP] = 0
+        # Reused buffers: the GL read-back targets (rows bottom-up, as OpenGL stores them).
+        self._rgb_gl = np.empty((config.height, config.width, 3), np.uint8)
+        self._depth_gl = np.empty((config.height, config.width), np.float32)
         self._rng = np.random.default_rng(seed)
         self._frame_id = 0
         self._next_capture_s: float | None = None
         self._pending: collections.deque[RgbdFrame] = collections.deque()
 
     def render_raw(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """Perfect rendered colour (H, W, 3) uint8 and planar depth (H, W) float32 [m]."""
-        r = self._renderer
-        r.update_scene(data, camera=self.camera_id, scene_option=self._option)
-        rgb = r.render().copy()
-        r.enable_depth_rendering()
-        sky = r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]
-        r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0  # the sky has no depth; drawing it costs ~1/3 of a pass
-        try:
-            r.update_scene(data, camera=self.camera_id, scene_option=self._option)
-            depth = r.render().copy()
-        finally:
-            r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = sky
-            r.disable_depth_rendering()
-        far = self.model.stat.extent * self.model.vis.map.zfar
-        depth[depth >= 0.999 * far] = np.inf  # sky: no return
-        return rgb, depth
+        """Perfect rendered colour (H, W, 3) uint8 and planar depth (H, W) float32 [m, inf = no return].
+
+        One scene update and one colour pass: the depth comes from the same pass's depth buffer,
+        read back reverse-Z (1 at near, 0 at far) together with the colour in one ``mjr_readPixels``.
+        Transparent geoms (the net's mesh, racket strings) do not write depth in a colour pass, so
+        the depth sees through them, as a stereo pair mostly does through a net.
+        """
+        self._gl.make_current()
+        mujoco.mjv_updateScene(self.model, data, self._option, None, self._mjv_camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        mujoco.mjr_readPixels(self._rgb_gl, self._depth_gl, self._rect, self._context)
+        rgb = self._rgb_gl[::-1].copy()
+        return rgb, self._linear_depth(self._depth_gl[::-1])
+
+    def _linear_depth(self, d_ndc: np.ndarray) -> np.ndarray:
+        """Reverse-Z window depth (H, W) -> planar depth [m]; the cleared far plane (sky) -> inf."""
+        extent = self.model.stat.extent
+        near, far = np.float64(self.model.vis.map.znear * extent), np.float64(self.model.vis.map.zfar * extent)
+        # Reverse-Z perspective: d = n (f - z) / (z (f - n))  <=>  z = d_coef / (d + c_coef).
+        c_coef = near / (far - near)
+        d_coef = far * near / (far - near)
+        depth = (d_coef / (d_ndc.astype(np.float64) + c_coef)).astype(np.float32)
+        depth[depth >= SKY_FRACTION_OF_ZFAR * far] = np.inf  # skybox (drawn at ~0.5-0.7 zfar) or cleared buffer: no return
+        return depth
 
     def capture(self, data: mujoco.MjData, metadata: dict | None = None) -> RgbdFrame:
         """Render a frame now (capture time = ``data.time``), with the RGB and depth models applied."""
@@ -243,13 +316,20 @@ class HeadRgbdCamera:
         self._frame_id += 1
         return frame
 
-    def step(self, data: mujoco.MjData) -> list[RgbdFrame]:
+    def reset(self) -> None:
+        """Forget the capture schedule and frames in flight (a new episode starts at the next ``step``)."""
+        self._next_capture_s = None
+        self._pending.clear()
+
+    def step(self, data: mujoco.MjData, metadata: dict | None = None) -> list[RgbdFrame]:
         """Capture if a frame is due at ``data.time``; return frames that became available."""
         t = float(data.time)
+        if self._next_capture_s is not None and t + 1e-9 < self._next_capture_s - 1.0 / self.config.rate_hz:
+            self.reset()  # time went backwards: the world was reset
         if self._next_capture_s is None:
             self._next_capture_s = t
         if t + 1e-9 >= self._next_capture_s:
-            self._pending.append(self.capture(data))
+            self._pending.append(self.capture(data, metadata))
             period = 1.0 / self.config.rate_hz
             self._next_capture_s += period * max(1, int(np.floor((t - self._next_capture_s) / period)) + 1)
         ready = []
@@ -258,4 +338,15 @@ class HeadRgbdCamera:
         return ready
 
     def close(self) -> None:
-        self._renderer.close()
+        """Free the GL context (idempotent); call from the thread that made the camera."""
+        if self._context is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._context = None
+            self._gl.free()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: the GL library may already be gone
+            pass

@@ -9,7 +9,7 @@ import pytest  # noqa: E402
 from pipeline.frames import invert_transform  # noqa: E402
 from pipeline.perception.depth import DepthEstimate, estimate_depth  # noqa: E402
 from pipeline.perception.geometry import backproject_pixel, project_point  # noqa: E402
-from sim.rgbd_camera import HeadRgbdCamera, RgbdCameraConfig  # noqa: E402
+from sim.rgbd_camera import HeadRgbdCamera, RgbdCameraConfig, camera_pose_world  # noqa: E402
 
 XML = """
 <mujoco>
@@ -97,3 +97,40 @@ def test_rate_and_latency_schedule():
     np.testing.assert_allclose(np.diff(t_caps), 0.01, atol=1e-9)
     assert len(frames) == 8  # captures at 0..0.07 s become available by 0.098 s
     assert all(t_avail >= f.t_s + 0.02 - 1e-9 for t_avail, f in frames)
+
+
+def test_stereo_shadow_is_the_disparity_gap_left_of_a_near_object():
+    from pipeline.perception.geometry import D455_BASELINE_M
+    from sim.rgbd_camera import stereo_shadow_mask
+
+    fx, z_far, z_near, edge = 300.0, 10.0, 2.0, 200
+    z = np.full((4, 424), z_far, np.float32)
+    z[:, edge:] = z_near  # a near object covering everything right of column 200
+    shadow = stereo_shadow_mask(z, fx, max_shadow_px=24)
+    gap = fx * D455_BASELINE_M * (1 / z_near - 1 / z_far)  # 11.4 px of background the right imager cannot see
+    cols = np.flatnonzero(shadow[0])
+    assert np.all(shadow == shadow[0])  # the same on every row
+    assert cols.max() == edge - 1 and not shadow[:, edge:].any()  # only background, only left of the object
+    assert abs(cols.size - (gap - 0.5)) <= 1.0
+    capped = stereo_shadow_mask(np.where(z == z_near, np.float32(0.5), z), fx, max_shadow_px=24)
+    assert np.flatnonzero(capped[0]).size == 24  # a very near object: the shadow is capped
+
+
+def test_sky_has_no_depth_and_colour_and_depth_come_from_one_pass():
+    p_world = np.array([4.0, 0.2, 1.0])
+    model = mujoco.MjModel.from_xml_string(XML.format(x=p_world[0], y=p_world[1], z=p_world[2]))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = HeadRgbdCamera(model, "head_rgbd", RgbdCameraConfig())
+    try:
+        rgb, depth = cam.render_raw(data)
+        T = camera_pose_world(data, cam.camera_id)
+    finally:
+        cam.close()
+    p_cam = (invert_transform(T) @ np.append(p_world, 1.0))[:3]
+    u, v = project_point(p_cam, cam.intrinsics)
+    # The ball's centre pixel: planar depth of the near surface (Z - r, to first order), yellow-green colour.
+    assert abs(depth[int(v), int(u)] - (p_cam[2] - 0.0335)) < 0.01
+    assert rgb[int(v), int(u), 1] > rgb[int(v), int(u), 2] + 30
+    assert np.isinf(depth[0]).all()  # the top row sees only sky (the wall at 25 m is 6 m high): no return
+    assert np.isfinite(depth[-1]).all() and (depth[-1] < 10).all()  # the bottom row sees the ground a few metres ahead
