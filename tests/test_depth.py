@@ -30,3 +30,55 @@ def test_sigma_grows_with_range():
     near = estimate_depth(np.full((9, 9), 2.0, np.float32), (4.5, 4.5), 3.0)
     far = estimate_depth(np.full((9, 9), 8.0, np.float32), (4.5, 4.5), 3.0)
     assert far.sigma_z_m > 4 * near.sigma_z_m
+
+
+def _far_ball_window(z_ball, z_wall, ball_px, rng, drop_ball=True):
+    """A depth window around a ball of ``ball_px`` diameter at z_ball in front of a wall at z_wall."""
+    depth = (z_wall + rng.normal(0, d455_depth_sigma_m(z_wall), (15, 15))).astype(np.float32)
+    yy, xx = np.mgrid[0:15, 0:15] + 0.5
+    disc = (xx - 7.5) ** 2 + (yy - 7.5) ** 2 <= (ball_px / 2) ** 2
+    depth[disc] = 0.0 if drop_ball else z_ball
+    return depth
+
+
+def test_far_ball_without_its_depth_pixels_uses_the_box_range_not_the_wall():
+    from pipeline.perception.depth import BALL_DIAMETER_M, box_range
+
+    rng = np.random.default_rng(1)
+    f = 227.3  # 424-px-wide D455 colour stream
+    for z_true in (9.0, 11.0, 14.0):
+        d_true = f * BALL_DIAMETER_M / z_true
+        depth = _far_ball_window(z_true, 18.0, d_true, rng)
+        naive = estimate_depth(depth, (7.5, 7.5), d_true / 2)
+        assert isinstance(naive, DepthEstimate) and naive.z_m > 17.0  # the ungated estimate is the wall
+        for d_obs in (d_true - 0.3, d_true, d_true + 0.3):  # the detector's diameter error is ~0.3 px rms
+            est = estimate_depth(depth, (7.5, 7.5), d_obs / 2, diameter_px=d_obs, focal_px=f)
+            assert isinstance(est, DepthEstimate) and est.source == "box" and est.n_valid == 0
+            assert abs(est.z_m - z_true) <= 3 * est.sigma_z_m  # honest: the truth within 3 sigma
+            assert (est.z_m, est.sigma_z_m) == box_range(d_obs, f)
+            assert est.sigma_z_m > 10 * d455_depth_sigma_m(z_true) / 2  # and far less certain than stereo
+
+
+def test_gate_keeps_the_ball_pixels_and_drops_background_and_foreground():
+    rng = np.random.default_rng(2)
+    f, z_true = 227.3, 5.0
+    d = f * 0.067 / z_true  # 3 px
+    depth = _far_ball_window(z_true, 9.0, d, rng, drop_ball=False)
+    depth[0:3, :] = 1.0  # something near (a racket) in the top rows of the window
+    gated = estimate_depth(depth, (7.5, 7.5), 7.0, diameter_px=d, focal_px=f)  # a wide window reaching both
+    assert isinstance(gated, DepthEstimate) and gated.source == "stereo"
+    assert abs(gated.z_m - (z_true + 0.0223)) < 0.05
+    ungated = estimate_depth(depth, (7.5, 7.5), 7.0)
+    assert abs(ungated.z_m - 1.0) < 0.1  # the nearest-mode search alone locks on the foreground
+
+
+def test_gate_without_fallback_reports_inconsistent_depth():
+    from pipeline.perception.depth import DepthConfig
+
+    cfg = DepthConfig(box_fallback=False)
+    depth = _far_ball_window(5.0, 9.0, 3.0, np.random.default_rng(3))  # ball pixels lost, wall 4 m behind
+    est = estimate_depth(depth, (7.5, 7.5), 3.0, cfg, diameter_px=3.0, focal_px=227.3)  # window reaching the wall
+    assert isinstance(est, NoDepth) and est.reason == "inconsistent_with_box"
+    depth = _far_ball_window(14.0, 16.0, 1.1, np.random.default_rng(3), drop_ball=False)
+    est = estimate_depth(depth, (7.5, 7.5), 0.55, cfg, diameter_px=1.1, focal_px=227.3)
+    assert isinstance(est, NoDepth) and est.reason == "beyond_stereo_range"

@@ -4,7 +4,9 @@ Pixel uncertainty (paper eq. uvz_cov): sigma_u = sigma_v = sqrt(s0^2 + (k_size *
 with s0 a base localisation error [px], d the box diameter [px] (larger boxes localise their centre
 less exactly in absolute pixels), |v| the track's image speed [px/s] and t_exp the exposure [s]
 (a blur streak of length L has a centre uncertainty of L / sqrt(12)); every extrapolated frame
-multiplies it by (1 + missed_frames). sigma_Z comes from ``estimate_depth``.
+multiplies it by (1 + missed_frames). sigma_Z comes from ``estimate_depth``, gated by the box-size
+range Z_box = f D / d (``box_range_gate``; d = the smaller side of the tracked box, as motion blur
+stretches only the other); a frame without depth then still gives a measurement from Z_box.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.perception.depth import DepthConfig, DepthEstimate, NoDepth, estimate_depth
+from pipeline.perception.depth import DepthConfig, DepthEstimate, NoDepth, box_range, estimate_depth
 from pipeline.perception.detection import Detection
 from pipeline.perception.detector import DEFAULT_WEIGHTS, BallDetector, DetectorConfig
 from pipeline.perception.geometry import measurement_in_frame
@@ -40,6 +42,7 @@ class PerceptionConfig:
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     depth: DepthConfig = field(default_factory=DepthConfig)
     pixel_sigma: PixelSigmaConfig = field(default_factory=PixelSigmaConfig)
+    box_range_gate: bool = True
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,6 +57,7 @@ class BallMeasurement:
     uvz: tuple[float, float, float]
     sigma_uvz: tuple[float, float, float]
     n_depth_samples: int
+    depth_source: str = "stereo"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,9 +110,15 @@ class PerceptionFrontend:
         tracked = self.tracker.update(frame.t_s, filtered.accepted, meta)
         t3 = time.perf_counter()
         depth, measurement = None, None
-        if tracked is not None and frame.depth_m is not None:
-            half = float(tracked.box[2] - tracked.box[0]) / 2
-            depth = estimate_depth(frame.depth_m, tracked.center_uv, half, self.config.depth)
+        if tracked is not None and (frame.depth_m is not None or self.config.box_range_gate):
+            width, height = float(tracked.box[2] - tracked.box[0]), float(tracked.box[3] - tracked.box[1])
+            diameter = min(width, height) if self.config.box_range_gate and min(width, height) > 0 else None
+            if frame.depth_m is not None:
+                depth = estimate_depth(frame.depth_m, tracked.center_uv, width / 2, self.config.depth,
+                                       diameter_px=diameter, focal_px=frame.intrinsics.fx if diameter else None)  # fmt: skip
+            elif diameter is not None:
+                z_box, sigma_box = box_range(diameter, frame.intrinsics.fx, self.config.depth)
+                depth = DepthEstimate(z_m=z_box, sigma_z_m=sigma_box, n_valid=0, source="box")
             if isinstance(depth, DepthEstimate):
                 s_px = pixel_sigma(tracked, self.config.pixel_sigma)
                 sig = (s_px, s_px, depth.sigma_z_m)
@@ -116,7 +126,8 @@ class PerceptionFrontend:
                 p_cam, R_cam = measurement_in_frame(u, v, depth.z_m, sig, frame.intrinsics, np.eye(4))
                 p_w, R_w = measurement_in_frame(u, v, depth.z_m, sig, frame.intrinsics, T_world_camera)
                 measurement = BallMeasurement(t_s=frame.t_s, p_world=p_w, R_world=R_w, p_camera=p_cam, R_camera=R_cam,
-                                              uvz=(u, v, depth.z_m), sigma_uvz=sig, n_depth_samples=depth.n_valid)
+                                              uvz=(u, v, depth.z_m), sigma_uvz=sig, n_depth_samples=depth.n_valid,
+                                              depth_source=depth.source)
         t4 = time.perf_counter()
         timings.update(detect=1e3 * (t1 - t0), filter=1e3 * (t2 - t1), track=1e3 * (t3 - t2), depth=1e3 * (t4 - t3),
                        total=1e3 * (t4 - t0))
