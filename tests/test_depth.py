@@ -82,3 +82,59 @@ def test_gate_without_fallback_reports_inconsistent_depth():
     depth = _far_ball_window(14.0, 16.0, 1.1, np.random.default_rng(3), drop_ball=False)
     est = estimate_depth(depth, (7.5, 7.5), 0.55, cfg, diameter_px=1.1, focal_px=227.3)
     assert isinstance(est, NoDepth) and est.reason == "beyond_stereo_range"
+
+
+WALL_XML = """
+<mujoco>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <worldbody>
+    <light pos="0 0 10" dir="0 0 -1" directional="true"/>
+    <geom type="plane" size="30 30 .1" rgba=".2 .3 .6 1"/>
+    <geom name="wall" type="box" pos="{wall} 0 3" size=".1 30 3" rgba=".45 .4 .4 1"/>
+    <body name="ball" mocap="true" pos="{x} {y} {z}">
+      <geom type="sphere" size=".0335" rgba=".8 1 .1 1" contype="0" conaffinity="0"/>
+    </body>
+    <body pos="0 0 1.25" xyaxes="0 -1 0 0.05 0 1">
+      <camera name="head_rgbd" fovy="{fovy}"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_rendered_far_ball_in_front_of_a_wall_has_an_honest_range():
+    """The wall (in the D455's range) fills the window around a 1-2 px ball: the range error stays within 3 sigma."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+
+    from pipeline.frames import invert_transform
+    from pipeline.perception.frontend import PerceptionFrontend
+    from pipeline.perception.geometry import CameraIntrinsics
+    from sim.rgbd_camera import HeadRgbdCamera, RgbdCameraConfig
+
+    fovy = float(np.rad2deg(CameraIntrinsics.d455(424, 240).vfov_rad))
+    frontend = PerceptionFrontend()
+    measured = 0
+    for k, dist in enumerate((7.0, 9.0, 11.0, 13.0)):
+        p_world = np.array([dist, 0.25, 1.15])
+        model = mujoco.MjModel.from_xml_string(WALL_XML.format(wall=16.0, x=p_world[0], y=p_world[1], z=p_world[2], fovy=fovy))
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        cam = HeadRgbdCamera(model, "head_rgbd", RgbdCameraConfig(), seed=k)
+        try:
+            frame = cam.capture(data)
+        finally:
+            cam.close()
+        T = frame.metadata["T_world_camera"]
+        z_true = (invert_transform(T) @ np.append(p_world, 1.0))[2]
+        frontend.reset()
+        m = frontend.process(frame, T).measurement
+        if m is None:
+            continue
+        measured += 1
+        z, sigma_z = m.uvz[2], m.sigma_uvz[2]
+        assert abs(z - z_true) <= 3 * sigma_z, (dist, z, sigma_z, m.depth_source)
+        assert np.linalg.norm(m.p_world - p_world) < 3 * np.sqrt(np.trace(m.R_world))
+    assert measured >= 3
