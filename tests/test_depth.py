@@ -76,12 +76,15 @@ def test_gate_without_fallback_reports_inconsistent_depth():
     from pipeline.perception.depth import DepthConfig
 
     cfg = DepthConfig(box_fallback=False)
-    depth = _far_ball_window(5.0, 9.0, 3.0, np.random.default_rng(3))  # ball pixels lost, wall 4 m behind
-    est = estimate_depth(depth, (7.5, 7.5), 3.0, cfg, diameter_px=3.0, focal_px=227.3)  # window reaching the wall
+    depth = _far_ball_window(3.8, 9.0, 4.0, np.random.default_rng(3))  # ball pixels lost, wall 5 m behind
+    est = estimate_depth(depth, (7.5, 7.5), 3.0, cfg, diameter_px=4.0, focal_px=227.3)  # window reaching the wall
     assert isinstance(est, NoDepth) and est.reason == "inconsistent_with_box"
     depth = _far_ball_window(14.0, 16.0, 1.1, np.random.default_rng(3), drop_ball=False)
     est = estimate_depth(depth, (7.5, 7.5), 0.55, cfg, diameter_px=1.1, focal_px=227.3)
     assert isinstance(est, NoDepth) and est.reason == "beyond_stereo_range"
+    depth = _far_ball_window(9.0, 11.0, 1.7, np.random.default_rng(4))  # 1.7 px ball lost, wall only 2 m behind
+    est = estimate_depth(depth, (7.5, 7.5), 0.85, cfg, diameter_px=1.7, focal_px=227.3)
+    assert isinstance(est, NoDepth) and est.reason == "not_in_front"  # the wall passes the gate but not the ring test
 
 
 WALL_XML = """
