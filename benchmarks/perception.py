@@ -7,6 +7,11 @@ depth measured at them. "crop" mode searches a crop around the true centre displ
 (what the tracker provides); "full" is the letterboxed full-frame search used without a track.
 Timing: the front end (detector + filter + tracker + depth + back-projection) on a frame after a
 track exists, i.e. crop mode, and the full-frame acquisition separately; torch uses one thread.
+3D error: the full-frame detection's centre back-projected at the box-gated depth (the front end's
+``estimate_depth(..., diameter_px, focal_px)``), with the share of range errors within the
+reported 3 sigma and the share of estimates from the box-size range.
+Camera: ``HeadRgbdCamera.capture`` (colour + depth + D455 model) of the closed-loop scene
+(``sim.world.SimWorld``) with a ball in view, and ``render_raw`` alone, frames/s from the median.
 """
 from __future__ import annotations
 
@@ -41,7 +46,7 @@ def _bin(r: float) -> int:
 
 def main(
     frames: int = 400, seed: int = 20261, weights: str = str(DEFAULT_WEIGHTS), crop_jitter_px: float = 4.0,
-    width: int = 424, height: int = 240,
+    width: int = 424, height: int = 240, camera_frames: int = 200,
 ) -> None:
     """width, height: render resolution [px]; full-frame search always letterboxes to the detector's input size."""
     torch.set_num_threads(1)
@@ -53,6 +58,8 @@ def main(
     nb = len(BINS) + 1
     stats = {m: {"tp": np.zeros(nb, int), "fn": np.zeros(nb, int), "fp": np.zeros(nb, int)} for m in ("full", "crop")}
     err3d = [[] for _ in range(nb)]
+    in3sigma = [[] for _ in range(nb)]
+    from_box = [[] for _ in range(nb)]
     t_track, t_full = [], []
     try:
         for k in tqdm(range(frames), desc="benchmark", unit="frame"):
@@ -77,10 +84,15 @@ def main(
                         matched = True
                         stats[mode]["tp"][_bin(truth.range_m)] += 1
                         if mode == "full":
-                            est = estimate_depth(s.depth_m, det.center_uv, det.size_px / 2)
+                            w_px, h_px = det.box[2] - det.box[0], det.box[3] - det.box[1]
+                            est = estimate_depth(s.depth_m, det.center_uv, w_px / 2, diameter_px=min(w_px, h_px),
+                                                 focal_px=s.intrinsics.fx)  # fmt: skip
                             if isinstance(est, DepthEstimate):
+                                b = _bin(truth.range_m)
                                 p = backproject_pixel(*det.center_uv, est.z_m, s.intrinsics)
-                                err3d[_bin(truth.range_m)].append(np.linalg.norm(p - truth.p_camera))
+                                err3d[b].append(np.linalg.norm(p - truth.p_camera))
+                                in3sigma[b].append(abs(est.z_m - truth.p_camera[2]) <= 3 * est.sigma_z_m)
+                                from_box[b].append(est.source == "box")
                     else:
                         est = estimate_depth(s.depth_m, det.center_uv, det.size_px / 2)
                         stats[mode]["fp"][_bin(est.z_m) if isinstance(est, DepthEstimate) else len(BINS)] += 1
@@ -112,14 +124,49 @@ def main(
             print(f"  {name:>9}  {rec}  {prec}    ({tp}/{fn}/{fp})")
         tp, fn, fp = (st[k][:3].sum() for k in ("tp", "fn", "fp"))
         print(f"  up to 12 m: recall {100 * tp / max(tp + fn, 1):.1f} %, precision {100 * tp / max(tp + fp, 1):.1f} %")
-    print("\n3D point error (full-frame detections, robust depth + back-projection) [cm]: median / p90 (n)")
+    print("\n3D point error (full-frame detections, box-gated depth + back-projection) [cm]: median / p90 (n);"
+          " range error within 3 sigma; share from the box-size range")
     for i, name in enumerate(names[:-1]):
         if err3d[i]:
             e = 100 * np.array(err3d[i])
-            print(f"  {name:>9}  {np.median(e):6.1f} / {np.percentile(e, 90):6.1f}  ({len(e)})")
+            print(f"  {name:>9}  {np.median(e):6.1f} / {np.percentile(e, 90):6.1f}  ({len(e)})   "
+                  f"{100 * np.mean(in3sigma[i]):5.1f} %   {100 * np.mean(from_box[i]):5.1f} %")
     for label, t in (("tracked frame (crop)", t_track), ("acquisition (full frame)", t_full)):
         if t:
             print(f"per-frame time, {label}: median {np.median(t):.2f} ms, p90 {np.percentile(t, 90):.2f} ms (n={len(t)}, 1 thread)")
+    if camera_frames > 0:
+        camera_speed(camera_frames, width, height)
+
+
+def camera_speed(frames: int, width: int, height: int) -> None:
+    """Capture time of the closed-loop scene's head camera with a ball in view."""
+    import mujoco
+
+    from sim.rgbd_camera import HeadRgbdCamera
+    from sim.world import SimWorld
+
+    world = SimWorld()
+    world.set_ball(np.array([6.0, 0.3, 1.3]), np.array([-12.0, 0.0, 2.0]))
+    mujoco.mj_forward(world.model, world.data)
+    cam = HeadRgbdCamera(world.model, config=RgbdCameraConfig(width=width, height=height))
+    t_cap, t_raw = [], []
+    try:
+        for _ in range(5):
+            cam.capture(world.data)
+        for _ in range(frames):
+            t0 = time.perf_counter()
+            cam.capture(world.data)
+            t1 = time.perf_counter()
+            cam.render_raw(world.data)
+            t2 = time.perf_counter()
+            t_cap.append(1e3 * (t1 - t0))
+            t_raw.append(1e3 * (t2 - t1))
+            world.step(10)
+    finally:
+        cam.close()
+    for label, t in (("capture (colour + depth + D455 model)", t_cap), ("render_raw (one pass)", t_raw)):
+        print(f"head camera {width}x{height} ({world.info.g1_kind} G1), {label}: median {np.median(t):.2f} ms, "
+              f"p90 {np.percentile(t, 90):.2f} ms -> {1e3 / np.median(t):.0f} frames/s (n={frames})")
 
 
 if __name__ == "__main__":
@@ -130,5 +177,7 @@ if __name__ == "__main__":
     ap.add_argument("--crop-jitter-px", type=float, default=4.0)
     ap.add_argument("--width", type=int, default=424)
     ap.add_argument("--height", type=int, default=240)
+    ap.add_argument("--camera-frames", type=int, default=200, help="frames for the head-camera speed figure (0: skip)")
     a = ap.parse_args()
-    main(frames=a.frames, seed=a.seed, weights=a.weights, crop_jitter_px=a.crop_jitter_px, width=a.width, height=a.height)
+    main(frames=a.frames, seed=a.seed, weights=a.weights, crop_jitter_px=a.crop_jitter_px, width=a.width, height=a.height,
+         camera_frames=a.camera_frames)
