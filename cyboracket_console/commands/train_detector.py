@@ -24,6 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--lr", type=float, default=3e-3, help="AdamW learning rate")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--max-steps", type=int, default=0, help="stop after this many optimiser steps (0 = no limit)")
+    p.add_argument("--no-hard-negatives", dest="hard_negatives", action="store_false",
+                   help="skip the extra crop on each frame's most ball-coloured / textured patch")
+    p.add_argument("--init", type=Path, help="start from these weights (.pt) instead of a random initialisation")
     p.set_defaults(func=run)
 
 
@@ -55,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         renderer = DetectorDatasetRenderer(dataset_config, seed=args.seed)
         try:
             for sample in tqdm(renderer.samples(args.frames), total=args.frames, desc="render", unit="frame"):
-                for crop in training_crops(sample, args.crop, rng):
+                for crop in training_crops(sample, args.crop, rng, hard_negatives=args.hard_negatives):
                     h, r, m = build_targets(list(crop.boxes), list(crop.ignore), out_hw)
                     images.append(crop.image)
                     heats.append(h), regs.append(r), masks.append(m)
@@ -73,6 +76,11 @@ def run(args: argparse.Namespace) -> int:
     val_idx, train_idx = perm[:n_val], perm[n_val:]
     net_config = DetectorNetConfig()
     net = BallDetectorNet(net_config)
+    if args.init is not None:
+        from pipeline.perception.detector import load_net
+
+        net = load_net(args.init).train()
+        net_config = net.config
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     steps_per_epoch = max(1, len(train_idx) // args.batch)
     total_steps = steps_per_epoch * args.epochs
@@ -120,9 +128,11 @@ def run(args: argparse.Namespace) -> int:
         "net_config": vars(net_config),
         "dataset": {"seed": args.seed, "frames": args.frames, "crops": n, "crop_px": args.crop,
                     "resolution": [dataset_config.camera.width, dataset_config.camera.height],
-                    "fovy_deg": dataset_config.fovy_deg, "range_m": list(dataset_config.range_m)},
+                    "fovy_deg": dataset_config.fovy_deg, "range_m": list(dataset_config.range_m),
+                    "msaa_samples": dataset_config.camera.msaa_samples, "hard_negatives": args.hard_negatives},
         "training": {"epochs": args.epochs, "steps": step, "batch": args.batch, "lr": args.lr, "optimizer": "AdamW+OneCycle",
-                     "augment": ["hflip", "brightness 0.8-1.2"], "threads": args.threads},
+                     "augment": ["hflip", "brightness 0.8-1.2"], "threads": args.threads,
+                     "init": args.init.name if args.init is not None else None},
         "metrics": metrics,
     }
     args.out.with_suffix(".json").write_text(json.dumps(sidecar, indent=2))
