@@ -234,3 +234,16 @@ def test_token_bucket_refills_at_rate():
     assert not allowed and retry == pytest.approx(0.5)
     now[0] = 0.5
     assert bucket.try_take()[0] and not bucket.try_take()[0]
+
+
+def test_backend_switch_route(client, runtime):
+    ok = client.post("/api/backend", json={"kind": "g1", "sonic_host": "192.168.123.164", "planner_port": 5556})
+    assert ok.status_code == 200, ok.text
+    sent = runtime.submitted[-1]
+    assert isinstance(sent, cmd.SwitchBackend) and sent.kind == "g1" and sent.sonic_host == "192.168.123.164"
+    n = len(runtime.submitted)
+    for bad in ({"kind": "ros"}, {"kind": "g1", "planner_port": 70000}, {"kind": "g1", "sonic_host": "a b"},
+                {"kind": "g1", "extra": 1}):
+        r = client.post("/api/backend", json=bad)
+        assert r.status_code == 422, (bad, r.text)
+    assert len(runtime.submitted) == n  # nothing queued for a refused request

@@ -291,3 +291,20 @@ def test_review_of_recorded_session(tmp_path, console):
     panel.tick(0.5)
     assert panel.playing and panel.t_s == pytest.approx(2.5)
     assert "| 1 | 1.50 | 1.80 | return |" in panel.table.content
+
+
+def test_backend_panel_builds_the_switch_command(console):
+    from cyboracket_console.viser_app import panels
+
+    app, rt = console
+    sent = []
+    panel = panels.BackendPanel(app.server.gui, sent.append, backend="sim", sonic_host="localhost",
+                                command_port=5556, state_port=5557)  # fmt: skip
+    panel.kind.value = "real G1 (SONIC)"
+    panel.host.value = "192.168.123.164"
+    panel.state_port.value = 6557
+    panel._on_switch()
+    assert sent == [cmd.SwitchBackend(kind="g1", sonic_host="192.168.123.164", planner_port=5556, state_port=6557)]
+    panel.host.value = "not a host"
+    panel._on_switch()
+    assert len(sent) == 1 and "Refused" in panel.message.content

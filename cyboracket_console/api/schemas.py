@@ -23,6 +23,16 @@ class TimeModeRequest(_Strict):
     realtime: bool
 
 
+class BackendRequest(_Strict):
+    """Switch the backend: the MuJoCo simulation, or a real G1 through SONIC's deploy at sonic_host."""
+
+    kind: Literal["sim", "g1"]
+    sonic_host: Annotated[str, Field(min_length=1, max_length=253, pattern=r"^[A-Za-z0-9._:-]+$")] = "localhost"
+    planner_port: Annotated[int, Field(ge=1, le=65535)] = 5556
+    state_port: Annotated[int, Field(ge=1, le=65535)] = 5557
+    camera: Literal["realsense", "zmq"] = "realsense"
+
+
 class LaunchRequest(_Strict):
     """A ball launch: explicit state, speed/elevation/azimuth from an origin, or N balls from a preset."""
 

@@ -51,7 +51,10 @@ def _build_runtime(args):
     if not args.no_record:
         args.sessions_dir.mkdir(parents=True, exist_ok=True)
         record = args.sessions_dir / time.strftime(f"session_%Y%m%d_%H%M%S_{args.backend}.mcap")
-    return Runtime(backend, config, realtime=not args.lockstep, record_path=record)
+    from cyboracket_console.runtime.backends import make_backend_factory
+
+    factory = make_backend_factory(config, g1_mjcf=args.g1_model, perception=args.perception)
+    return Runtime(backend, config, realtime=not args.lockstep, record_path=record, backend_factory=factory)
 
 
 def _display_model(g1_model: str | None):

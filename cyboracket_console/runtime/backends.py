@@ -577,3 +577,23 @@ class G1Backend:
             except Exception:  # noqa: BLE001  (close everything even if one fails)
                 log.exception("error while closing the G1 backend")
 
+
+
+def make_backend_factory(pipeline_config: PipelineConfig, *, g1_mjcf: str | None = None, perception: str = "noisy",
+                         camera_port: int = 5558):  # fmt: skip
+    """A factory for Runtime(backend_factory=...): SwitchBackend -> a new SimBackend or G1Backend.
+
+    The G1 model and the simulated perception mode stay what the console was started with;
+    host, ports and camera come from the command.
+    """
+
+    def build(cmd) -> RobotBackend:
+        if cmd.kind == "sim":
+            return SimBackend(SimBackendConfig(perception=perception, g1_mjcf=g1_mjcf), pipeline_config)
+        return G1Backend(
+            G1BackendConfig(sonic_host=cmd.sonic_host, planner_port=cmd.planner_port, state_port=cmd.state_port,
+                            camera=cmd.camera, camera_endpoint=f"tcp://{cmd.sonic_host}:{camera_port}", g1_mjcf=g1_mjcf),
+            pipeline_config,
+        )  # fmt: skip
+
+    return build

@@ -80,4 +80,35 @@ class SetTimeMode:
     realtime: bool = True
 
 
-Command = Start | Stop | Pause | Resume | EStop | ClearEStop | SetParams | ResetParams | Launch | SetTimeMode
+@dataclass(frozen=True, kw_only=True)
+class SwitchBackend:
+    """Replace the backend: MuJoCo simulation ("sim") or a real G1 through SONIC ("g1").
+
+    The running session is safe-stopped first; the new backend starts IDLE (press Start).
+    sonic_host: host of SONIC's deploy; planner_port: port our bridge binds (SONIC's 5556);
+    state_port: SONIC's g1_debug port (5557); camera: "realsense" or "zmq" (simulator stream).
+    """
+
+    kind: str
+    sonic_host: str = "localhost"
+    planner_port: int = 5556
+    state_port: int = 5557
+    camera: str = "realsense"
+
+    def __post_init__(self) -> None:
+        if self.kind not in BACKEND_KINDS:
+            raise ValueError(f"backend kind must be one of {BACKEND_KINDS}, got {self.kind!r}")
+        if self.camera not in CAMERA_KINDS:
+            raise ValueError(f"camera must be one of {CAMERA_KINDS}, got {self.camera!r}")
+        for name in ("planner_port", "state_port"):
+            port = getattr(self, name)
+            if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+                raise ValueError(f"{name} must be an integer in [1, 65535], got {port!r}")
+        if not isinstance(self.sonic_host, str) or not self.sonic_host.strip() or any(c.isspace() for c in self.sonic_host):
+            raise ValueError(f"sonic_host must be a host name or address, got {self.sonic_host!r}")
+
+
+BACKEND_KINDS = ("sim", "g1")
+CAMERA_KINDS = ("realsense", "zmq")
+
+Command = Start | Stop | Pause | Resume | EStop | ClearEStop | SetParams | ResetParams | Launch | SetTimeMode | SwitchBackend

@@ -42,7 +42,7 @@ from pipeline.planning.swing import SwingPhase
 log = logging.getLogger(__name__)
 
 _COMMAND_TYPES = (C.Start, C.Stop, C.Pause, C.Resume, C.EStop, C.ClearEStop, C.SetParams, C.ResetParams, C.Launch,
-                  C.SetTimeMode)  # fmt: skip
+                  C.SetTimeMode, C.SwitchBackend)  # fmt: skip
 
 
 class RuntimeCommandError(ValueError):
@@ -55,8 +55,11 @@ class Runtime:
     def __init__(self, backend: RobotBackend, config: PipelineConfig | None = None, *, reach=None,
                  registry: ParamRegistry = DEFAULT_REGISTRY, realtime: bool = False, record_path: str | Path | None = None,
                  faults: FaultInjector | None = None, frontend=None, image_record_hz: float = 5.0,
-                 robot_record_hz: float = 50.0) -> None:  # fmt: skip
+                 robot_record_hz: float = 50.0, backend_factory=None) -> None:  # fmt: skip
         self.backend = backend
+        # backend_factory(SwitchBackend) -> RobotBackend builds a replacement; without one the
+        # backend is fixed for the runtime's life and SwitchBackend is refused.
+        self.backend_factory = backend_factory
         self.config = config or PipelineConfig()
         self.registry = registry
         self.faults = faults or FaultInjector()
@@ -108,6 +111,8 @@ class Runtime:
             raise RuntimeCommandError(f"{type(cmd).__name__} needs the simulation backend, not {self.backend.name!r}")
         elif isinstance(cmd, C.Launch):
             self._check_launch(cmd)
+        elif isinstance(cmd, C.SwitchBackend) and self.backend_factory is None:
+            raise RuntimeCommandError("this runtime was built without a backend factory: restart with --backend")
         elif isinstance(cmd, C.Start) and self._estop_latched:
             raise RuntimeCommandError("e-stop is latched: submit ClearEStop before Start")
         if isinstance(cmd, C.EStop):
@@ -134,11 +139,15 @@ class Runtime:
         if self.background_running:
             raise RuntimeCommandError("run_for is for lockstep use; the background scheduler is running")
         with self._lock:
-            t_end = self.backend.now_s() + duration_s
+            self._drain_commands()
+            backend = self.backend
+            t_end = backend.now_s() + duration_s
             wall0 = time.perf_counter()
-            t0 = self.backend.now_s()
+            t0 = backend.now_s()
             while True:
                 self._drain_commands()
+                if self.backend is not backend:
+                    return  # a backend switch ends this run: its duration was on the old clock
                 if self.state == SessionState.PAUSED and self.backend.simulated:
                     break
                 t_next = min(self._due.values())
@@ -178,10 +187,14 @@ class Runtime:
 
     def _background(self) -> None:
         wall0, clock0 = time.perf_counter(), self.backend.now_s()
+        paced_backend = self.backend
         while not self._stop_thread.is_set():
             try:
                 with self._lock:
                     self._drain_commands()
+                    if self.backend is not paced_backend:  # switched: pace against the new clock
+                        paced_backend = self.backend
+                        wall0, clock0 = time.perf_counter(), self.backend.now_s()
                     if self.state == SessionState.PAUSED and self.backend.simulated:
                         wall0, clock0 = time.perf_counter(), self.backend.now_s()
                         self._publish_snapshot()
@@ -414,11 +427,40 @@ class Runtime:
             self._set_config(self.registry.apply(self.config, self.registry.defaults()), self.registry.defaults(), "reset")
         elif isinstance(cmd, C.Launch):
             self._launch(cmd)
+        elif isinstance(cmd, C.SwitchBackend):
+            self._switch_backend(cmd)
         elif isinstance(cmd, C.SetTimeMode):
             self.realtime = bool(cmd.realtime)
             for clock in self.tracker.loops.values():
                 clock.clear()  # rates and jitter switch between wall and runtime clock
             self.session_event("time_mode", "realtime" if self.realtime else "lockstep")
+
+    def _switch_backend(self, cmd: C.SwitchBackend) -> None:
+        """Safe-stop, build the new backend (the old one stays if that fails), then swap and go IDLE."""
+        if self.state in (SessionState.RUNNING, SessionState.PAUSED):
+            self._safe_stop(SessionState.STOPPED, f"switching backend to {cmd.kind}")
+        try:
+            new = self.backend_factory(cmd)
+        except Exception as exc:  # noqa: BLE001  (a bad host or a missing camera keeps the old backend)
+            raise RuntimeCommandError(f"cannot switch to {cmd.kind}: {exc}") from exc
+        old, self.backend = self.backend, new
+        try:
+            old.close()
+        except Exception as exc:  # noqa: BLE001
+            self._errors.append(f"closing the {old.name} backend: {exc!r}")
+        t = new.now_s()
+        self._due = {name: t for name in self._periods}
+        self._clock0, self._wall0 = t, time.perf_counter()
+        self._robot, self._robot_t_s, self._last_publish_s = None, -math.inf, -math.inf
+        self._pending_latency.clear()
+        for clock in self.tracker.loops.values():
+            clock.clear()
+        self.core.reset()
+        self.watchdog.disarm()
+        if not new.simulated:
+            self.realtime = True  # a robot runs on its own clock
+        self.session_event("backend", f"{old.name} -> {new.name}")
+        self._set_state(SessionState.IDLE, f"backend {new.name}")
 
     def _set_config(self, config: PipelineConfig, values: dict, source: str) -> None:
         self.config = config

@@ -29,22 +29,47 @@ def _from_user(event) -> bool:
 
 
 class BackendPanel:
-    """Which backend runs (MuJoCo sim or a real G1 through the SONIC bridge) and the clock mode."""
+    """Which backend runs (MuJoCo sim or a real G1 through the SONIC bridge), switching, and the clock mode."""
+
+    KINDS = {"MuJoCo simulation": "sim", "real G1 (SONIC)": "g1"}
 
     def __init__(self, gui, submit: Submit, *, backend: str, sonic_host: str, command_port: int, state_port: int,
                  g1_model: str | None = None) -> None:  # fmt: skip
         self._submit = submit
         with gui.add_folder("Backend"):
-            label = "MuJoCo simulation" if backend == "sim" else f"real G1 via SONIC ({sonic_host})"
-            self.info = gui.add_markdown(f"**Backend:** {label}")
-            self.host = gui.add_text("SONIC host", sonic_host, disabled=True,
-                                     hint="set with --sonic-host; switching backends restarts the console")  # fmt: skip
-            self.ports = gui.add_text("SONIC ports (cmd / state)", f"{command_port} / {state_port}", disabled=True)
+            self.info = gui.add_markdown(f"**Backend:** {backend}")
+            label = next(k for k, v in self.KINDS.items() if v == backend)
+            self.kind = gui.add_dropdown("Backend", tuple(self.KINDS), initial_value=label)
+            self.host = gui.add_text("SONIC host", sonic_host, hint="host of SONIC's deploy (its g1_debug publisher)")
+            self.command_port = gui.add_number("Planner port", command_port, min=1, max=65535, step=1,
+                                               hint="our bridge binds it; SONIC's deploy connects (5556)")  # fmt: skip
+            self.state_port = gui.add_number("State port", state_port, min=1, max=65535, step=1,
+                                             hint="SONIC's g1_debug publisher (5557)")  # fmt: skip
+            self.camera = gui.add_dropdown("Head camera", ("realsense", "zmq"), initial_value="realsense",
+                                           hint="real G1: RealSense D455, or the simulator process's stream")  # fmt: skip
+            self.switch = gui.add_button("Switch backend", icon="switch-horizontal",
+                                         hint="safe-stops the session, then connects the chosen backend (IDLE)")  # fmt: skip
             self.model = gui.add_text("G1 model", g1_model or "resolved (env, mjlab or embedded)", disabled=True)
             self.time_mode = gui.add_dropdown("Clock", ("real time", "lockstep"), initial_value="real time",
                                               disabled=backend != "sim",
                                               hint="lockstep runs the simulation as fast as the pipeline allows")  # fmt: skip
+            self.message = gui.add_markdown("")
         self.time_mode.on_update(self._on_time_mode)
+        self.switch.on_click(lambda _: self._on_switch())
+
+    def switch_command(self) -> cmd.SwitchBackend:
+        """The SwitchBackend the widgets describe (raises ValueError for a bad host or port)."""
+        return cmd.SwitchBackend(kind=self.KINDS[self.kind.value], sonic_host=str(self.host.value).strip(),
+                                 planner_port=int(self.command_port.value), state_port=int(self.state_port.value),
+                                 camera=self.camera.value)  # fmt: skip
+
+    def _on_switch(self) -> None:
+        try:
+            self._submit(self.switch_command())
+        except ValueError as exc:
+            self.message.content = f"**Refused:** {exc}"
+            return
+        self.message.content = f"Switching to **{self.kind.value}**..."
 
     def _on_time_mode(self, event) -> None:
         if _from_user(event):
@@ -54,6 +79,7 @@ class BackendPanel:
         want = "real time" if snap.realtime else "lockstep"
         if self.time_mode.value != want:
             self.time_mode.value = want
+        self.time_mode.disabled = snap.backend != "sim"
         rtf = snap.metrics.real_time_factor
         self.info.content = f"**Backend:** {snap.backend} &middot; t = {snap.t_s:.2f} s" + (
             f" &middot; RTF {rtf:.2f}" if rtf is not None and math.isfinite(rtf) else "")  # fmt: skip

@@ -6,7 +6,7 @@ import logging
 from fastapi import APIRouter, HTTPException, Request, status
 
 from cyboracket_console.api.deps import RuntimeDep, submit
-from cyboracket_console.api.schemas import UNPROCESSABLE, Accepted, LaunchRequest, StopRequest, TimeModeRequest
+from cyboracket_console.api.schemas import UNPROCESSABLE, Accepted, BackendRequest, LaunchRequest, StopRequest, TimeModeRequest
 from cyboracket_console.api.security import Authorized
 from cyboracket_console.runtime import commands as cmd
 
@@ -51,6 +51,13 @@ def pause(runtime: RuntimeDep, _: Authorized) -> Accepted:
 def resume(runtime: RuntimeDep, _: Authorized) -> Accepted:
     submit(runtime, cmd.Resume())
     return Accepted(command="resume")
+
+
+@router.post("/backend", response_model=Accepted)
+def switch_backend(body: BackendRequest, runtime: RuntimeDep, _: Authorized) -> Accepted:
+    """Safe-stop the session and switch to the simulation or a real G1 (the new backend starts idle)."""
+    submit(runtime, cmd.SwitchBackend(**body.model_dump()))
+    return Accepted(command="backend", detail=body.model_dump())
 
 
 @router.post("/time_mode", response_model=Accepted)

@@ -1,0 +1,100 @@
+"""Switching backends live: sim -> g1 -> sim through the runtime queue, the API and the panel."""
+import socket
+
+import pytest
+
+from cyboracket_console.runtime import commands as C
+from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig, make_backend_factory
+from cyboracket_console.runtime.loops import Runtime, RuntimeCommandError
+from cyboracket_console.runtime.snapshot import SessionState
+from pipeline.config import PipelineConfig
+from pipeline.core import racket_reach_region
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def reach():
+    backend = SimBackend(SimBackendConfig(perception="truth"))
+    region = racket_reach_region(backend.kinematics)
+    backend.close()
+    return region
+
+
+def test_switch_sim_to_g1_and_back(reach):
+    config = PipelineConfig()
+    with Runtime(SimBackend(SimBackendConfig(), config), config, reach=reach,
+                 backend_factory=make_backend_factory(config)) as rt:  # fmt: skip
+        rt.submit(C.Start())
+        rt.run_for(0.2)
+        assert rt.snapshot().state == SessionState.RUNNING
+        rt.submit(C.SwitchBackend(kind="g1", sonic_host="127.0.0.1", planner_port=_free_port(),
+                                  state_port=_free_port(), camera="zmq"))  # fmt: skip
+        rt.run_for(0.05)
+        snap = rt.snapshot()
+        assert snap.backend == "g1" and snap.state == SessionState.IDLE and not rt.backend.simulated
+        with pytest.raises(RuntimeCommandError, match="simulation"):
+            rt.submit(C.Launch(preset="standard"))  # a real robot has no ball machine
+        rt.submit(C.SwitchBackend(kind="sim"))
+        rt.run_for(0.05)
+        assert rt.snapshot().backend == "sim" and rt.backend.simulated
+        rt.submit(C.Start())
+        rt.submit(C.Launch(preset="easy"))
+        rt.run_for(0.5)
+        assert rt.snapshot().state == SessionState.RUNNING
+
+
+def test_switch_is_refused_without_a_factory(reach):
+    with Runtime(SimBackend(SimBackendConfig()), reach=reach) as rt:
+        with pytest.raises(RuntimeCommandError, match="backend factory"):
+            rt.submit(C.SwitchBackend(kind="g1"))
+
+
+def test_failed_switch_keeps_the_old_backend(reach):
+    def broken(cmd):
+        raise OSError("no route to host")
+
+    with Runtime(SimBackend(SimBackendConfig()), reach=reach, backend_factory=broken) as rt:
+        rt.submit(C.SwitchBackend(kind="g1", sonic_host="10.9.9.9"))
+        rt.run_for(0.05)
+        snap = rt.snapshot()
+        assert snap.backend == "sim" and any("cannot switch to g1" in e for e in snap.errors)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [({"kind": "ros"}, "kind"), ({"kind": "g1", "planner_port": 0}, "planner_port"),
+     ({"kind": "g1", "sonic_host": "bad host"}, "sonic_host"), ({"kind": "g1", "camera": "webcam"}, "camera")],
+)
+def test_switch_command_validates_its_fields(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        C.SwitchBackend(**kwargs)
+
+
+def test_switch_while_the_background_scheduler_runs(reach):
+    """The console's case: the real-time scheduler keeps running across sim -> g1 -> sim."""
+    import time
+
+    config = PipelineConfig()
+    with Runtime(SimBackend(SimBackendConfig(), config), config, reach=reach, realtime=True,
+                 backend_factory=make_backend_factory(config)) as rt:  # fmt: skip
+        rt.start_background()
+        rt.submit(C.Start())
+        rt.submit(C.SwitchBackend(kind="g1", sonic_host="127.0.0.1", planner_port=_free_port(),
+                                  state_port=_free_port(), camera="zmq"))  # fmt: skip
+        deadline = time.time() + 10
+        while rt.snapshot().backend != "g1" and time.time() < deadline:
+            time.sleep(0.05)
+        assert rt.snapshot().backend == "g1"
+        rt.submit(C.SwitchBackend(kind="sim"))
+        rt.submit(C.Start())
+        deadline = time.time() + 10
+        while not (rt.snapshot().backend == "sim" and rt.snapshot().t_s > 0.5) and time.time() < deadline:
+            time.sleep(0.05)
+        snap = rt.snapshot()
+        rt.stop_background()
+    assert snap.backend == "sim" and snap.state == SessionState.RUNNING and snap.t_s > 0.5
