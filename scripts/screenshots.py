@@ -31,6 +31,9 @@ def main(*, out_dir: Path = ROOT / "docs" / "img", chromium: str = "/usr/bin/chr
             page.goto(curl, wait_until="domcontentloaded")
             page.get_by_role("button", name="Launch", exact=True).wait_for(timeout=60_000)
             time.sleep(3.0)  # meshes streamed and drawn
+            # Headless chromium renders WebGL in software, and viser says so in a toast: close it.
+            for close in page.locator(".mantine-Notification-closeButton").all():
+                close.click(timeout=2_000)
             rt.submit(cmd.Launch(preset="easy"))
             time.sleep(settle_s)  # the ball in flight: estimate, ellipsoids, prediction on screen
             page.screenshot(path=str(out_dir / "console.png"), timeout=60_000)

@@ -74,8 +74,11 @@ class ConsoleApp:
         self.server = viser.ViserServer(host=c.host, port=c.port, label="CyboRacket console", verbose=False)
         self.server.gui.configure_theme(control_width="large", dark_mode=True)
         self.server.scene.set_up_direction("+z")
-        self.server.initial_camera.position = (-4.5, -3.5, 3.2)
-        self.server.initial_camera.look_at = (3.0, 0.0, 0.8)
+        # Brighter than viser's default studio lighting: a court under daylight reads better.
+        self.server.scene.configure_environment_map("park", environment_intensity=1.5)
+        self.server.scene.add_light_ambient("/lights/ambient", intensity=1.2)
+        self.server.initial_camera.position = (-3.2, -2.6, 2.4)
+        self.server.initial_camera.look_at = (2.5, 0.0, 0.8)
         self.scene = ConsoleScene(self.server, mj_model)
         gui = self.server.gui
         submit = self.submit
