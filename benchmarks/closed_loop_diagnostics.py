@@ -152,11 +152,13 @@ def _stats(rows: list[dict], key: str) -> str:
 
 
 def main(*, trials: int = 30, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None,
-         verbose: bool = False, pipeline_config=None, executor_config=None, world: SimWorld | None = None) -> list[dict]:  # fmt: skip
+         verbose: bool = False, pipeline_config=None, executor_config=None, world: SimWorld | None = None,
+         perception_config: PerceptionConfig | None = None) -> list[dict]:  # fmt: skip
     world = world or SimWorld()
     executor = WholeBodyExecutor(world, executor_config)
     pipeline = PipelineCore.for_kinematics(executor.kin, pipeline_config)
-    config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception))
+    perception_config = perception_config or PerceptionConfig(mode=perception)
+    config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=perception_config)
     machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court)
     rng = np.random.default_rng(config.seed + 1_000_003)
     rows, results = [], []
@@ -196,5 +198,7 @@ if __name__ == "__main__":
     parser.add_argument("--perception", default="noisy", choices=("truth", "noisy"))
     parser.add_argument("--out", default=None, help="JSONL of the per-trial rows")
     parser.add_argument("--verbose", action="store_true", help="print every row")
+    parser.add_argument("--max-range", type=float, default=None, help="perception range limit [m] (PerceptionConfig default)")
     a = parser.parse_args()
-    main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, verbose=a.verbose)
+    pc = PerceptionConfig(mode=a.perception) if a.max_range is None else PerceptionConfig(mode=a.perception, max_range_m=a.max_range)
+    main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, verbose=a.verbose, perception_config=pc)

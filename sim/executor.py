@@ -37,9 +37,10 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from pipeline.frames import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
+from pipeline.frames import invert_transform, matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
 from pipeline.kinematics.g1 import WAIST_JOINT_NAMES, G1Kinematics, IkConfig, arm_joint_names
 from pipeline.planning.command import LocomotionMode
+from pipeline.planning.intercept import CONTACT_ARM_POSTURE
 from pipeline.sonic.protocol import PlannerMessage, decode_planner
 from sim.scene import UPPER_BODY_JOINTS
 
@@ -73,6 +74,14 @@ class ExecutorConfig:
         default: it tracks a smooth joint reference 4x closer (tests/test_executor.py), but the closed loop's
         reference comes from 50 Hz IK whose second differences are noisy (40 standard trials, seed 0:
         hit 50 % without, 32.5 % with)
+    arm_hold_position_m, arm_hold_rotation_rad: the right arm keeps its last IK solution while its wrist target,
+        expressed in the torso frame, stays this close to the target of that solution [m, rad]: a stroke that
+        turns the contact pose about the waist (pipeline.planning.targets) is then realised by the waist alone
+        with the arm rigid, so the racket runs along a known arc and the arm IK cannot wander between branches
+    arm_ik: IK settings of a right-arm re-solve (warm-started and, when that lands far from the target, also
+        seeded from the forehand contact posture; the solution nearer the target wins)
+    arm_reseed_cost: a warm-started right-arm solution with position error + rotation_weight * rotation error
+        above this is retried from the forehand contact posture [m]
     max_ref_accel_radps2: clip of the reference joint acceleration (finite differences of IK) [rad/s^2]
     max_ref_speed_radps: the joint reference moves at most this fast (a jump of the IK solution, e.g. to
         another branch, becomes a ramp the torque-limited servos can follow) [rad/s]
@@ -91,6 +100,10 @@ class ExecutorConfig:
     torque_feedforward: bool = False
     max_ref_accel_radps2: float = 400.0
     max_ref_speed_radps: float = 15.0
+    arm_hold_position_m: float = 0.01
+    arm_hold_rotation_rad: float = 0.03
+    arm_ik: IkConfig = field(default_factory=lambda: IkConfig(max_iterations=15, max_step_rad=0.4, rotation_weight=0.5))
+    arm_reseed_cost: float = 0.03
 
 
 def planar_velocity_command(msg: PlannerMessage) -> np.ndarray:
@@ -132,6 +145,7 @@ class WholeBodyExecutor:
         self._left = np.array([self.kin.joint_index(n) for n in arm_joint_names("left")])
         self._waist = np.array([self.kin.joint_index(n) for n in WAIST_JOINT_NAMES])
         self._legs = np.array([i for i, n in enumerate(world.joint_names) if "hip" in n or "knee" in n or "ankle" in n])
+        self._q_contact_seed = self.kin.q_from_named(CONTACT_ARM_POSTURE)[self._right]
         self._pending: deque[tuple[float, PlannerMessage]] = deque()
         self.reset()
 
@@ -153,6 +167,8 @@ class WholeBodyExecutor:
         self._ddq_target = np.zeros_like(q)
         self._next_ik_s = -math.inf
         self._t_ik_s = 0.0
+        self._arm_anchor: np.ndarray | None = None  # torso-frame wrist target (4, 4) of the held arm solution
+        self._arm_q_hold = q[self._right].copy()
         w = self.world
         w.data.qpos[w.joint_qadr] = q
         w.data.qvel[w.joint_dadr] = 0.0
@@ -261,7 +277,10 @@ class WholeBodyExecutor:
         """IK for the three VR points of the active message (ready posture when there is none)."""
         msg = self.active
         if msg is None or not msg.has_vr:
-            return self.kin.ready_q() if msg is None else self.q_target.copy()
+            if msg is None:
+                self._arm_anchor = None
+                return self.kin.ready_q()
+            return self.q_target.copy()
         pos = np.asarray(msg.vr_position, dtype=float).reshape(3, 3)
         quats = (np.asarray(msg.vr_orientation, dtype=float).reshape(3, 4) if msg.vr_orientation is not None
                  else np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))  # fmt: skip
@@ -275,9 +294,35 @@ class WholeBodyExecutor:
             targets.append(T)
         q = self.q_target.copy()
         q = self._solve_waist(q, targets[2])
-        q = self.kin.solve_arm_ik("right", targets[1], q, config=self.config.ik).q_joints
+        q = self._solve_right_arm(q, targets[1])
         q = self.kin.solve_arm_ik("left", targets[0], q, config=self.config.ik).q_joints
         return q
+
+    def _solve_right_arm(self, q: np.ndarray, T_pelvis_target: np.ndarray) -> np.ndarray:
+        """Right arm joints for a wrist target, given the waist already in ``q``: held while the target is
+        (nearly) fixed to the torso, otherwise re-solved (warm start, and the contact posture as a second seed)."""
+        cfg = self.config
+        T_torso_target = invert_transform(self.kin.frame_pose(q, "torso_link")) @ T_pelvis_target
+        if self._arm_anchor is not None:
+            dp = float(np.linalg.norm(T_torso_target[:3, 3] - self._arm_anchor[:3, 3]))
+            dr = float(np.linalg.norm(_rotation_log(self._arm_anchor[:3, :3].T @ T_torso_target[:3, :3])))
+            if dp < cfg.arm_hold_position_m and dr < cfg.arm_hold_rotation_rad:
+                q = q.copy()
+                q[self._right] = self._arm_q_hold
+                return q
+        w = cfg.arm_ik.rotation_weight
+        best = self.kin.solve_arm_ik("right", T_pelvis_target, q, config=cfg.arm_ik)
+        best_cost = best.position_error_m + w * best.rotation_error_rad
+        if best_cost > cfg.arm_reseed_cost:
+            seed = q.copy()
+            seed[self._right] = self._q_contact_seed
+            alt = self.kin.solve_arm_ik("right", T_pelvis_target, seed, config=cfg.arm_ik)
+            alt_cost = alt.position_error_m + w * alt.rotation_error_rad
+            if alt_cost < best_cost - 0.01:  # a branch change must buy a clearly better pose
+                best, best_cost = alt, alt_cost
+        self._arm_anchor = T_torso_target
+        self._arm_q_hold = best.q_joints[self._right].copy()
+        return best.q_joints
 
     def _solve_waist(self, q: np.ndarray, T_pelvis_head: np.ndarray, iterations: int = 4) -> np.ndarray:
         """Damped least squares of the waist on the head point's orientation and position."""

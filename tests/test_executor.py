@@ -186,3 +186,41 @@ def test_computed_torque_tracks_a_fast_stroke_within_torque_limits(rig):
     assert final_ff < 0.02
     assert err_ff < 0.06
     assert err_pd > 2.0 * err_ff
+
+
+def test_waist_turn_carrying_a_fixed_arm_moves_the_racket_on_a_circle_about_the_waist(rig):
+    """A stroke given as the contact pose turned about the waist axis (head turning along) is realised by the
+    waist with the arm held: the arm reference stays put and the racket centre keeps its radius and height
+    about the vertical waist axis while it sweeps 0.8 rad."""
+    from pipeline.planning.intercept import CONTACT_ARM_POSTURE, RACKET_CENTRE_IN_WRIST_M
+
+    world, ex = rig
+    world.reset()
+    ex.reset()
+    kin = ex.kin
+    q0 = kin.q_from_named(CONTACT_ARM_POSTURE, kin.ready_q())
+    yaw = kin.joint_index("waist_yaw_joint")
+    world.data.qpos[world.joint_qadr] = q0
+    ex.q_target = q0.copy()
+    arm = [kin.joint_index(n) for n in CONTACT_ARM_POSTURE]
+    body = world.model.body("right_wrist_yaw_link").id
+    radii, heights, angles, arm_refs = [], [], [], []
+    for k in range(60):  # 0.6 s at 100 Hz: hold 0.1 s, turn by -0.8 rad in 0.4 s, hold
+        t = world.t_s
+        s = min(max((t - 0.1) / 0.4, 0.0), 1.0)
+        q = q0.copy()
+        q[yaw] = -0.8 * s * s * (3.0 - 2.0 * s)
+        ex.receive(encode_planner(_vr_message(kin, q)), t - ex.config.command_latency_s)
+        world.step(10, pre_step=ex.pre_step)
+        if k >= 5:
+            T = np.linalg.inv(world.base_pose()) @ world.body_pose(body)
+            p = T[:3, :3] @ np.array(RACKET_CENTRE_IN_WRIST_M) + T[:3, 3]
+            radii.append(float(np.hypot(p[0], p[1])))
+            heights.append(float(p[2]))
+            angles.append(float(np.arctan2(p[1], p[0])))
+            arm_refs.append(ex.q_target[arm].copy())
+    assert angles[0] - angles[-1] > 0.7  # the racket really swept (turning right)
+    assert max(radii) - min(radii) < 0.03
+    assert max(heights) - min(heights) < 0.03
+    arm_refs = np.array(arm_refs)
+    assert np.max(np.abs(arm_refs - arm_refs[0])) < 0.05  # the arm is carried, not re-solved onto other branches

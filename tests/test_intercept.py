@@ -212,3 +212,20 @@ def test_among_feasible_heights_the_one_leaving_more_base_time_wins_then_the_nom
     tight = [_at(0.6, 0.3, -1.7, 0.95), _at(1.0, 0.3, -1.7, 1.05)]
     plan = planner.update(0.0, tight, HOME)
     assert plan.valid and plan.p_world_hit[2] == pytest.approx(1.05)
+
+
+def test_out_of_reach_ball_gives_a_pursuit_target_that_puts_the_template_on_it(reach):
+    """No feasible contact: the invalid plan still names the base pose that would put the contact template on
+    the ball, so the base can close in while the contact is out of reach."""
+    planner = InterceptPlanner(reach)
+    p_hit = np.array([0.3, -6.0, Z0])
+    plan = planner.update(0.0, [_crossing(0.3, p_hit[0], p_hit[1])], HOME)
+    assert not plan.valid and plan.pursuit_base_xy is not None
+    r_hit = rot_z(plan.pursuit_yaw_rad) @ np.array(CONTACT_TEMPLATE_M)
+    np.testing.assert_allclose(plan.pursuit_base_xy + r_hit[:2], p_hit[:2], atol=1e-9)
+    # It lies towards the ball: moving there shortens the distance from the contact template to the ball.
+    home_contact = (rot_z(HOME.yaw_rad) @ np.array(CONTACT_TEMPLATE_M))[:2]
+    assert np.linalg.norm(plan.pursuit_base_xy) < np.linalg.norm(p_hit[:2] - home_contact) + 1e-9
+    assert plan.pursuit_base_xy[1] < -4.0
+    # Nothing predicted: no pursuit.
+    assert planner.update(0.1, [], HOME).pursuit_base_xy is None

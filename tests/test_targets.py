@@ -137,6 +137,20 @@ def test_ready_phase_walks_to_the_ready_position_and_holds_it_there():
     assert compute_task_command(None, idle, None, there, cfg).nav.speed_mps == 0.0
 
 
+def test_ready_phase_pursues_an_out_of_reach_contact_instead_of_the_ready_position():
+    import dataclasses
+
+    from pipeline.planning.swing import SwingStatus as S
+
+    cfg = TargetConfig(p_world_ready_xy=(0.0, 0.6))
+    idle = S(0.5, SwingPhase.READY, 0.0, math.nan, None, None)
+    plan = dataclasses.replace(InterceptPlan.invalid(0.5, ("out of reach",)), pursuit_base_xy=np.array([0.0, -2.0]),
+                               pursuit_yaw_rad=0.0)  # fmt: skip
+    cmd = compute_task_command(plan, idle, None, np.eye(4), cfg)
+    assert cmd.nav.speed_mps > 0.0
+    np.testing.assert_allclose(cmd.nav.movement_world[:2], [0.0, -1.0], atol=1e-12)  # towards the contact, not +y
+
+
 def test_se3_midpoint_rotation_is_the_geodesic():
     A = make_transform(np.eye(3), np.zeros(3))
     B = make_transform(rot_z(1.0), np.array([1.0, 0.0, 0.0]))

@@ -163,6 +163,9 @@ class InterceptPlan:
     required_base_speed_mps: smallest peak base speed that arrives in time [m/s]
     t_base_required_s: time the base move needs, latency included [s]
     is_fallback: this is the most recent valid plan re-issued while no fresh candidate is valid
+    pursuit_base_xy, pursuit_yaw_rad: on an invalid plan, the base target (2,) [m] and heading [rad] of the
+        candidate whose contact came nearest the arm's reach: the base heads there while no plan is valid,
+        so that a ball out of reach now comes within reach as the base closes in (None: no candidate)
     """
 
     t_plan_s: float
@@ -185,6 +188,8 @@ class InterceptPlan:
     required_base_speed_mps: float = math.nan
     t_base_required_s: float = math.nan
     is_fallback: bool = False
+    pursuit_base_xy: np.ndarray | None = None
+    pursuit_yaw_rad: float = math.nan
 
     @classmethod
     def invalid(cls, t_plan_s: float, reasons: Sequence[str], mode: SwingPhase = SwingPhase.READY) -> InterceptPlan:
@@ -230,6 +235,7 @@ class InterceptPlanner:
         self.current: InterceptPlan | None = None
         self.fallback: InterceptPlan | None = None
         self._t_last_valid = -math.inf
+        self._pursuit: list[tuple[bool, float, np.ndarray, float]] = []
 
     def reset(self) -> None:
         """Forget the current and fallback plans."""
@@ -242,6 +248,7 @@ class InterceptPlanner:
     ) -> InterceptPlan:
         """Plan for this cycle at time t_s [s] from the rollout's crossings and the current base pose."""
         reasons: list[str] = []
+        self._pursuit: list[tuple[bool, float, np.ndarray, float]] = []
         cur = self.current
         if cur is not None:
             match = self._match(cur, crossings)
@@ -276,7 +283,12 @@ class InterceptPlanner:
         fb = self.fallback
         if fb is not None and t_s - self._t_last_valid <= self.config.fallback_max_age_s and fb.t_hit_s > t_s:
             return dataclasses.replace(fb, mode=phase, is_fallback=True, reasons=tuple(reasons))
-        return InterceptPlan.invalid(t_s, reasons, phase)
+        invalid = InterceptPlan.invalid(t_s, reasons, phase)
+        if self._pursuit:
+            # Post-bounce candidates first, then the one whose contact lies nearest the reach region.
+            _, _, p_base, psi = min(self._pursuit, key=lambda c: (not c[0], c[1]))
+            invalid = dataclasses.replace(invalid, pursuit_base_xy=p_base[:2].copy(), pursuit_yaw_rad=psi)
+        return invalid
 
     # --- internals -----------------------------------------------------------------------------------
     def _accept(self, t_s: float, plan: InterceptPlan, replaced: bool) -> InterceptPlan:
@@ -339,6 +351,7 @@ class InterceptPlanner:
         if not self.reach.contains(p_pelvis_hit):
             outside = float(self.reach.distance_outside(p_pelvis_hit))
             why = f"{tag}: contact {outside:.2f} m outside the arm's reach from the pelvis pose reachable in time"
+            self._pursuit.append((bool(c.after_bounce), outside, p_base, psi))
             if not motion.feasible:
                 why += f" (base needs {motion.t_required_s:.2f} s for {motion.distance_m:.2f} m, {lead:.2f} s left)"
             return None, [why]
