@@ -30,12 +30,15 @@ class DetectorWeightsError(RuntimeError):
 class DetectorConfig:
     """full_input_size: (width, height) of the letterboxed full-frame input [px], multiples of 8;
     crop_size: side of the search crop around a track [px], multiple of 8;
-    score_threshold: least heatmap score kept [-]; max_detections: most candidates per frame."""
+    score_threshold: least heatmap score kept [-]; max_detections: most candidates per frame;
+    duplicate_margin_px: a peak whose centre lies inside a stronger peak's box grown by this margin
+    [input px] is the same ball (a motion-blurred ball's streak can hold two peaks) and is dropped."""
 
     full_input_size: tuple[int, int] = (424, 240)
     crop_size: int = 96
     score_threshold: float = 0.2
     max_detections: int = 5
+    duplicate_margin_px: float = 1.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,6 +48,18 @@ class DetectionSet:
     detections: list[Detection]
     mode: str
     transform: LetterboxTransform = field(repr=False)
+
+
+def suppress_duplicates(boxes: np.ndarray, scores: np.ndarray, margin_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy suppression for boxes (N, 4) sorted by descending score: keep a box unless its centre lies
+    inside a kept box grown by ``margin_px``."""
+    keep: list[int] = []
+    for i, b in enumerate(boxes):
+        cu, cv = (b[0] + b[2]) / 2, (b[1] + b[3]) / 2
+        if not any(boxes[k][0] - margin_px <= cu <= boxes[k][2] + margin_px and boxes[k][1] - margin_px <= cv <= boxes[k][3] + margin_px
+                   for k in keep):  # fmt: skip
+            keep.append(i)
+    return boxes[keep], scores[keep]
 
 
 def load_net(weights: str | Path = DEFAULT_WEIGHTS) -> BallDetectorNet:
@@ -75,6 +90,7 @@ class BallDetector:
         with torch.inference_mode():
             out = self.net(x)[0].numpy()
         boxes, scores = decode_output(out, self.config.score_threshold, self.config.max_detections)
+        boxes, scores = suppress_duplicates(boxes, scores, self.config.duplicate_margin_px)
         boxes = transform.boxes_to_original(boxes)
         return DetectionSet(
             detections=[Detection(box=b, confidence=float(s), source=f"net-{mode}") for b, s in zip(boxes, scores)],

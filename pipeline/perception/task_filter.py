@@ -30,7 +30,7 @@ class TaskFilterConfig:
     diameter a single matching pixel suffices (the ball blends with its background) [px].
     """
 
-    min_confidence: float = 0.35
+    min_confidence: float = 0.4
     aspect_range: tuple[float, float] = (0.4, 2.5)
     ball_diameter_m: float = BALL_DIAMETER_M
     scale_tolerance: float = 2.0
