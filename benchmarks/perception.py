@@ -2,7 +2,8 @@
 
 Held-out frames come from sim/detector_dataset.py with a seed the shipped weights never saw.
 A detection matches the ball when its centre lies within max(3 px, r + 2 px) of the true centre;
-balls whose centre is hidden by an occluder count neither way. False positives are binned by the
+balls whose centre is hidden by an occluder count neither way (nor do boxes on them), nor does a
+second box on the same ball. False positives are binned by the
 depth measured at them. "crop" mode searches a crop around the true centre displaced by 4 px
 (what the tracker provides); "full" is the letterboxed full-frame search used without a track.
 Timing: the front end (detector + filter + tracker + depth + back-projection) on a frame after a
@@ -16,6 +17,7 @@ Camera: ``HeadRgbdCamera.capture`` (colour + depth + D455 model) of the closed-l
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
@@ -29,7 +31,7 @@ from pipeline.perception.depth import DepthEstimate, estimate_depth  # noqa: E40
 from pipeline.perception.detector import DEFAULT_WEIGHTS, BallDetector  # noqa: E402
 from pipeline.perception.frontend import PerceptionFrontend  # noqa: E402
 from pipeline.perception.geometry import backproject_pixel  # noqa: E402
-from pipeline.perception.task_filter import TaskFilter  # noqa: E402
+from pipeline.perception.task_filter import TaskFilter, TaskFilterConfig  # noqa: E402
 from pipeline.sources.base import RgbdFrame  # noqa: E402
 from sim.detector_dataset import DatasetConfig, DetectorDatasetRenderer  # noqa: E402
 from sim.rgbd_camera import RgbdCameraConfig  # noqa: E402
@@ -46,7 +48,7 @@ def _bin(r: float) -> int:
 
 def main(
     frames: int = 400, seed: int = 20261, weights: str = str(DEFAULT_WEIGHTS), crop_jitter_px: float = 4.0,
-    width: int = 424, height: int = 240, camera_frames: int = 200,
+    width: int = 424, height: int = 240, camera_frames: int = 200, min_confidence: float | None = None,
 ) -> None:
     """width, height: render resolution [px]; full-frame search always letterboxes to the detector's input size."""
     torch.set_num_threads(1)
@@ -55,31 +57,35 @@ def main(
     detector = BallDetector(weights=weights)
     task_filter = TaskFilter()
     frontend = PerceptionFrontend(weights=weights)
+    if min_confidence is not None:
+        task_filter = TaskFilter(dataclasses.replace(TaskFilterConfig(), min_confidence=min_confidence))
     nb = len(BINS) + 1
     stats = {m: {"tp": np.zeros(nb, int), "fn": np.zeros(nb, int), "fp": np.zeros(nb, int)} for m in ("full", "crop")}
     err3d = [[] for _ in range(nb)]
     in3sigma = [[] for _ in range(nb)]
     from_box = [[] for _ in range(nb)]
     t_track, t_full = [], []
+    n_ignored = {"full": 0, "crop": 0}
     try:
         for k in tqdm(range(frames), desc="benchmark", unit="frame"):
             s = renderer.sample()
             truth = s.ball if s.ball is not None and not s.ball.center_occluded else None
             tc = r_px = None
-            if truth is not None:
-                tc = np.array([(truth.box[0] + truth.box[2]) / 2, (truth.box[1] + truth.box[3]) / 2])
-                r_px = (truth.box[2] - truth.box[0]) / 2
+            if s.ball is not None:
+                tc = np.array([(s.ball.box[0] + s.ball.box[2]) / 2, (s.ball.box[1] + s.ball.box[3]) / 2])
+                r_px = (s.ball.box[2] - s.ball.box[0]) / 2
             for mode in ("full", "crop"):
                 if mode == "full":
                     ds = detector.detect_full(s.rgb)
                 else:
-                    if tc is None:
+                    if truth is None:
                         continue
                     ds = detector.detect_crop(s.rgb, tuple(tc + rng.normal(0, crop_jitter_px, 2)))
                 acc = task_filter.filter(ds.detections, s.rgb, s.depth_m, s.intrinsics).accepted
                 matched = False
                 for det in acc:
-                    hit = tc is not None and not matched and np.hypot(*(np.array(det.center_uv) - tc)) <= max(3.0, r_px + 2.0)
+                    on_ball = tc is not None and np.hypot(*(np.array(det.center_uv) - tc)) <= max(3.0, r_px + 2.0)
+                    hit = on_ball and truth is not None and not matched
                     if hit:
                         matched = True
                         stats[mode]["tp"][_bin(truth.range_m)] += 1
@@ -93,10 +99,12 @@ def main(
                                 err3d[b].append(np.linalg.norm(p - truth.p_camera))
                                 in3sigma[b].append(abs(est.z_m - truth.p_camera[2]) <= 3 * est.sigma_z_m)
                                 from_box[b].append(est.source == "box")
+                    elif on_ball:
+                        n_ignored[mode] += 1  # on the ball but its centre is hidden, or a second box on it
                     else:
                         est = estimate_depth(s.depth_m, det.center_uv, det.size_px / 2)
                         stats[mode]["fp"][_bin(est.z_m) if isinstance(est, DepthEstimate) else len(BINS)] += 1
-                if tc is not None and not matched:
+                if truth is not None and not matched:
                     stats[mode]["fn"][_bin(truth.range_m)] += 1
             # Timing through the whole front end: acquire (full frame), then a tracked frame (crop).
             frontend.reset()
@@ -111,7 +119,8 @@ def main(
     finally:
         renderer.close()
     names = [f"{lo}-{hi} m" for lo, hi in BINS] + ["no depth"]
-    print(f"held-out frames: {frames} (seed {seed}), resolution {renderer.intr.width}x{renderer.intr.height}")
+    print(f"held-out frames: {frames} (seed {seed}), resolution {renderer.intr.width}x{renderer.intr.height}, weights {weights},"
+          f" confidence gate {task_filter.config.min_confidence}")
     for mode in ("full", "crop"):
         st = stats[mode]
         print(f"\n[{mode}] range     recall    precision   (tp/fn/fp)")
@@ -123,7 +132,9 @@ def main(
             prec = f"{100 * tp / (tp + fp):6.1f} %" if tp + fp else "    -   "
             print(f"  {name:>9}  {rec}  {prec}    ({tp}/{fn}/{fp})")
         tp, fn, fp = (st[k][:3].sum() for k in ("tp", "fn", "fp"))
-        print(f"  up to 12 m: recall {100 * tp / max(tp + fn, 1):.1f} %, precision {100 * tp / max(tp + fp, 1):.1f} %")
+        print(f"  up to 12 m: recall {100 * tp / max(tp + fn, 1):.1f} %, precision {100 * tp / max(tp + fp, 1):.1f} %"
+              f"   (all ranges: precision {100 * st['tp'].sum() / max(st['tp'].sum() + st['fp'].sum(), 1):.1f} %;"
+              f" {n_ignored[mode]} boxes on an occluded-centre ball or a second box on the ball, counted neither way)")
     print("\n3D point error (full-frame detections, box-gated depth + back-projection) [cm]: median / p90 (n);"
           " range error within 3 sigma; share from the box-size range")
     for i, name in enumerate(names[:-1]):
@@ -178,6 +189,7 @@ if __name__ == "__main__":
     ap.add_argument("--width", type=int, default=424)
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--camera-frames", type=int, default=200, help="frames for the head-camera speed figure (0: skip)")
+    ap.add_argument("--min-confidence", type=float, help="task-filter confidence gate for the detection figures (tuning)")
     a = ap.parse_args()
     main(frames=a.frames, seed=a.seed, weights=a.weights, crop_jitter_px=a.crop_jitter_px, width=a.width, height=a.height,
-         camera_frames=a.camera_frames)
+         camera_frames=a.camera_frames, min_confidence=a.min_confidence)
