@@ -175,6 +175,27 @@ def camera_speed(frames: int, width: int, height: int) -> None:
             world.step(10)
     finally:
         cam.close()
+    # RenderedPerception (capture + ball blur + front end) per control tick over a ball flying at the robot.
+    from sim.rendered_perception import RenderedPerception
+
+    rendered = RenderedPerception(world, seed=0)
+    t_tick, n_meas, ticks = [], 0, 0
+    try:
+        for k in range(max(1, frames // 50)):
+            world.reset()
+            rendered.reset()
+            world.set_ball(np.array([9.0, 0.3 - 0.2 * k, 1.3]), np.array([-15.0, 0.1 * k, 2.0]))
+            mujoco.mj_forward(world.model, world.data)
+            for _ in range(50):  # 0.5 s at 100 Hz
+                t0 = time.perf_counter()
+                n_meas += rendered.measure(world.t_s) is not None
+                t_tick.append(1e3 * (time.perf_counter() - t0))
+                ticks += 1
+                world.step(10)
+    finally:
+        rendered.close()
+    print(f"rendered perception per 100 Hz tick (capture + blur + front end): median {np.median(t_tick):.2f} ms, "
+          f"p90 {np.percentile(t_tick, 90):.2f} ms; measurements on {100 * n_meas / ticks:.0f} % of ticks (n={ticks})")
     for label, t in (("capture (colour + depth + D455 model)", t_cap), ("render_raw (one pass)", t_raw)):
         print(f"head camera {width}x{height} ({world.info.g1_kind} G1), {label}: median {np.median(t):.2f} ms, "
               f"p90 {np.percentile(t, 90):.2f} ms -> {1e3 / np.median(t):.0f} frames/s (n={frames})")
