@@ -10,6 +10,10 @@ along their -z axis with +y up, so ``T_world_camera = T_world_mjcam @ diag(1, -1
 intrinsics come from the camera's vertical ``fovy`` and the render resolution (square pixels,
 principal point at the image centre).
 
+Speed: one scene update and one colour pass per frame, with colour and depth read back together
+(the depth buffer of the colour pass), no MSAA, no shadows/reflections, into reused buffers; about
+10 ms per 424x240 frame on llvmpipe (about 80 frames/s unloaded, 45-55 on 2 shared cores).
+
 Depth model (REFERENCE_NUMBERS.md, D455): the renderer's planar depth Z gets Gaussian noise
 sigma_Z = Z^2 s / (f B) (``d455_depth_sigma_m``, at the stereo sensor's own focal length),
 pixels nearer than ``min_range_m`` or beyond ``max_range_m`` become 0 (invalid), background
