@@ -210,13 +210,26 @@ def linear_blur_kernel(length_px: float, angle_rad: float) -> np.ndarray:
     return k / k.sum()
 
 
+def _gl_context_class():
+    """The GL context class MUJOCO_GL names *now* (egl unless set): ``mujoco.gl_context`` fixes its choice
+    when mujoco is first imported, which another module may have done before this one set egl."""
+    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    elif backend == "glfw":
+        from mujoco.glfw import GLContext
+    else:
+        from mujoco.gl_context import GLContext
+    if GLContext is None:
+        raise CameraConfigError(f"no OpenGL backend for offscreen rendering (MUJOCO_GL={backend!r}; use egl or osmesa)")
+    return GLContext
+
+
 def _make_offscreen_context(model: mujoco.MjModel, width: int, height: int, msaa_samples: int):
     """An EGL/OSMesa GL context and an offscreen MjrContext with ``msaa_samples`` (model left unchanged)."""
-    from mujoco import gl_context
-
-    if gl_context.GLContext is None:
-        raise CameraConfigError("no OpenGL backend for offscreen rendering (set MUJOCO_GL=egl or osmesa)")
-    gl = gl_context.GLContext(width, height)
+    gl = _gl_context_class()(width, height)
     gl.make_current()
     saved = model.vis.quality.offsamples
     model.vis.quality.offsamples = msaa_samples
