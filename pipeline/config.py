@@ -107,6 +107,10 @@ class WatchdogConfig:
 # The band of hitting heights intersected besides z0 (PredictionConfig.extra_hit_heights_m): the
 # hitting height is designated per ball, so low post-bounce balls still get a contact [m].
 HIT_HEIGHT_BAND_M: tuple[float, ...] = (0.75, 0.85, 1.05, 1.15, 1.25)
+# Export gate on the position sigma [m]: a first, still uncertain plan only moves the base (the swing commits
+# near contact, when the track has converged); 0.3 m lets a far, depth-noisy track start the base early
+# (40 standard trials, seed 0, with a 20 m camera range: hit 65 -> 72.5 %, no_valid_plan 5 -> 2).
+EXPORT_POS_SIGMA_M = 0.3
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -116,7 +120,9 @@ class PipelineConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     estimation: EkfConfig = field(default_factory=EkfConfig)
-    prediction: PredictionConfig = field(default_factory=lambda: PredictionConfig(extra_hit_heights_m=HIT_HEIGHT_BAND_M))
+    prediction: PredictionConfig = field(
+        default_factory=lambda: PredictionConfig(extra_hit_heights_m=HIT_HEIGHT_BAND_M, max_pos_sigma_m=EXPORT_POS_SIGMA_M)
+    )
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     swing: SwingConfig = field(default_factory=SwingConfig)
     targets: TargetConfig = field(default_factory=TargetConfig)

@@ -70,7 +70,9 @@ class PerceptionConfig:
     """Measurement model of the head RGB-D camera.
 
     mode: "truth" or "noisy"; rate_hz: camera rate [Hz]; latency_s: frame-to-pipeline delay [s];
-    pixel_sigma_px: detector centre noise [px]; min_range_m, max_range_m: usable depth range [m];
+    pixel_sigma_px: detector centre noise [px]; min_range_m, max_range_m: usable depth range [m] (20 m: a far
+    ball's depth is poor, d455_depth_sigma_m(20) = 0.74 m, but its bearing is good and the EKF weighs the
+    depth by R, so the base starts towards the ball's side ~0.4 s earlier than with 12 m);
     intrinsics: camera intrinsics (D455 depth-aligned by default); detection_prob: chance a visible ball is detected
     """
 
@@ -79,7 +81,7 @@ class PerceptionConfig:
     latency_s: float = 0.02
     pixel_sigma_px: float = 1.0
     min_range_m: float = 0.4
-    max_range_m: float = 12.0
+    max_range_m: float = 20.0
     intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics.d455)
     detection_prob: float = 0.98
 
