@@ -41,8 +41,8 @@ def test_loops_run_at_their_nominal_rates_on_sim_time(reach):
         assert rt.snapshot().t_s == pytest.approx(2.0, abs=1e-6)
 
 
-def test_real_time_rates_and_jitter_are_measured_on_the_wall_clock(reach):
-    """Paced to wall time, the scheduler's lateness is real jitter; rates are wall-clock rates."""
+def test_real_time_jitter_is_measured_on_the_wall_clock(reach):
+    """Paced to wall time, the scheduler's lateness is real jitter (rates stay on the runtime clock)."""
     with make_runtime(reach, realtime=True) as rt:
         rt.submit(C.Start())
         rt.start_background()

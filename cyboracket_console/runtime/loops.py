@@ -251,9 +251,8 @@ class Runtime:
             self._fault(f"{name} loop: {exc!r}")
             return
         if did_work is not False:
-            t1 = time.perf_counter()
             paced = self.realtime and self.background_running  # wall-clock pacing only then
-            self.tracker.loops[name].tick(t0 if paced else t, t1 - t0)
+            self.tracker.loops[name].tick(t, time.perf_counter() - t0, t0 if paced else None)
 
     # ================================================================ the three loops
     def _perception(self, t: float) -> bool:
@@ -432,7 +431,7 @@ class Runtime:
         elif isinstance(cmd, C.SetTimeMode):
             self.realtime = bool(cmd.realtime)
             for clock in self.tracker.loops.values():
-                clock.clear()  # rates and jitter switch between wall and runtime clock
+                clock.clear()  # jitter switches between wall and runtime clock
             self.session_event("time_mode", "realtime" if self.realtime else "lockstep")
 
     def _switch_backend(self, cmd: C.SwitchBackend) -> None:

@@ -11,37 +11,46 @@ from cyboracket_console.runtime.snapshot import LoopMetrics
 class LoopClock:
     """Run times of one loop and compute durations (perf_counter [s]) in a sliding window.
 
-    Run times are taken on the runtime clock in lockstep (simulated time: what the pipeline
-    experiences) and on the wall clock in real time, where lateness of the scheduler is real
-    jitter that the runtime clock would hide.
+    The rate is measured on the runtime clock: what the pipeline experiences (simulated time in
+    simulation; a simulation that cannot keep up with the wall clock shows in the real-time
+    factor instead). The jitter is measured on the wall clock when the scheduler is paced to it
+    (real time), where a late wake-up is real jitter that the runtime clock would hide; in
+    lockstep it is measured on the runtime clock.
     """
 
     def __init__(self, target_hz: float, window_s: float) -> None:
         self.target_hz = target_hz
         self.window_s = window_s
         self.runs: deque[float] = deque()
+        self.walls: deque[float] = deque()
         self.compute_s: deque[float] = deque(maxlen=2000)
 
-    def tick(self, t_s: float, compute_s: float) -> None:
-        """Record one run at time t_s [s] (clock chosen by the caller) that computed for compute_s [s]."""
+    def tick(self, t_s: float, compute_s: float, wall_s: float | None = None) -> None:
+        """Record one run at runtime time t_s [s] (and wall time wall_s [s] when paced) that computed for compute_s [s]."""
         self.runs.append(t_s)
         self.compute_s.append(compute_s)
         while self.runs and self.runs[0] < t_s - self.window_s:
             self.runs.popleft()
+        if wall_s is not None:
+            self.walls.append(wall_s)
+            while self.walls and self.walls[0] < wall_s - self.window_s:
+                self.walls.popleft()
 
     def clear(self) -> None:
-        """Forget the run times (the clock they were taken on changed)."""
+        """Forget the run times (the clocks they were taken on changed)."""
         self.runs.clear()
+        self.walls.clear()
 
     def rate_hz(self) -> float:
         r = self.runs
         return (len(r) - 1) / (r[-1] - r[0]) if len(r) >= 2 and r[-1] > r[0] else 0.0
 
     def jitter_ms(self) -> float:
-        """Standard deviation of the measured period [ms]."""
-        if len(self.runs) < 3:
+        """Standard deviation of the measured period [ms] (wall clock when paced)."""
+        runs = self.walls if len(self.walls) >= 3 else self.runs
+        if len(runs) < 3:
             return 0.0
-        return float(np.std(np.diff(np.asarray(self.runs))) * 1e3)
+        return float(np.std(np.diff(np.asarray(runs))) * 1e3)
 
 
 class MetricsTracker:
