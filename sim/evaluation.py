@@ -29,7 +29,7 @@ from sim.referee import MISS_REASONS, OnlineReferee, Verdict
 
 log = logging.getLogger(__name__)
 
-PERCEPTION_MODES = ("truth", "noisy")
+PERCEPTION_MODES = ("truth", "noisy", "rendered")
 
 
 class EvaluationError(ValueError):
@@ -69,7 +69,8 @@ class PipelineStep(Protocol):
 class PerceptionConfig:
     """Measurement model of the head RGB-D camera.
 
-    mode: "truth" or "noisy"; rate_hz: camera rate [Hz]; latency_s: frame-to-pipeline delay [s];
+    mode: "truth", "noisy", or "rendered" (frames rendered and run through the perception front
+        end by a measurement source, sim.rendered_perception.RenderedPerception); rate_hz: camera rate [Hz]; latency_s: frame-to-pipeline delay [s];
     pixel_sigma_px: detector centre noise [px]; min_range_m, max_range_m: usable depth range [m] (20 m: a far
     ball's depth is poor, d455_depth_sigma_m(20) = 0.74 m, but its bearing is good and the EKF weighs the
     depth by R, so the base starts towards the ball's side ~0.4 s earlier than with 12 m);
@@ -152,18 +153,30 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+class MeasurementSource(Protocol):
+    """Produces the pipeline's ball measurements itself (rendered perception); called every control tick."""
+
+    def reset(self) -> None: ...
+
+    def measure(self, t_s: float) -> tuple[float, np.ndarray, np.ndarray] | None: ...
+
+
 def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: EvalConfig, rng: np.random.Generator,
-              index: int = 0, observer=None) -> TrialResult:  # fmt: skip
+              index: int = 0, observer=None, source: MeasurementSource | None = None) -> TrialResult:  # fmt: skip
     """One launch, closed loop, until the referee has decided (or max_trial_s).
 
     observer: optional ``observer(world, pipeline, inp, out, contacts)`` called after every control tick
     (diagnostics; it must not change the world).
+    source: measurement source for "rendered" perception (it keeps its own camera rate and latency);
+    None measures the true ball with ``measure_ball`` ("truth", "noisy").
     """
     wall0 = time.perf_counter()
     world.reset()
     executor.reset()
     pipeline.reset()
     world.set_ball(launch.p_world, launch.v_world)
+    if source is not None:
+        source.reset()
     referee = OnlineReferee(world.info.racket_geoms, world.info.net_geoms, world.floor_geom,
                             world.base_pose()[:3, 3], radius_m=world.config.ball.radius_m)  # fmt: skip
     steps_per_tick = max(1, int(round(1.0 / (config.control_rate_hz * world.timestep_s))))
@@ -174,17 +187,21 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
     plan_valid = swing_active = False
     while world.t_s < config.max_trial_s:
         t = world.t_s
-        if t + 1e-9 >= next_frame_s:
-            next_frame_s += camera_period
-            p_ball, _ = world.ball_state()
-            meas = measure_ball(p_ball, world.head_camera_pose(), config.perception, rng)
-            if meas is not None:
-                pending.append((t + config.perception.latency_s, t, meas[0], meas[1]))
         delivered = None
-        while pending and pending[0][0] <= t + 1e-9:
-            _, t_meas, p, R = pending.pop(0)
-            delivered = (t_meas, p, R)
-            n_meas += 1
+        if source is not None:
+            delivered = source.measure(t)
+            n_meas += delivered is not None
+        else:
+            if t + 1e-9 >= next_frame_s:
+                next_frame_s += camera_period
+                p_ball, _ = world.ball_state()
+                meas = measure_ball(p_ball, world.head_camera_pose(), config.perception, rng)
+                if meas is not None:
+                    pending.append((t + config.perception.latency_s, t, meas[0], meas[1]))
+            while pending and pending[0][0] <= t + 1e-9:
+                _, t_meas, p, R = pending.pop(0)
+                delivered = (t_meas, p, R)
+                n_meas += 1
         inp = PipelineInput(t_s=t, measurement=delivered, T_world_pelvis=world.base_pose(), q_joints=world.joint_q())
         out = pipeline.step(inp)
         plan_valid, swing_active = out.plan_valid, out.swing_active
@@ -220,8 +237,14 @@ def summarize(results: list[TrialResult], wall_time_s: float | None = None) -> d
     }  # fmt: skip
 
 
-def run_evaluation(world, executor, pipeline: PipelineStep, config: EvalConfig, progress: bool = True) -> tuple[list[TrialResult], dict]:
-    """All trials of one evaluation (deterministic for a seed); returns per-trial results and the summary."""
+def run_evaluation(world, executor, pipeline: PipelineStep, config: EvalConfig, progress: bool = True,
+                   source: MeasurementSource | None = None) -> tuple[list[TrialResult], dict]:  # fmt: skip
+    """All trials of one evaluation (deterministic for a seed); returns per-trial results and the summary.
+
+    source: the measurement source "rendered" perception needs (see run_trial); required for it.
+    """
+    if (config.perception.mode == "rendered") != (source is not None):
+        raise EvaluationError("'rendered' perception needs a measurement source (sim.rendered_perception), and only it takes one")
     from tqdm import tqdm
 
     machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court)
@@ -230,7 +253,7 @@ def run_evaluation(world, executor, pipeline: PipelineStep, config: EvalConfig, 
     wall0 = time.perf_counter()
     bar = tqdm(range(config.trials), desc=f"eval {config.preset}/{config.perception.mode}", disable=not progress)
     for i in bar:
-        results.append(run_trial(world, executor, pipeline, machine.sample(), config, rng, index=i))
+        results.append(run_trial(world, executor, pipeline, machine.sample(), config, rng, index=i, source=source))
         s = summarize(results)
         bar.set_postfix(hit=f"{s['hit_rate']:.2f}", ret=f"{s['return_rate']:.2f}")
     return results, summarize(results, time.perf_counter() - wall0)

@@ -51,3 +51,25 @@ def test_five_trial_cli_evaluation_writes_outputs(tmp_path, capsys):
     lines = (tmp_path / "trials.jsonl").read_text().splitlines()
     assert len(lines) == 5 and "speed_mps" in json.loads(lines[0])
     assert (tmp_path / "summary.json").is_file() and (tmp_path / "outcomes.png").stat().st_size > 1000
+
+
+def test_rendered_perception_needs_its_measurement_source():
+    from sim.evaluation import EvalConfig, EvaluationError, PerceptionConfig, run_evaluation
+
+    config = EvalConfig(trials=1, perception=PerceptionConfig(mode="rendered"))
+    with pytest.raises(EvaluationError, match="measurement source"):
+        run_evaluation(None, None, None, config, progress=False)
+
+
+def test_rendered_cli_evaluation_sees_the_ball_only_through_its_camera(tmp_path, capsys):
+    """One trial closed through rendered frames, detector, tracker and depth: measurements arrive."""
+    from cyboracket_console.cli import main
+
+    rc = main(["eval", "--trials", "1", "--seed", "3", "--preset", "easy", "--perception", "rendered",
+               "--out", str(tmp_path), "--json"])  # fmt: skip
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    trial = json.loads((tmp_path / "trials.jsonl").read_text().splitlines()[0])
+    assert summary["trials"] == 1
+    # The camera renders at 100 Hz for a flight of over a second: dozens of detections must get through.
+    assert trial["measurements"] > 30, trial

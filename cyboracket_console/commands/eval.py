@@ -22,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the ball machine and the perception noise")
     p.add_argument("--preset", default="standard", help="ball-machine preset: easy, standard, hard")
     p.add_argument("--perception", default="noisy", choices=("truth", "noisy", "rendered"),
-                   help="what the pipeline sees (rendered: not wired yet, see README)")  # fmt: skip
+                   help="what the pipeline sees: the true ball, a D455-like measurement of it, or rendered frames through the detector")  # fmt: skip
     p.add_argument("--out", type=Path, default=None, help="output directory")
     p.add_argument("--g1-model", default=None, help="G1 MJCF path (default: resolve env var / mjlab / embedded)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
@@ -37,9 +37,6 @@ def run(args: argparse.Namespace) -> int:
     from sim.scene import SceneConfig
     from sim.world import SimWorld
 
-    if args.perception == "rendered":
-        print("error: --perception rendered is not wired into the evaluation yet; use truth or noisy", file=sys.stderr)
-        return 2
     if args.preset not in PRESETS:
         print(f"error: unknown preset {args.preset!r}; choose one of {sorted(PRESETS)}", file=sys.stderr)
         return 2
@@ -52,7 +49,16 @@ def run(args: argparse.Namespace) -> int:
     world = SimWorld(SceneConfig(g1_mjcf=args.g1_model))
     executor = WholeBodyExecutor(world)
     pipeline = PipelineCore.for_kinematics(executor.kin)
-    results, summary = run_evaluation(world, executor, pipeline, config, progress=True)
+    source = None
+    if args.perception == "rendered":
+        from sim.rendered_perception import RenderedPerception
+
+        source = RenderedPerception(world, seed=args.seed)
+    try:
+        results, summary = run_evaluation(world, executor, pipeline, config, progress=True, source=source)
+    finally:
+        if source is not None:
+            source.close()
     if args.out is not None:
         write_outputs(args.out, results, summary, config)
     lo, hi = summary["hit_rate_ci95"]
