@@ -247,3 +247,12 @@ def test_backend_switch_route(client, runtime):
         r = client.post("/api/backend", json=bad)
         assert r.status_code == 422, (bad, r.text)
     assert len(runtime.submitted) == n  # nothing queued for a refused request
+
+
+def test_3d_console_stays_on_loopback_unless_exposed():
+    from cyboracket_console.commands.console import console_bind_host
+
+    assert console_bind_host("127.0.0.1", False) == "127.0.0.1"
+    assert console_bind_host("0.0.0.0", False) == "127.0.0.1"  # no login on viser: not on the network
+    assert console_bind_host("192.168.1.20", False) == "127.0.0.1"
+    assert console_bind_host("0.0.0.0", True) == "0.0.0.0"

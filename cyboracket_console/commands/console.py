@@ -22,6 +22,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, default=8080, help="3D console (Viser) port (default 8080)")
     p.add_argument("--api-port", type=int, default=8000, help="HTTP API and dashboard port (default 8000)")
     p.add_argument("--no-open", action="store_true", help="do not open a browser")
+    p.add_argument("--expose-console", action="store_true",
+                   help="also bind the 3D console to --host; it has no login, so by default it stays on 127.0.0.1 "
+                   "(reach it through an ssh tunnel) while the token-protected API follows --host")  # fmt: skip
     p.add_argument("--g1-model", default=None, metavar="PATH", help="G1 MJCF (default: $CYBORACKET_G1_MJCF, mjlab, embedded)")
     p.add_argument("--sonic-host", default="localhost", metavar="HOST", help="host of SONIC's deploy (g1 backend)")
     p.add_argument("--camera", choices=("realsense", "zmq"), default="realsense", help="g1 backend: head camera source")
@@ -32,6 +35,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-record", action="store_true", help="do not record the session")
     p.add_argument("--lockstep", action="store_true", help="sim: run as fast as possible instead of real time")
     p.set_defaults(func=run)
+
+
+def console_bind_host(host: str, expose: bool) -> str:
+    """Where the 3D console binds: Viser has no login, so off loopback its buttons would be control
+    routes without a token; it stays on 127.0.0.1 unless the operator exposes it explicitly."""
+    from cyboracket_console.api.config import is_loopback
+
+    return host if (is_loopback(host) or expose) else "127.0.0.1"
 
 
 def _build_runtime(args):
@@ -85,10 +96,11 @@ def run(args: argparse.Namespace) -> int:
     if args.backend == "sim":
         runtime.submit(cmd.Start())
     shown_host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+    console_host = console_bind_host(args.host, args.expose_console)
     api_url = f"http://{shown_host}:{args.api_port}/dashboard"
     console = ConsoleApp(
         runtime,
-        ConsoleConfig(host=args.host, port=args.port, backend=args.backend, sonic_host=args.sonic_host,
+        ConsoleConfig(host=console_host, port=args.port, backend=args.backend, sonic_host=args.sonic_host,
                       g1_model=args.g1_model, params_dir=args.params_dir, sessions_dir=args.sessions_dir, token=token,
                       dashboard_url=api_url + (f"?token={token}" if token else "")),  # fmt: skip
         mj_model=_display_model(args.g1_model),
@@ -102,6 +114,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"API docs:    http://{shown_host}:{args.api_port}/docs")
     if not is_loopback(args.host):
         print("!" * 78)
+        if console_host != args.host:
+            print("!! The 3D console stays on 127.0.0.1 (it has no login): ssh -L "
+                  f"{args.port}:127.0.0.1:{args.port} to reach it, or pass --expose-console.")
         print(f"!! WARNING: bound to {args.host}: reachable from the network.")
         print(f"!! Control routes need the token: {token}")
         print(f"!!   (send 'Authorization: Bearer <token>'; set ${TOKEN_ENV_VAR} to choose it)")
