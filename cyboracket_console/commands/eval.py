@@ -10,7 +10,7 @@ from pathlib import Path
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "eval",
-        help="run N simulated trials and report hit/return rates with 95% Wilson intervals",
+        help="run N simulated trials and report hit/return rates with 95%% Wilson intervals",
         description=(
             "Each trial launches a ball from the ball machine; the pipeline sees only its perception "
             "(truth or noisy D455-like measurements), streams SONIC planner bytes to the simulated "
