@@ -133,8 +133,11 @@ def _run_sim(args, config, Runtime, C) -> int:
     if args.record is not None:
         print(f"recorded to {args.record} (replay: cyboracket replay {args.record})")
     m = snap.metrics
-    print(f"sim {snap.t_s:.1f} s in {time.perf_counter() - wall0:.1f} s wall; rates {m.rates_hz} Hz; "
-          f"frame->command latency median {m.latency_ms_median} ms, p99 {m.latency_ms_p99} ms")  # fmt: skip
+    rates = ", ".join(f"{k} {v:.0f}" for k, v in m.rates_hz.items())
+    latency = ("n/a" if m.latency_ms_median is None
+               else f"median {m.latency_ms_median:.1f} ms, p99 {m.latency_ms_p99:.1f} ms")  # fmt: skip
+    print(f"sim {snap.t_s:.1f} s in {time.perf_counter() - wall0:.1f} s wall; rates [Hz] {rates}; "
+          f"frame->command latency {latency}")
     for e in errors:
         print(f"error: {e}")
     return 0 if snap.stats.trials >= args.launches else 1
