@@ -2,6 +2,7 @@
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -12,7 +13,9 @@ from pipeline.planning.base_motion import (
     reachable_pose,
     required_peak_speed,
     trapezoid_distance,
+    trapezoid_distance_from_speed,
     trapezoid_time,
+    trapezoid_time_from_speed,
 )
 
 
@@ -71,3 +74,65 @@ def test_reachable_pose_stops_short_along_the_line():
     pose = reachable_pose(BasePose(1.0, 1.0, 0.0), np.array([1.0, 7.0]), 0.0, 1.0, lim)
     assert math.isclose(pose.y_m - 1.0, trapezoid_distance(1.0, lim.max_speed_mps, lim.max_accel_mps2))
     assert math.isclose(pose.x_m, 1.0)
+
+
+def _simulate_bang_bang(d: float, v0: float, v_max: float, a_max: float, dt: float = 2e-5) -> float:
+    """Time for a point on a line, starting at 0 with speed v0, to come to rest at d under |v| <= v_max,
+    |a| <= a_max, with the greedy time-optimal law: accelerate towards d unless braking at a_max is needed to
+    stop there (independent of the closed form: explicit integration)."""
+    x, v, t = 0.0, v0, 0.0
+    while t < 60.0:
+        e = d - x
+        if abs(e) < 2e-4 and abs(v) < a_max * dt * 1.5:
+            return t
+        # Velocity that still stops at d when braking at a_max from here on.
+        v_ref = math.copysign(min(v_max, math.sqrt(2.0 * a_max * abs(e))), e)
+        a = float(np.clip((v_ref - v) / dt, -a_max, a_max))
+        v_new = v + a * dt
+        x += 0.5 * (v + v_new) * dt
+        v, t = v_new, t + dt
+    raise AssertionError("did not converge")
+
+
+@pytest.mark.parametrize(
+    "d, v0",
+    [(1.0, 0.0), (2.0, 1.5), (4.0, 2.5), (0.5, -1.0), (1.5, -2.0), (0.2, 2.0), (6.0, 1.0)],
+)
+def test_time_from_an_initial_speed_matches_integrated_kinematics(d, v0):
+    v_max, a_max = 3.0, 5.0
+    t = trapezoid_time_from_speed(d, v0, v_max, a_max)
+    assert t == pytest.approx(_simulate_bang_bang(d, v0, v_max, a_max), abs=1e-3)
+
+
+def test_time_from_rest_reduces_to_the_rest_to_rest_profile_and_walking_towards_helps():
+    for d in (0.3, 1.0, 5.0):
+        assert trapezoid_time_from_speed(d, 0.0, 3.0, 5.0) == pytest.approx(trapezoid_time(d, 3.0, 5.0))
+        assert trapezoid_time_from_speed(d, 1.0, 3.0, 5.0) < trapezoid_time(d, 3.0, 5.0)
+        assert trapezoid_time_from_speed(d, -1.0, 3.0, 5.0) > trapezoid_time(d, 3.0, 5.0)
+    # Moving away at 2 m/s, a = 5: brake 0.4 s over 0.4 m, then rest-to-rest over d + 0.4 m.
+    assert trapezoid_time_from_speed(1.0, -2.0, 3.0, 5.0) == pytest.approx(0.4 + 2.0 * math.sqrt(1.4 / 5.0))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.0, 15.0), st.floats(-3.0, 3.0), st.floats(1.0, 7.5), st.floats(0.5, 8.0))
+def test_distance_from_speed_inverts_time_from_speed(d, v0, v_max, a_max):
+    v0 = min(v0, v_max)
+    if v0 > 0.0 and v0 * v0 / (2.0 * a_max) > d:
+        return  # overshoot branch: the base passes the target; the inverse gives the farthest stop instead
+    t = trapezoid_time_from_speed(d, v0, v_max, a_max)
+    assert trapezoid_distance_from_speed(t, v0, v_max, a_max) == pytest.approx(d, rel=1e-9, abs=1e-9)
+
+
+def test_check_and_reachable_pose_use_the_base_velocity():
+    lim = BaseMotionLimits(max_speed_mps=3.0, max_accel_mps2=5.0, command_latency_s=0.06)
+    target = np.array([3.0, 0.0])
+    rest = check_base_motion(BasePose(0, 0, 0), target, 0.0, 1.4, lim)
+    moving = check_base_motion(BasePose(0, 0, 0), target, 0.0, 1.4, lim, v_world_xy=np.array([2.0, 0.0]))
+    assert not rest.feasible and moving.feasible
+    # The base coasts 2 m/s * 0.06 s through the latency, then the profile starts at 2 m/s.
+    assert moving.distance_m == pytest.approx(3.0 - 0.12)
+    assert moving.t_required_s == pytest.approx(0.06 + trapezoid_time_from_speed(2.88, 2.0, 3.0, 5.0))
+    away = reachable_pose(BasePose(0, 0, 0), target, 0.0, 1.0, lim, v_world_xy=np.array([-1.0, 0.0]))
+    x0 = -0.06
+    assert away.x_m == pytest.approx(x0 + trapezoid_distance_from_speed(0.94, -1.0, 3.0, 5.0))
+    assert away.x_m < reachable_pose(BasePose(0, 0, 0), target, 0.0, 1.0, lim).x_m

@@ -1,4 +1,5 @@
 """Tests for pipeline.planning.intercept: candidate selection, base placement, feasibility, hysteresis."""
+import dataclasses
 import math
 import os
 from pathlib import Path
@@ -18,6 +19,7 @@ from pipeline.planning.intercept import (
     InterceptPlanner,
     PlannerConfig,
     contact_template_from_kinematics,
+    base_placement,
     desired_yaw,
 )
 from pipeline.planning.swing import SwingPhase
@@ -229,3 +231,28 @@ def test_out_of_reach_ball_gives_a_pursuit_target_that_puts_the_template_on_it(r
     assert plan.pursuit_base_xy[1] < -4.0
     # Nothing predicted: no pursuit.
     assert planner.update(0.1, [], HOME).pursuit_base_xy is None
+
+
+def test_a_base_already_walking_towards_the_contact_gets_a_plan_that_from_rest_would_not(reach):
+    # Contact 0.8 s ahead whose base target lies 1.3 m in front: from rest the base covers a t^2 / 4 =
+    # 0.68 m of it in the 0.74 s after the latency; walking at 2.5 m/s it coasts 0.15 m through the latency
+    # and then covers 1.3 m (accelerate to 3 m/s, brake to rest), so the contact comes within reach.
+    cfg = PlannerConfig(use_base_velocity=True)
+    p_hit = np.array([3.0, -0.4, Z0])
+    v_hit = np.array([-8.0, 0.0, -1.0])
+    p_base, _ = base_placement(p_hit, desired_yaw(p_hit, v_hit, cfg), cfg)
+    start = BasePose(float(p_base[0]) - 1.3, float(p_base[1]), 0.0)
+    dt, v = 0.01, 2.5
+    before = BasePose(start.x_m - v * dt, start.y_m, 0.0)
+    crossing = Crossing(0.8, p_hit, v_hit, True, True, Z0)
+    at_rest = InterceptPlanner(reach).update(0.0, [crossing], start)
+    assert not at_rest.valid, at_rest.reasons
+    walking = InterceptPlanner(reach, cfg)
+    walking.update(-dt, [crossing], before)
+    plan = walking.update(0.0, [crossing], start)
+    assert plan.valid, plan.reasons
+    # The same planner told the base is at rest, or configured to ignore velocity, refuses it.
+    assert not InterceptPlanner(reach, cfg).update(0.0, [crossing], start, v_world_base_xy=np.zeros(2)).valid
+    ignoring = InterceptPlanner(reach, dataclasses.replace(cfg, use_base_velocity=False))
+    ignoring.update(-dt, [crossing], before)
+    assert not ignoring.update(0.0, [crossing], start).valid

@@ -1,11 +1,15 @@
 """Time-optimal feasibility of moving the robot base (translation and yaw) into a target pose.
 
 The base is modelled as an omnidirectional planar body whose translation and yaw are
-driven independently and simultaneously, each by a rest-to-rest trapezoidal
-(bang-coast-bang) profile under a speed and an acceleration limit. The time to reach
-a pose is the command latency plus the slower of the two profiles. Starting from rest
-is conservative when the robot already walks towards the target and optimistic when it
-walks away; the limits are set well below SONIC's RUN mode (7.5 m/s) for that reason.
+driven independently and simultaneously, each by a time-optimal trapezoidal
+(bang-coast-bang) profile under a speed and an acceleration limit that ends at rest on
+the target. The time to reach a pose is the command latency plus the slower of the two
+profiles. The translation profile may start from the base's current velocity: its
+component along the line to the target is the profile's initial speed (a base already
+walking towards the target arrives sooner, one walking away first brakes); the component
+across the line is ignored, which is optimistic by at most the sideways drift while it
+decays. Without a velocity the base is assumed at rest. The limits are set well below
+SONIC's RUN mode (7.5 m/s).
 """
 from __future__ import annotations
 
@@ -107,6 +111,48 @@ def trapezoid_distance(t_s: float, v_max: float, a_max: float) -> float:
     return v_max * (t - v_max / a_max)
 
 
+def trapezoid_time_from_speed(distance: float, v0: float, v_max: float, a_max: float) -> float:
+    """Minimum time [s] to cover ``distance`` >= 0 along a line starting at speed ``v0`` [m/s] along it
+    (negative: moving away) and ending at rest, with |v| <= v_max and |a| <= a_max.
+
+    Moving away: brake to rest (|v0| / a), then rest-to-rest over the distance plus the braking run-out.
+    Moving towards with a stopping distance v0^2 / (2 a) beyond the target: brake, then come back.
+    Otherwise accelerate from v0 to a peak vp = sqrt(a d + v0^2 / 2) (capped at v_max, then coast) and brake.
+    """
+    d = abs(float(distance))
+    u = min(float(v0), v_max)
+    if u <= 0.0:
+        return -u / a_max + trapezoid_time(d + u * u / (2.0 * a_max), v_max, a_max)
+    s_stop = u * u / (2.0 * a_max)
+    if s_stop >= d:
+        return u / a_max + trapezoid_time(s_stop - d, v_max, a_max)
+    vp = math.sqrt(a_max * d + 0.5 * u * u)
+    if vp <= v_max:
+        return (vp - u) / a_max + vp / a_max
+    d_ramps = (v_max * v_max - u * u) / (2.0 * a_max) + v_max * v_max / (2.0 * a_max)
+    return (v_max - u) / a_max + v_max / a_max + (d - d_ramps) / v_max
+
+
+def trapezoid_distance_from_speed(t_s: float, v0: float, v_max: float, a_max: float) -> float:
+    """Largest distance [m] along a line a profile starting at speed ``v0`` and ending at rest covers in
+    ``t_s`` seconds (inverse of trapezoid_time_from_speed on its increasing branch); when ``t_s`` is too
+    short to stop, the distance of braking all the way."""
+    t = max(float(t_s), 0.0)
+    u = min(float(v0), v_max)
+    if u < 0.0:
+        t_brake = -u / a_max
+        if t <= t_brake:
+            return u * t + 0.5 * a_max * t * t
+        return trapezoid_distance(t - t_brake, v_max, a_max) - u * u / (2.0 * a_max)
+    if t <= u / a_max:
+        return u * t - 0.5 * a_max * t * t
+    vp = 0.5 * (a_max * t + u)
+    if vp <= v_max:
+        return (vp * vp - u * u) / (2.0 * a_max) + vp * vp / (2.0 * a_max)
+    t_coast = t - (v_max - u) / a_max - v_max / a_max
+    return (v_max * v_max - u * u) / (2.0 * a_max) + v_max * v_max / (2.0 * a_max) + v_max * t_coast
+
+
 def required_peak_speed(distance: float, t_s: float, a_max: float) -> float:
     """Smallest peak speed [m/s] of a rest-to-rest trapezoid with acceleration a_max covering
     ``distance`` in exactly ``t_s`` seconds: the root of v^2 / a - v t + d = 0; inf if t is too short."""
@@ -119,19 +165,35 @@ def required_peak_speed(distance: float, t_s: float, a_max: float) -> float:
     return 0.5 * a_max * (t_s - math.sqrt(disc))
 
 
+def _start_and_speed(
+    pose_from: BasePose, p_world_to_xy: np.ndarray, limits: BaseMotionLimits, v_world_xy: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Where the profile starts (the base coasts at its velocity through the command latency), the vector and
+    distance from there to the target, and the velocity component along it [m, m, m/s]."""
+    p0 = pose_from.p_world_xy
+    v = np.zeros(2) if v_world_xy is None else np.asarray(v_world_xy, dtype=float)[:2]
+    p0 = p0 + v * limits.command_latency_s
+    delta = np.asarray(p_world_to_xy, dtype=float)[:2] - p0
+    distance = float(np.hypot(delta[0], delta[1]))
+    u = float(v @ delta) / distance if distance > 1e-9 else 0.0
+    return p0, delta, distance, u
+
+
 def check_base_motion(
     pose_from: BasePose,
     p_world_to_xy: np.ndarray,
     yaw_to_rad: float,
     t_available_s: float,
     limits: BaseMotionLimits,
+    v_world_xy: np.ndarray | None = None,
 ) -> BaseMotionCheck:
-    """Can the base move from ``pose_from`` to (p_world_to_xy (2,), yaw_to_rad) within ``t_available_s``?"""
-    dx = float(p_world_to_xy[0]) - pose_from.x_m
-    dy = float(p_world_to_xy[1]) - pose_from.y_m
-    distance = math.hypot(dx, dy)
+    """Can the base move from ``pose_from`` to (p_world_to_xy (2,), yaw_to_rad) within ``t_available_s``?
+
+    v_world_xy: the base's current planar velocity (2,) [m/s]; None = at rest. distance_m is then measured
+    from where the base coasts to during the command latency."""
+    _, _, distance, u = _start_and_speed(pose_from, p_world_to_xy, limits, v_world_xy)
     yaw_error = abs(wrap_angle(yaw_to_rad - pose_from.yaw_rad))
-    t_translate = trapezoid_time(distance, limits.max_speed_mps, limits.max_accel_mps2)
+    t_translate = trapezoid_time_from_speed(distance, u, limits.max_speed_mps, limits.max_accel_mps2)
     t_rotate = trapezoid_time(yaw_error, limits.max_yaw_rate_radps, limits.max_yaw_accel_radps2)
     t_required = limits.command_latency_s + max(t_translate, t_rotate)
     t_move = t_available_s - limits.command_latency_s
@@ -144,22 +206,26 @@ def check_base_motion(
         t_available_s=float(t_available_s),
         feasible=t_required <= t_available_s,
         required_peak_speed_mps=required_peak_speed(distance, t_move, limits.max_accel_mps2),
-        reachable_distance_m=trapezoid_distance(t_move, limits.max_speed_mps, limits.max_accel_mps2),
+        reachable_distance_m=trapezoid_distance_from_speed(t_move, u, limits.max_speed_mps, limits.max_accel_mps2),
     )
 
 
 def reachable_pose(
-    pose_from: BasePose, p_world_to_xy: np.ndarray, yaw_to_rad: float, t_available_s: float, limits: BaseMotionLimits
+    pose_from: BasePose,
+    p_world_to_xy: np.ndarray,
+    yaw_to_rad: float,
+    t_available_s: float,
+    limits: BaseMotionLimits,
+    v_world_xy: np.ndarray | None = None,
 ) -> BasePose:
     """The pose the base reaches in ``t_available_s`` when it heads straight for the target at full limits
-    (the target itself when the move is feasible)."""
+    (the target itself when the move is feasible); v_world_xy (2,) [m/s] as in check_base_motion."""
     t_move = max(t_available_s - limits.command_latency_s, 0.0)
-    delta = np.asarray(p_world_to_xy, dtype=float)[:2] - pose_from.p_world_xy
-    distance = float(np.hypot(delta[0], delta[1]))
-    d_reach = trapezoid_distance(t_move, limits.max_speed_mps, limits.max_accel_mps2)
+    p0, delta, distance, u = _start_and_speed(pose_from, p_world_to_xy, limits, v_world_xy)
+    d_reach = max(trapezoid_distance_from_speed(t_move, u, limits.max_speed_mps, limits.max_accel_mps2), 0.0)
     frac = 1.0 if distance <= d_reach or distance == 0.0 else d_reach / distance
     yaw_error = wrap_angle(yaw_to_rad - pose_from.yaw_rad)
     yaw_reach = trapezoid_distance(t_move, limits.max_yaw_rate_radps, limits.max_yaw_accel_radps2)
     yaw_step = float(np.clip(yaw_error, -yaw_reach, yaw_reach))
-    p = pose_from.p_world_xy + frac * delta
+    p = p0 + frac * delta
     return BasePose(float(p[0]), float(p[1]), wrap_angle(pose_from.yaw_rad + yaw_step))

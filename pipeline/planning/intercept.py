@@ -110,6 +110,11 @@ class PlannerConfig:
     height_weight_s_per_m: score lost per metre away from the nominal hitting height [s/m]
     swing_axis_m: a point of the vertical axis the stroke turns the racket about (the waist yaw), pelvis
         frame [m]: the racket moves along z x (r_hit - axis) at contact (pipeline.planning.targets)
+    use_base_velocity: judge base moves from the base's current velocity (given, or from successive poses),
+        not from rest [-]; off by default: 40 standard noisy trials, on vs off, seed 0 hit 80 vs 72.5 %, return
+        55 vs 65 %; seed 1 hit 72.5 vs 72.5 %, return 62.5 vs 57.5 % (`late` 14 -> 5 over both seeds, into_net
+        9 -> 12: the late balls it now reaches are hit, but often not returned)
+    base_velocity_max_dt_s: poses further apart than this give no velocity estimate [s]
     limits: base motion limits; impact: racket model and return target; court: court geometry
     """
 
@@ -127,6 +132,8 @@ class PlannerConfig:
     replan_time_s: float = 0.02
     match_time_tolerance_s: float = 0.15
     fallback_max_age_s: float = 0.3
+    use_base_velocity: bool = False
+    base_velocity_max_dt_s: float = 0.25
     nominal_hit_height_m: float = 0.95
     margin_cap_s: float = 0.25
     height_weight_s_per_m: float = 0.3
@@ -235,19 +242,47 @@ class InterceptPlanner:
         self.current: InterceptPlan | None = None
         self.fallback: InterceptPlan | None = None
         self._t_last_valid = -math.inf
+        self._v: np.ndarray | None = None
         self._pursuit: list[tuple[bool, float, np.ndarray, float]] = []
+        self._last_pose: tuple[float, np.ndarray] | None = None
+        self._v_base_xy: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Forget the current and fallback plans."""
+        """Forget the current and fallback plans and the base velocity estimate."""
         self.current = None
         self.fallback = None
         self._t_last_valid = -math.inf
+        self._last_pose = None
+        self._v_base_xy = None
+
+    def _base_velocity(self, t_s: float, pose: BasePose, v_world_base_xy: np.ndarray | None) -> np.ndarray | None:
+        """The base's planar velocity (2,) [m/s]: the given one, else the finite difference of the last two
+        poses when they are at most base_velocity_max_dt_s apart (None: unknown, the base counts as at rest)."""
+        if v_world_base_xy is not None:
+            self._v_base_xy = np.asarray(v_world_base_xy, dtype=float)[:2].copy()
+        else:
+            last = self._last_pose
+            if last is not None and 0.0 < t_s - last[0] <= self.config.base_velocity_max_dt_s:
+                self._v_base_xy = (pose.p_world_xy - last[1]) / (t_s - last[0])
+            elif last is None or t_s - last[0] > self.config.base_velocity_max_dt_s:
+                self._v_base_xy = None
+        self._last_pose = (float(t_s), pose.p_world_xy)
+        return self._v_base_xy
 
     def update(
-        self, t_s: float, crossings: Sequence[CrossingLike], base_pose: BasePose, phase: SwingPhase = SwingPhase.READY
+        self,
+        t_s: float,
+        crossings: Sequence[CrossingLike],
+        base_pose: BasePose,
+        phase: SwingPhase = SwingPhase.READY,
+        v_world_base_xy: np.ndarray | None = None,
     ) -> InterceptPlan:
-        """Plan for this cycle at time t_s [s] from the rollout's crossings and the current base pose."""
+        """Plan for this cycle at time t_s [s] from the rollout's crossings and the current base pose.
+
+        v_world_base_xy: the base's planar velocity (2,) [m/s]; None = estimated from successive poses."""
         reasons: list[str] = []
+        v = self._base_velocity(t_s, base_pose, v_world_base_xy)
+        self._v = v if self.config.use_base_velocity else None
         self._pursuit: list[tuple[bool, float, np.ndarray, float]] = []
         cur = self.current
         if cur is not None:
@@ -343,10 +378,10 @@ class InterceptPlanner:
         p_base, height = base_placement(p_hit, psi, cfg)
         if not cfg.court.in_robot_half(float(p_base[0]), float(p_base[1]), margin_m=cfg.base_court_margin_m):
             return None, [f"{tag}: base target ({p_base[0]:.2f}, {p_base[1]:.2f}) m outside the robot's half + margin"]
-        motion = check_base_motion(pose, p_base[:2], psi, lead, cfg.limits)
+        motion = check_base_motion(pose, p_base[:2], psi, lead, cfg.limits, self._v)
         at = BasePose(float(p_base[0]), float(p_base[1]), psi)
         if not motion.feasible:
-            at = reachable_pose(pose, p_base[:2], psi, lead, cfg.limits)
+            at = reachable_pose(pose, p_base[:2], psi, lead, cfg.limits, self._v)
         p_pelvis_hit = rot_z(at.yaw_rad).T @ (p_hit - np.array([at.x_m, at.y_m, height]))
         if not self.reach.contains(p_pelvis_hit):
             outside = float(self.reach.distance_outside(p_pelvis_hit))
