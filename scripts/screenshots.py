@@ -18,6 +18,7 @@ def main(*, out_dir: Path = ROOT / "docs" / "img", chromium: str = "/usr/bin/chr
          settle_s: float = 1.2) -> int:  # fmt: skip
     """Start the stack, launch a ball, capture the console mid-flight and the dashboard after a few balls."""
     sys.path.insert(0, str(ROOT))
+    from playwright.sync_api import Error as PlaywrightError
     from playwright.sync_api import sync_playwright
 
     from cyboracket_console.runtime import commands as cmd
@@ -33,7 +34,10 @@ def main(*, out_dir: Path = ROOT / "docs" / "img", chromium: str = "/usr/bin/chr
             time.sleep(3.0)  # meshes streamed and drawn
             # Headless chromium renders WebGL in software, and viser says so in a toast: close it.
             for close in page.locator(".mantine-Notification-closeButton").all():
-                close.click(timeout=2_000)
+                try:
+                    close.click(timeout=2_000)
+                except PlaywrightError:  # the toast closed itself meanwhile
+                    pass
             rt.submit(cmd.Launch(preset="easy"))
             time.sleep(settle_s)  # the ball in flight: estimate, ellipsoids, prediction on screen
             page.screenshot(path=str(out_dir / "console.png"), timeout=60_000)
