@@ -21,7 +21,6 @@ from typing import Protocol
 
 import numpy as np
 
-from pipeline.court import Court
 from pipeline.perception.geometry import CameraIntrinsics, camera_point_to_measurement, d455_depth_sigma_m, measurement_to_world
 from pipeline.frames import invert_transform
 from sim.ball_machine import BallMachine, Launch

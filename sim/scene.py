@@ -17,6 +17,7 @@ every viewer shows them. Court, net and ball are in group 0, the racket in group
 from __future__ import annotations
 
 import logging
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -250,7 +251,7 @@ def build_scene_spec(config: SceneConfig) -> tuple[mujoco.MjSpec, SceneInfo]:
     spec.stat.extent = 6.0
     net_geoms = _add_court(spec, config.court, config.floor_half_size_m)
     frame = spec.worldbody.add_frame()
-    spec.attach(robot, prefix="", frame=frame)
+    spec.attach(robot, prefix="", frame=frame)  # the robot keeps its names: SONIC and Pinocchio use them
     _add_head_camera(spec, config.camera_mount, config.camera_intrinsics)
     _add_ball(spec, config.ball)
     _add_ball_pairs(spec, config, racket_geoms, net_geoms)
@@ -267,7 +268,10 @@ def build_scene_spec(config: SceneConfig) -> tuple[mujoco.MjSpec, SceneInfo]:
 def build_scene(config: SceneConfig) -> tuple[mujoco.MjModel, SceneInfo]:
     """Compile the scene; logs the model size."""
     spec, info = build_scene_spec(config)
-    model = spec.compile()
+    with warnings.catch_warnings():
+        # The empty attach prefix is deliberate (see build_scene_spec); MuJoCo warns on every compile.
+        warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
+        model = spec.compile()
     log.info("scene compiled: nq=%d nv=%d nu=%d ngeom=%d npair=%d (G1 %s)", model.nq, model.nv, model.nu,
              model.ngeom, model.npair, info.g1_kind)  # fmt: skip
     return model, info

@@ -7,7 +7,6 @@ base overrides before every physics step; the ball's drag is applied here before
 from __future__ import annotations
 
 import logging
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -44,9 +43,7 @@ class SimWorld:
 
     def __init__(self, config: SceneConfig | None = None) -> None:
         self.config = config or SceneConfig()
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
-            self.model, self.info = build_scene(self.config)
+        self.model, self.info = build_scene(self.config)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._drag = BallDrag(m, self.config.ball)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from pipeline.estimation.dynamics import BallModel, ball_acceleration
-from sim.ball import BallPhysicsConfig, damping_ratio_for_restitution, drag_force_world
+from sim.ball import damping_ratio_for_restitution, drag_force_world
 from sim.scene import SceneConfig
 from sim.world import SimWorld
 

@@ -1,5 +1,4 @@
 import os
-import struct
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -7,7 +6,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from pipeline.perception.detector import DEFAULT_WEIGHTS, BallDetector, DetectorWeightsError  # noqa: E402
-from pipeline.perception.detector_net import BallDetectorNet, STRIDE, build_targets, decode_output  # noqa: E402
+from pipeline.perception.detector_net import STRIDE, build_targets, decode_output  # noqa: E402
 from pipeline.perception.onnx_detector import OnnxDetectorConfig, OnnxYoloDetector, decode_yolo_output  # noqa: E402
 from pipeline.perception.task_filter import TaskFilter  # noqa: E402
 

@@ -70,13 +70,9 @@ def _build_runtime(args):
 
 def _display_model(g1_model: str | None):
     """A MuJoCo model of our own for drawing (the runtime's stays untouched by the viewer)."""
-    import warnings
-
     from sim.scene import SceneConfig, build_scene
 
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
-        model, info = build_scene(SceneConfig(g1_mjcf=g1_model))
+    model, info = build_scene(SceneConfig(g1_mjcf=g1_model))
     log.info("display model: G1 %s (%s)", info.g1_kind, info.g1_path)
     return model
 
