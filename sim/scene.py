@@ -26,6 +26,7 @@ import numpy as np
 
 from pipeline.court import LINE_WIDTH_M, NET_POST_OUTSIDE_DOUBLES_M, Court
 from pipeline.frames import matrix_to_quat_wxyz
+from pipeline.kinematics.g1 import G1_JOINT_NAMES
 from pipeline.perception.geometry import CameraIntrinsics, CameraMount
 from sim.ball import BALL_BODY, BALL_GEOM, BALL_JOINT, CONTACT_SOLIMP, BallPhysicsConfig, contact_solref
 from sim.racket import RacketConfig, attach_racket
@@ -38,13 +39,7 @@ NET_GEOM_PREFIX = "net_"
 ROBOT_MESH_GROUP = 2
 ROBOT_COLLISION_GROUP = 3
 # The executor's joints: waist (3) and both arms (14) are torque-controlled servos.
-UPPER_BODY_JOINTS = (
-    "waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint",
-    "left_shoulder_pitch_joint", "left_shoulder_roll_joint", "left_shoulder_yaw_joint", "left_elbow_joint",
-    "left_wrist_roll_joint", "left_wrist_pitch_joint", "left_wrist_yaw_joint",
-    "right_shoulder_pitch_joint", "right_shoulder_roll_joint", "right_shoulder_yaw_joint", "right_elbow_joint",
-    "right_wrist_roll_joint", "right_wrist_pitch_joint", "right_wrist_yaw_joint",
-)  # fmt: skip
+UPPER_BODY_JOINTS = G1_JOINT_NAMES[G1_JOINT_NAMES.index("waist_yaw_joint"):]  # waist (3) + arms (14), MuJoCo order
 R_MJCAM_OPTICAL = np.diag([1.0, -1.0, -1.0])  # optical axes in MuJoCo camera axes (looks along -z, y up)
 
 
