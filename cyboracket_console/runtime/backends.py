@@ -486,6 +486,7 @@ class G1Backend:
         self.kinematics = kinematics
         bridge_cfg = dataclasses.replace(pipeline_config.sonic.bridge, endpoint=f"tcp://*:{config.planner_port}")
         self.bridge = SonicBridge(bridge_cfg)
+        self._history: deque[RobotSample] = deque(maxlen=128)  # recent robot states, for frame timing
         try:
             self.state = StateSubscriber(f"tcp://{config.sonic_host}:{config.state_port}")
         except Exception:
@@ -519,10 +520,20 @@ class G1Backend:
         st = self.state.latest()
         if st is None:
             return None
+        if self._history and self._history[-1].t_s == st.t_s:
+            return self._history[-1]
         q = np.asarray(st.body_q, dtype=float)
         T_wp = pelvis_pose_from_state(st.raw, st.base_quat_wxyz)
         T_wc = T_wp @ self.kinematics.T_pelvis_camera(q, self._mount)
-        return RobotSample(t_s=st.t_s, q_joints=q.copy(), T_world_pelvis=T_wp, T_world_camera=T_wc)
+        sample = RobotSample(t_s=st.t_s, q_joints=q.copy(), T_world_pelvis=T_wp, T_world_camera=T_wc)
+        self._history.append(sample)
+        return sample
+
+    def _state_near(self, t_s: float) -> RobotSample | None:
+        """The recorded robot state closest in time to t_s (local clock): a frame's camera pose is
+        the one at its capture, not at its processing, or a walking robot smears the measurement."""
+        self.robot_state()
+        return min(self._history, key=lambda s: abs(s.t_s - t_s)) if self._history else None
 
     def poll_camera(self) -> list[CameraSample]:
         out = []
@@ -532,7 +543,7 @@ class G1Backend:
                 break
             arrival = time.monotonic()
             t_local = self._clock.to_local(frame.t_s, arrival)
-            robot = self.robot_state()
+            robot = self._state_near(t_local)
             T_wc = robot.T_world_camera if robot is not None else None
             out.append(CameraSample(t_s=t_local, t_arrival_s=arrival, frame_id=frame.frame_id, frame=frame,
                                     T_world_camera=T_wc))  # fmt: skip
