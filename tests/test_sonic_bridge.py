@@ -118,14 +118,18 @@ def test_start_planner_sends_start_and_streams_at_least_50_hz(bridge, collector)
     bridge.start_planner()
     commands = collector.wait_for(b"command")
     assert decode_command(commands[0][1]).start and decode_command(commands[0][1]).planner
-    first = collector.wait_for(b"planner")
-    t_start = first[-1][0]
-    time.sleep(0.5)
-    window = [t for t, _ in collector.snapshot(b"planner") if t > t_start]
-    rate_hz = len(window) / (window[-1] - t_start)
-    assert 40.0 <= rate_hz <= 65.0, rate_hz  # 50 Hz nominal; tolerant on a shared 2-core machine
+    collector.wait_for(b"planner")
+    # Count what the bridge sent over a full second: its thread keeps an absolute schedule, so a
+    # late wake-up is made up on the next tick (receipt times in this process's SUB thread are
+    # not a clock for it: they include the test runner's own thread scheduling).
+    sent0, t0 = bridge.stats().sent, time.monotonic()
+    received0 = len(collector.snapshot(b"planner"))
+    time.sleep(1.0)
     stats = bridge.stats()
-    assert 40.0 <= stats.send_rate_hz <= 65.0 and stats.streaming and stats.errors == 0
+    rate_hz = (stats.sent - sent0) / (time.monotonic() - t0)
+    assert 45.0 <= rate_hz <= 55.0, rate_hz  # 50 Hz nominal
+    assert stats.streaming and stats.errors == 0
+    assert len(collector.snapshot(b"planner")) - received0 >= 0.9 * (stats.sent - sent0)  # and they arrived
     # Before any target, the stream carries the safe hold (IDLE).
     assert decode_planner(collector.snapshot(b"planner")[-1][1]).mode == 0
 
