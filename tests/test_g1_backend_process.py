@@ -75,6 +75,17 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
         assert snap.metrics.rates_hz["command"] > 50.0
 
         # Pinocchio FK of the measured joints puts the camera where the simulator rendered it from.
+        # Compared once the robot stands (it first walks to its ready position): while it walks,
+        # state and frame timestamps from two sockets cannot be matched to better than ~50 ms.
+        def settled() -> bool:
+            recent = frontend.frames[-8:]
+            if len(recent) < 8:
+                return False
+            p = np.array([f.metadata["T_world_camera_sim"][:3, 3] for f, _ in recent])
+            p_fk = np.array([T[:3, 3] for _, T in recent])
+            return bool(np.ptp(p, axis=0).max() < 0.003 and np.ptp(p_fk, axis=0).max() < 0.003)
+
+        assert _wait(settled, 15.0), "the simulated robot never stood still"
         frame, T_fk = frontend.frames[-1]
         T_sim = frame.metadata["T_world_camera_sim"]
         np.testing.assert_allclose(T_fk[:3, 3], T_sim[:3, 3], atol=0.03)
