@@ -13,7 +13,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pipeline.estimation.dynamics import STATE_DIM, BallModel, bounce_jacobian, bounce_velocity, process_noise, propagate
+from pipeline.estimation.dynamics import (
+    STATE_DIM,
+    BallModel,
+    ball_acceleration,
+    bounce_jacobian,
+    bounce_velocity,
+    process_noise,
+    propagate,
+)
 
 H = np.hstack([np.eye(3), np.zeros((3, 3))])  # (3, 6)
 _EYE6 = np.eye(STATE_DIM)
@@ -95,13 +103,6 @@ def predict(x: np.ndarray, P: np.ndarray, dt_s: float, config: EkfConfig) -> Pre
     if bounced:
         P_next = _inflate_for_bounce(P_next, config)
     return PredictResult(x_next, 0.5 * (P_next + P_next.T), bounced)
-
-
-def innovation(x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Innovation r (3,), its covariance S (3, 3) and Mahalanobis distance d^2 (solve, no inverse)."""
-    r = z - x[:3]
-    S = P[:3, :3] + R
-    return r, S, float(r @ np.linalg.solve(S, r))
 
 
 def update(x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray) -> UpdateResult:
@@ -235,10 +236,11 @@ class BallFilter:
         self.counters["bounces"] += int(bounced)
         self._x, self._P, self._t = x_prior, P_prior, t_s
         try:
-            r, S, d2 = innovation(x_prior, P_prior, z, R)
+            post = update(x_prior, P_prior, z, R)  # one solve gives the gate's d^2 and the posterior
         except np.linalg.LinAlgError:
             self.counters["invalid"] += 1
             return FilterStep(False, "invalid", None, self.estimate())
+        d2 = post.mahalanobis_sq
         if d2 >= self.config.gate_threshold:
             self.counters["gated"] += 1
             self._rejections += 1
@@ -247,7 +249,6 @@ class BallFilter:
                 self._pending.append((t_s, z, R))
                 return FilterStep(False, "reset", d2, None)
             return FilterStep(False, "gated", d2, self.estimate())
-        post = update(x_prior, P_prior, z, R)
         x_post, P_post, b = apply_bounce_if_below(post.x, post.P, self.config)
         self.counters["bounces"] += int(b)
         self._x, self._P = x_post, P_post
@@ -299,8 +300,6 @@ class BallFilter:
         model = self.config.model
         v = (z - z0) / dt
         # Finite difference gives the mean velocity over dt; move it to t_s with the model.
-        from pipeline.estimation.dynamics import ball_acceleration
-
         v = v + 0.5 * ball_acceleration(v, model) * dt
         x = np.concatenate([z, v])
         P = np.zeros((STATE_DIM, STATE_DIM))

@@ -61,11 +61,6 @@ class CameraIntrinsics:
         """D455 depth-aligned intrinsics at a given resolution (86 deg horizontal FOV)."""
         return cls.from_hfov(width, height, D455_DEPTH_HFOV_DEG)
 
-    def scaled(self, width: int, height: int) -> "CameraIntrinsics":
-        """The same camera resampled to another resolution."""
-        sx, sy = width / self.width, height / self.height
-        return CameraIntrinsics(fx=self.fx * sx, fy=self.fy * sy, cx=self.cx * sx, cy=self.cy * sy, width=width, height=height)
-
     @property
     def vfov_rad(self) -> float:
         """Vertical field of view [rad]."""
