@@ -23,7 +23,7 @@ import numpy as np
 
 from sim.ball_machine import BallMachine
 from pipeline.core import PipelineCore
-from sim.evaluation import EvalConfig, PerceptionConfig, run_trial, summarize
+from sim.evaluation import EvalConfig, PerceptionConfig, run_trial, summarize, trial_rng
 from sim.executor import WholeBodyExecutor
 from sim.racket import STRINGS_GEOM
 from sim.world import SimWorld
@@ -160,12 +160,11 @@ def main(*, trials: int = 30, seed: int = 0, preset: str = "standard", perceptio
     perception_config = perception_config or PerceptionConfig(mode=perception)
     config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=perception_config)
     machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court)
-    rng = np.random.default_rng(config.seed + 1_000_003)
     rows, results = [], []
     wall0 = time.perf_counter()
     for i in range(trials):
         probe = TrialProbe(world)
-        res = run_trial(world, executor, pipeline, machine.sample(), config, rng, index=i, observer=probe)
+        res = run_trial(world, executor, pipeline, machine.sample(), config, trial_rng(config.seed, i), index=i, observer=probe)
         results.append(res)
         row = analyse(probe, res)
         rows.append(row)

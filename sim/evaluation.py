@@ -236,6 +236,12 @@ def summarize(results: list[TrialResult], wall_time_s: float | None = None) -> d
     }  # fmt: skip
 
 
+def trial_rng(seed: int, index: int) -> np.random.Generator:
+    """The measurement-noise stream of one trial: a function of (seed, index) only, so a trial's noise does not
+    depend on how long the trials before it ran (paired comparisons of two configurations see the same noise)."""
+    return np.random.default_rng([int(seed), 1_000_003, int(index)])
+
+
 def run_evaluation(world, executor, pipeline: PipelineStep, config: EvalConfig, progress: bool = True,
                    source: MeasurementSource | None = None) -> tuple[list[TrialResult], dict]:  # fmt: skip
     """All trials of one evaluation (deterministic for a seed); returns per-trial results and the summary.
@@ -247,12 +253,12 @@ def run_evaluation(world, executor, pipeline: PipelineStep, config: EvalConfig, 
     from tqdm import tqdm
 
     machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court)
-    rng = np.random.default_rng(config.seed + 1_000_003)
     results = []
     wall0 = time.perf_counter()
     bar = tqdm(range(config.trials), desc=f"eval {config.preset}/{config.perception.mode}", disable=not progress)
     for i in bar:
-        results.append(run_trial(world, executor, pipeline, machine.sample(), config, rng, index=i, source=source))
+        launch = machine.sample()
+        results.append(run_trial(world, executor, pipeline, launch, config, trial_rng(config.seed, i), index=i, source=source))
         s = summarize(results)
         bar.set_postfix(hit=f"{s['hit_rate']:.2f}", ret=f"{s['return_rate']:.2f}")
     return results, summarize(results, time.perf_counter() - wall0)

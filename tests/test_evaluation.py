@@ -73,3 +73,13 @@ def test_rendered_cli_evaluation_sees_the_ball_only_through_its_camera(tmp_path,
     assert summary["trials"] == 1
     # The camera renders at 100 Hz for a flight of over a second: dozens of detections must get through.
     assert trial["measurements"] > 30, trial
+
+
+def test_a_trials_noise_stream_depends_on_seed_and_index_only():
+    from sim.evaluation import trial_rng
+
+    first = trial_rng(0, 3).normal(size=4)
+    trial_rng(0, 2).normal(size=1000)  # an earlier, longer trial does not shift trial 3's noise
+    np.testing.assert_array_equal(trial_rng(0, 3).normal(size=4), first)
+    assert not np.allclose(trial_rng(0, 4).normal(size=4), first)
+    assert not np.allclose(trial_rng(1, 3).normal(size=4), first)
