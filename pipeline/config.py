@@ -105,8 +105,10 @@ class WatchdogConfig:
 
 
 # The band of hitting heights intersected besides z0 (PredictionConfig.extra_hit_heights_m): the
-# hitting height is designated per ball, so low post-bounce balls still get a contact [m].
-HIT_HEIGHT_BAND_M: tuple[float, ...] = (0.75, 0.85, 1.05, 1.15, 1.25)
+# hitting height is designated per ball, so low post-bounce balls still get a contact [m]. 0.65 m (with
+# PlannerConfig.min_pelvis_height_m 0.55) reaches the flat, fast balls whose post-bounce apex stays below
+# 0.85 m: 60 standard trials, true ball, seed 0: hit 83.3 -> 90 %.
+HIT_HEIGHT_BAND_M: tuple[float, ...] = (0.65, 0.75, 0.85, 1.05, 1.15, 1.25)
 # Export gate on the position sigma [m]: a first, still uncertain plan only moves the base (the swing commits
 # near contact, when the track has converged); 0.3 m lets a far, depth-noisy track start the base early
 # (40 standard trials, seed 0, with a 20 m camera range: hit 65 -> 72.5 %, no_valid_plan 5 -> 2).

@@ -137,6 +137,18 @@ def test_ready_phase_walks_to_the_ready_position_and_holds_it_there():
     assert compute_task_command(None, idle, None, there, cfg).nav.speed_mps == 0.0
 
 
+def test_ready_phase_holds_the_base_while_a_ball_is_tracked_without_a_plan():
+    from types import SimpleNamespace
+
+    from pipeline.planning.swing import SwingStatus as S
+
+    cfg = TargetConfig(p_world_ready_xy=(0.0, 0.6))
+    idle = S(0.5, SwingPhase.READY, 0.0, math.nan, None, None)
+    ball = SimpleNamespace(x=np.array([15.0, -1.0, 1.5, -18.0, 0.0, 1.0]))  # incoming, plan not valid yet
+    cmd = compute_task_command(None, idle, ball, np.eye(4), cfg)
+    assert cmd.nav.speed_mps == 0.0  # does not walk off to +y while the ball may come to -y
+
+
 def test_ready_phase_pursues_an_out_of_reach_contact_instead_of_the_ready_position():
     import dataclasses
 

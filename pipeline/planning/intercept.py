@@ -122,7 +122,7 @@ class PlannerConfig:
     keep_min_lead_s: float = 0.0
     r_hit_m: tuple[float, float, float] = CONTACT_TEMPLATE_M
     nominal_pelvis_height_m: float = NOMINAL_PELVIS_HEIGHT_M
-    min_pelvis_height_m: float = 0.60
+    min_pelvis_height_m: float = 0.55
     net_yaw_rad: float = 0.0
     yaw_band_rad: float = 0.6
     prefer_after_bounce: bool = True
@@ -136,7 +136,7 @@ class PlannerConfig:
     base_velocity_max_dt_s: float = 0.25
     nominal_hit_height_m: float = 0.95
     margin_cap_s: float = 0.25
-    height_weight_s_per_m: float = 0.3
+    height_weight_s_per_m: float = 1.0
     swing_axis_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     impact: ImpactConfig = field(default_factory=ImpactConfig)

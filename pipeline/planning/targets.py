@@ -70,7 +70,7 @@ class TargetConfig:
     p_world_ready_xy / ready_yaw_rad: where the base waits for a ball in READY (a player's ready
         position; None: stay where it is) [m, rad]. With a forehand-only swing the racket contact sits
         to the robot's right, so the position that centres the reachable band on the court is left of
-        the centre mark.
+        the centre mark. The base goes there only while no ball is tracked.
     """
 
     p_pelvis_ready_m: tuple[float, float, float] = (0.4506, -0.2580, 0.1110)
@@ -332,7 +332,9 @@ def compute_task_command(
     elif phase == SwingPhase.READY and active is None and plan is not None and plan.pursuit_base_xy is not None:
         # No feasible contact yet, but a predicted one just out of reach: close in on its base target.
         nav = nav_command(T_world_pelvis, plan.pursuit_base_xy, plan.pursuit_yaw_rad, config, previous_nav, dt_s)
-    elif phase == SwingPhase.READY and active is None and config.p_world_ready_xy is not None:
+    elif phase == SwingPhase.READY and active is None and config.p_world_ready_xy is not None and ball_estimate is None:
+        # Walk to the ready position only while no ball is tracked: heading there with a ball incoming (its
+        # plan not yet valid) carries the base away from a ball on the other side just when it must go there.
         nav = nav_command(T_world_pelvis, np.asarray(config.p_world_ready_xy), config.ready_yaw_rad, config, previous_nav, dt_s)
     else:
         # After contact, recovering, ready or stopped: hold the base and its current heading.
