@@ -9,6 +9,7 @@ evaluation both use this class, so what is evaluated is what runs in the console
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 
@@ -19,7 +20,7 @@ from pipeline.estimation.ekf import BallEstimate, BallFilter, FilterStep
 from pipeline.estimation.prediction import ExportDecision, Prediction, export_gate, rollout
 from pipeline.planning.base_motion import BasePose
 from pipeline.planning.command import NavCommand, TaskSpaceCommand
-from pipeline.planning.intercept import InterceptPlan, InterceptPlanner, ReachRegion
+from pipeline.planning.intercept import InterceptPlan, InterceptPlanner, ReachRegion, provisional_pursuit
 from pipeline.planning.swing import SwingEvent, SwingPhase, SwingStateMachine, SwingStatus
 from pipeline.planning.targets import compute_task_command
 from pipeline.sonic.mapping import task_command_to_planner
@@ -113,13 +114,21 @@ class PipelineCore:
         estimate = self.filter.predict_to(t_s) if self.filter.initialised else None
         prediction = export = None
         crossings: tuple = ()
+        provisional: tuple = ()
         if estimate is not None:
             prediction = rollout(t_s, estimate.x, cfg.estimation.model, cfg.prediction)
             export = export_gate(prediction, estimate.P_pos, t_s, T_world_pelvis, cfg.prediction)
             if export.ok and invalid_reason is None:
                 crossings = prediction.crossings
+            elif invalid_reason is None:
+                provisional = prediction.crossings
         phase = self.swing.phase
-        plan = self.planner.update(t_s, crossings, BasePose.from_transform(T_world_pelvis), phase)
+        pose = BasePose.from_transform(T_world_pelvis)
+        plan = self.planner.update(t_s, crossings, pose, phase)
+        if provisional and not plan.valid and plan.pursuit_base_xy is None and cfg.planner.preposition_laterally:
+            target = provisional_pursuit(provisional, pose, cfg.planner)
+            if target is not None:
+                plan = dataclasses.replace(plan, pursuit_base_xy=target[0], pursuit_yaw_rad=target[1])
         if invalid_reason is not None:
             # A stale camera invalidates the plan outright (no fallback either): the swing FSM sees none.
             plan = InterceptPlan.invalid(t_s, (invalid_reason,), phase)

@@ -256,3 +256,18 @@ def test_a_base_already_walking_towards_the_contact_gets_a_plan_that_from_rest_w
     ignoring = InterceptPlanner(reach, dataclasses.replace(cfg, use_base_velocity=False))
     ignoring.update(-dt, [crossing], before)
     assert not ignoring.update(0.0, [crossing], start).valid
+
+
+def test_provisional_pursuit_steps_sideways_to_put_the_contact_template_on_the_balls_line():
+    from pipeline.planning.intercept import provisional_pursuit
+
+    cfg = PlannerConfig()
+    pose = BasePose(0.4, 0.2, 0.0)
+    # Far, uncertain track: the ball will cross the nominal height 2 m to the robot's right (y = -1.8 m).
+    far = [_at(1.0, 3.0, -1.8, 0.65, vz=-1.0), _at(0.9, 3.5, -1.8, Z0, vz=-1.0), _at(0.7, 6.0, -1.8, Z0, vz=2.0, after_bounce=False)]
+    p_xy, psi = provisional_pursuit(far, pose, cfg)
+    assert p_xy[0] == pytest.approx(0.4)  # x (range, the noisy direction) is left alone
+    # With the base there and heading psi, the contact template's lateral offset lands on y = -1.8 m.
+    r = rot_z(psi) @ np.asarray(cfg.r_hit_m)
+    assert p_xy[1] + r[1] == pytest.approx(-1.8)
+    assert provisional_pursuit([_at(0.5, 3.0, -1.8, Z0, vx=4.0)], pose, cfg) is None  # going away: nothing

@@ -95,6 +95,8 @@ class PlannerConfig:
     """Interception planner parameters.
 
     reaction_window_s: (t_min, t_max) for t_hit - now of a new candidate [s]
+    preposition_laterally: while the export gate still holds a far, depth-noisy track back, step the base
+        sideways to where the predicted contact needs it (provisional_pursuit) [-]
     keep_min_lead_s: t_min for the crossing of the current plan (lets a committed swing keep refining) [s]
     r_hit_m: contact template r_hit, contact point from the pelvis in the heading frame (3,) [m]
     nominal_pelvis_height_m / min_pelvis_height_m: standing and lowest allowed pelvis height [m]
@@ -120,6 +122,7 @@ class PlannerConfig:
 
     reaction_window_s: tuple[float, float] = (0.25, 1.6)
     keep_min_lead_s: float = 0.0
+    preposition_laterally: bool = True
     r_hit_m: tuple[float, float, float] = CONTACT_TEMPLATE_M
     nominal_pelvis_height_m: float = NOMINAL_PELVIS_HEIGHT_M
     min_pelvis_height_m: float = 0.55
@@ -231,6 +234,22 @@ def base_placement(p_world_hit: np.ndarray, psi_des_rad: float, config: PlannerC
     p_base = np.asarray(p_world_hit, dtype=float) - rot_z(psi_des_rad) @ r_hit
     height = float(np.clip(p_world_hit[2] - r_hit[2], config.min_pelvis_height_m, config.nominal_pelvis_height_m))
     return np.array([p_base[0], p_base[1], 0.0]), height
+
+
+def provisional_pursuit(crossings: Sequence[CrossingLike], pose: BasePose, config: PlannerConfig) -> tuple[np.ndarray, float] | None:
+    """Sideways base target (2,) [m] and heading [rad] for a track too uncertain to plan on, or None.
+
+    A far ball's range (depth) is noisy but its bearing is not: the lateral position of the predicted
+    contact is known long before its distance and time are. The base keeps its x and takes the y that the
+    post-bounce crossing nearest the nominal hitting height needs (the earliest of those)."""
+    after = [c for c in crossings if c.after_bounce and float(c.v_world[0]) < 0.0]
+    if not after:
+        return None
+    best = min(after, key=lambda c: (round(abs(float(c.p_world[2]) - config.nominal_hit_height_m), 3), float(c.t_s)))
+    p_hit, v_hit = np.asarray(best.p_world, dtype=float), np.asarray(best.v_world, dtype=float)
+    psi = desired_yaw(p_hit, v_hit, config)
+    p_base, _ = base_placement(p_hit, psi, config)
+    return np.array([pose.x_m, float(p_base[1])]), psi
 
 
 class InterceptPlanner:
