@@ -33,8 +33,8 @@ def test_apparent_restitution_matches_free_racket_collision():
     r = CFG.ball_mass_kg / CFG.racket_effective_mass_kg
     assert CFG.apparent_restitution == pytest.approx((CFG.strings_restitution - r) / (1 + r))
     # Cross: e_A about 0.4 for a free racket hit off the node, higher towards the throat / with the hand's
-    # mass added; the default is calibrated on the simulated racket held by the servoed arm (about 0.5).
-    assert 0.35 < CFG.apparent_restitution < 0.55
+    # mass added; the default is calibrated on the simulated racket held by the servoed arm (about 0.55).
+    assert 0.35 < CFG.apparent_restitution < 0.6
     for v_ball, v_racket in [(-20.0, 0.0), (-10.0, 8.0), (0.0, 10.0)]:
         expected = _two_body_normal(v_ball, v_racket, CFG.ball_mass_kg, CFG.racket_effective_mass_kg, CFG.strings_restitution)
         n = np.array([1.0, 0.0, 0.0])

@@ -79,7 +79,7 @@ def test_contact_keyframe_puts_string_centre_on_ball_with_face_on_normal():
 def test_wrist_moves_at_planned_racket_speed_through_contact():
     """The stroke turns the racket about the vertical waist axis: at contact the string-bed centre moves
     horizontally, perpendicular to its lever arm, at the planned racket speed, from both sides."""
-    plan, T = _plan(speed=5.0), _pelvis()  # stroke angles inside their ranges with slopes <= 3
+    plan, T = _plan(speed=4.5), _pelvis()  # stroke angles inside their ranges with slopes <= 3
     k = SwingKeyframes(plan, invert_transform(T), CFG)
     h = 1e-4
     offset = np.array(CFG.racket_centre_in_wrist_m) - np.array(SONIC_RIGHT_WRIST_OFFSET_M)
@@ -94,7 +94,8 @@ def test_wrist_moves_at_planned_racket_speed_through_contact():
     lever = p(T_HIT)[:2] - np.array(CFG.p_pelvis_swing_axis_m)[:2]
     tangent = np.array([-lever[1], lever[0], 0.0]) / np.linalg.norm(lever)
     for v in (v_before, v_after):
-        np.testing.assert_allclose(v, plan.racket_speed_mps * tangent, rtol=0.02, atol=0.05)
+        # The stroke is shaped for the plan's speed times the controller-lag gain (1 reproduces the plan).
+        np.testing.assert_allclose(v, CFG.stroke_speed_gain * plan.racket_speed_mps * tangent, rtol=0.02, atol=0.05)
     np.testing.assert_allclose(k.tangent, tangent, atol=1e-9)
 
 

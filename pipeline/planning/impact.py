@@ -55,9 +55,11 @@ class ImpactConfig:
 
     strings_restitution: normal restitution e_r of ball on strings, racket clamped [-]
     ball_mass_kg: ball mass [kg]
-    racket_effective_mass_kg: racket effective mass at the impact point M_eff [kg]; 0.24 kg (e_A = 0.50)
-        matches the apparent restitution measured on the simulated racket held by the servoed arm
-    tangential_retention: k_t, kept fraction of the relative tangential velocity [-]
+    racket_effective_mass_kg: racket effective mass at the impact point M_eff [kg]; 0.295 kg (e_A = 0.55)
+        matches the apparent restitution measured on the simulated racket held by the servoed arm (median
+        0.553, IQR 0.52-0.61, over 67 returned balls of benchmarks/closed_loop_diagnostics.py)
+    tangential_retention: k_t, kept fraction of the relative tangential velocity [-]; 0.73 is the median
+        measured on the same impacts (a rolling thin shell would keep 0.6)
     p_world_target: return target on the opponent's court, world frame (3,) [m]
     net_clearance_m: height above the net tape at which the return should cross the net [m]
     drag_k2_per_m: quadratic drag coefficient of the returned ball k2 = rho Cd A / (2 m) [1/m]
@@ -72,8 +74,8 @@ class ImpactConfig:
 
     strings_restitution: float = 0.85
     ball_mass_kg: float = 0.057
-    racket_effective_mass_kg: float = 0.24
-    tangential_retention: float = 0.6
+    racket_effective_mass_kg: float = 0.295
+    tangential_retention: float = 0.73
     p_world_target: tuple[float, float, float] = (18.0, 0.0, 0.0)
     net_clearance_m: float = 0.6
     drag_k2_per_m: float = 0.0186

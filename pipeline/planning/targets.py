@@ -67,6 +67,10 @@ class TargetConfig:
     tracking_lead_s: the right-wrist swing is previewed by this much: the target sent at t is the
         keyframe pose for t + tracking_lead_s, so that the whole-body controller's command-to-motion
         delay (message latency, IK/policy period, servo lag) puts the racket there at that time [s]
+    stroke_speed_gain: the stroke is shaped for this multiple of the plan's racket speed [-]: the
+        whole-body controller realises a fast stroke short of its keyframes (lag under torque limits), so
+        the contact speed it reaches is a fraction of the commanded one; the gain is that fraction's inverse
+        (the simulator's stand-in reached a median 0.82 of the plan over 80 noisy trials, 0.99 with 1.2)
     p_world_ready_xy / ready_yaw_rad: where the base waits for a ball in READY (a player's ready
         position; None: stay where it is) [m, rad]. With a forehand-only swing the racket contact sits
         to the robot's right, so the position that centres the reachable band on the court is left of
@@ -95,6 +99,7 @@ class TargetConfig:
     swing: SwingConfig = field(default_factory=SwingConfig)
     compliance: tuple[float, float, float] = (0.5, 0.5, 0.0)
     tracking_lead_s: float = 0.06
+    stroke_speed_gain: float = 1.2
     p_world_ready_xy: tuple[float, float] | None = (0.0, 0.6)
     ready_yaw_rad: float = 0.0
 
@@ -156,7 +161,7 @@ class SwingKeyframes:
         self.p_axis = np.asarray(config.p_pelvis_swing_axis_m, dtype=float)
         self.radius_m = max(float(np.hypot(*(p_centre[:2] - self.p_axis[:2]))), 0.2)
         self.tangent = swing_tangent_pelvis(p_centre, self.p_axis)
-        speed = plan.racket_speed_mps if np.isfinite(plan.racket_speed_mps) else 0.0
+        speed = config.stroke_speed_gain * (plan.racket_speed_mps if np.isfinite(plan.racket_speed_mps) else 0.0)
         sw = config.swing
         t_in, t_out = sw.forward_swing_s, sw.forward_swing_s + sw.follow_through_s
         rate = speed / self.radius_m  # waist rate at contact [rad/s]
