@@ -11,8 +11,10 @@ intrinsics come from the camera's vertical ``fovy`` and the render resolution (s
 principal point at the image centre).
 
 Speed: one scene update and one colour pass per frame, with colour and depth read back together
-(the depth buffer of the colour pass), no MSAA, no shadows/reflections, into reused buffers; about
-10 ms per 424x240 frame on llvmpipe (about 80 frames/s unloaded, 45-55 on 2 shared cores).
+(the depth buffer of the colour pass), no MSAA, no shadows/reflections, into reused buffers; on
+llvmpipe, one core: about 23 ms to render and read back a 848x480 frame and 7 ms for the D455 model
+(the stereo shadow only on rows with a disparity step, the noise from ``GaussianField`` windows);
+about 12 + 2 ms at 424x240.
 
 Depth model (REFERENCE_NUMBERS.md, D455): the renderer's planar depth Z gets Gaussian noise
 sigma_Z = Z^2 s / (f B) (``d455_depth_sigma_m``, at the stereo sensor's own focal length),
@@ -57,7 +59,8 @@ class CameraConfigError(ValueError):
 class RgbdCameraConfig:
     """Head camera settings.
 
-    width, height: render resolution [px] (424x240 keeps software EGL rendering fast);
+    width, height: render resolution [px]; 848x480 is the D455's preferred depth mode, where a ball at
+    12 m is 2.5 px wide (424x240 halves that and about halves the capture time in software EGL);
     rate_hz: capture rate [Hz]; latency_s: delay from capture to availability [s];
     min_range_m, max_range_m: valid depth interval [m];
     depth_noise: enable the range-dependent D455 noise;
@@ -75,8 +78,8 @@ class RgbdCameraConfig:
     costs 2-3x the render time in software and the detector is trained on the same setting.
     """
 
-    width: int = 424
-    height: int = 240
+    width: int = 848
+    height: int = 480
     rate_hz: float = 100.0
     latency_s: float = 0.0
     min_range_m: float = D455_MIN_RANGE_M
@@ -128,9 +131,18 @@ def stereo_shadow_mask(z_m: np.ndarray, fx_px: float, max_shadow_px: int) -> np.
     M_n covers k in 1..n and M_2n[j] = max(M_n[j], M_n[j + n] - n).
     """
     h, w = z_m.shape
+    mask = np.zeros((h, w), bool)
     if max_shadow_px <= 0 or w < 2:
-        return np.zeros((h, w), bool)
+        return mask
     disp = (fx_px * D455_BASELINE_M) / np.maximum(z_m, 1e-6)
+    # disp[j + k] - disp[j] > k + 0.5 needs some single step disp[i + 1] - disp[i] > 1: rows without one
+    # (most of a court scene) cannot hold a shadow and are skipped.
+    rows = np.flatnonzero((np.diff(disp, axis=1) > 1.0).any(axis=1))
+    if rows.size == 0:
+        return mask
+    if rows.size < h:
+        mask[rows] = stereo_shadow_mask(z_m[rows], fx_px, max_shadow_px)
+        return mask
     reach = np.full((h, w), -np.inf, dtype=disp.dtype)  # M_n[j] = max_{k=1..n} disp[j + k] - k
     reach[:, :-1] = disp[:, 1:] - 1.0
     n = 1
@@ -146,44 +158,74 @@ def stereo_shadow_mask(z_m: np.ndarray, fx_px: float, max_shadow_px: int) -> np.
 
 
 def apply_depth_model(
-    depth_true_m: np.ndarray, config: RgbdCameraConfig, fx_px: float, rng: np.random.Generator
+    depth_true_m: np.ndarray, config: RgbdCameraConfig, fx_px: float, rng: np.random.Generator,
+    unit_noise: np.ndarray | None = None,
 ) -> np.ndarray:
     """Corrupt a perfect planar depth image (H, W) [m] like a D455; returns float32 with 0 = invalid.
 
-    Vectorised (a few passes over the image): the random draws touch only the pixels they can
-    change (edge holes: the foreground rim; dropouts: a binomial count of random pixels).
+    Vectorised in float32 (a few passes over the image): a relative jump |z1 - z2| > rel min(z1, z2)
+    is |log z1 - log z2| > log(1 + rel), one log per pixel instead of per-pair arithmetic; no return
+    (inf) counts as very far; the edge-hole draws touch only the foreground rim, the dropouts a
+    binomial count of random pixels; the noise is one standard normal per pixel, scaled by sigma_Z(z),
+    drawn here or taken from ``unit_noise`` (H, W) (``GaussianField.window``: drawing 0.4 M normals costs 4 ms).
     """
     z = np.asarray(depth_true_m, dtype=np.float32)
-    finite = np.isfinite(z)
-    valid = finite & (z >= config.min_range_m) & (z <= config.max_range_m)
-    z = np.where(finite, z, np.float32(1e6))  # no return (sky) behaves as very far for the edge tests
+    valid = (z >= config.min_range_m) & (z <= config.max_range_m)  # False for inf / nan (no return)
     h, w = z.shape
     if config.stereo_shadow:
         valid &= ~stereo_shadow_mask(z, fx_px, config.max_shadow_px)
     if config.edge_hole_prob > 0:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            log_z = np.log(np.minimum(z, np.float32(1e6)))  # inf -> log(1e6): the sky is far, not undefined
+        step = np.float32(np.log1p(config.edge_jump_rel))
         jump = np.zeros_like(valid)
-        rel = np.float32(config.edge_jump_rel)
-        zl, zr = z[:, :-1], z[:, 1:]
-        dx = np.abs(zr - zl) > rel * np.minimum(zr, zl)
-        zu, zd = z[:-1], z[1:]
-        dy = np.abs(zd - zu) > rel * np.minimum(zd, zu)
+        gx = log_z[:, 1:] - log_z[:, :-1]  # > 0: the right pixel is farther
+        gy = log_z[1:] - log_z[:-1]
         # Mark only the nearer side of each jump: the foreground rim that stereo matching erodes.
-        jump[:, 1:] |= dx & (zr < zl)
-        jump[:, :-1] |= dx & (zl < zr)
-        jump[1:] |= dy & (zd < zu)
-        jump[:-1] |= dy & (zu < zd)
+        jump[:, :-1] |= gx > step
+        jump[:, 1:] |= gx < -step
+        jump[:-1] |= gy > step
+        jump[1:] |= gy < -step
         rim = np.flatnonzero(jump & valid)
         valid.flat[rim[rng.random(rim.size) < config.edge_hole_prob]] = False
     if config.dropout_prob > 0:
         n_drop = rng.binomial(h * w, config.dropout_prob)
         valid.flat[rng.integers(0, h * w, n_drop)] = False
-    out = np.zeros((h, w), np.float32)
-    zv = z[valid]
     if config.depth_noise:
-        sigma = d455_depth_sigma_m(zv, focal_px=config.stereo_focal_px).astype(np.float32)
-        zv = zv + rng.standard_normal(zv.size, dtype=np.float32) * sigma
-    out[valid] = np.maximum(zv, 0.0)
+        k = np.float32(d455_depth_sigma_m(1.0, focal_px=config.stereo_focal_px))  # sigma_Z = k z^2
+        if unit_noise is not None and unit_noise.shape == (h, w):
+            out = np.array(unit_noise, dtype=np.float32)
+        else:
+            out = rng.standard_normal((h, w), dtype=np.float32)
+        with np.errstate(invalid="ignore", over="ignore"):  # no-return pixels (inf) are zeroed below
+            out *= k
+            out *= z
+            out += 1.0
+            out *= z  # z + k z^2 n
+    else:
+        out = z.copy()
+    out[~valid] = 0.0
+    np.maximum(out, 0.0, out=out)
     return out
+
+
+class GaussianField:
+    """Unit normal noise for (H, W) images: random windows of one (2H, 2W) field drawn once.
+
+    Every pixel of a window is N(0, 1) and independent of the others; consecutive frames take
+    windows at independent uniform offsets, so a pixel's noise differs from frame to frame (it
+    repeats only when an offset repeats, 1 in H W). A window costs a copy instead of H W draws.
+    """
+
+    def __init__(self, height: int, width: int, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._field = rng.standard_normal((2 * height, 2 * width), dtype=np.float32)
+        self.shape = (height, width)
+
+    def window(self) -> np.ndarray:
+        h, w = self.shape
+        y, x = int(self._rng.integers(0, h + 1)), int(self._rng.integers(0, w + 1))
+        return self._field[y : y + h, x : x + w]
 
 
 def apply_rgb_model(rgb: np.ndarray, config: RgbdCameraConfig, rng: np.random.Generator) -> np.ndarray:
@@ -283,6 +325,7 @@ class HeadRgbdCamera:
         self._rgb_gl = np.empty((config.height, config.width, 3), np.uint8)
         self._depth_gl = np.empty((config.height, config.width), np.float32)
         self._rng = np.random.default_rng(seed)
+        self._noise = GaussianField(config.height, config.width, self._rng)
         self._frame_id = 0
         self._next_capture_s: float | None = None
         self._pending: collections.deque[RgbdFrame] = collections.deque()
@@ -317,7 +360,7 @@ class HeadRgbdCamera:
         """Render a frame now (capture time = ``data.time``), with the RGB and depth models applied."""
         rgb, depth_true = self.render_raw(data)
         # The shadow is measured in this image's pixels, so it uses this image's focal length.
-        depth = apply_depth_model(depth_true, self.config, self.intrinsics.fx, self._rng)
+        depth = apply_depth_model(depth_true, self.config, self.intrinsics.fx, self._rng, self._noise.window())
         rgb = apply_rgb_model(rgb, self.config, self._rng)
         meta = {
             "source": "mujoco",

@@ -125,7 +125,7 @@ def test_rendered_far_ball_in_front_of_a_wall_has_an_honest_range():
         model = mujoco.MjModel.from_xml_string(WALL_XML.format(wall=16.0, x=p_world[0], y=p_world[1], z=p_world[2], fovy=fovy))
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
-        cam = HeadRgbdCamera(model, "head_rgbd", RgbdCameraConfig(), seed=k)
+        cam = HeadRgbdCamera(model, "head_rgbd", RgbdCameraConfig(width=424, height=240), seed=k)
         try:
             frame = cam.capture(data)
         finally:

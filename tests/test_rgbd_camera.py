@@ -30,7 +30,10 @@ XML = """
 """
 
 
-def _render(p_ball, config=RgbdCameraConfig()):
+QVGA = dict(width=424, height=240)  # the pixel regions below are for this resolution
+
+
+def _render(p_ball, config=RgbdCameraConfig(**QVGA)):
     model = mujoco.MjModel.from_xml_string(XML.format(x=p_ball[0], y=p_ball[1], z=p_ball[2]))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -70,20 +73,20 @@ def test_ball_projects_and_backprojects_to_truth(dist):
 
 
 def test_depth_model_range_limits_and_noise_growth():
-    frame, _ = _render(np.array([0.0, 0.0, -5.0]), RgbdCameraConfig(stereo_shadow=False, edge_hole_prob=0, dropout_prob=0))
+    frame, _ = _render(np.array([0.0, 0.0, -5.0]), RgbdCameraConfig(stereo_shadow=False, edge_hole_prob=0, dropout_prob=0, **QVGA))
     d = frame.depth_m
     ground = d[200:240, 150:270]  # ground a few metres ahead
     wall = d[95:105, 150:270]  # wall at 25 m is beyond max range 20 m
     assert np.all(wall == 0)
     assert np.mean(ground > 0) > 0.99
-    close = _render(np.array([0.0, 0.0, -5.0]), RgbdCameraConfig(min_range_m=30.0, max_range_m=40.0))[0]
+    close = _render(np.array([0.0, 0.0, -5.0]), RgbdCameraConfig(min_range_m=30.0, max_range_m=40.0, **QVGA))[0]
     assert np.all(close.depth_m == 0)  # nothing in [30, 40] m: all invalid
 
 
 def test_rate_and_latency_schedule():
     model = mujoco.MjModel.from_xml_string(XML.format(x=3, y=0, z=1))
     data = mujoco.MjData(model)
-    cam = HeadRgbdCamera(model, config=RgbdCameraConfig(rate_hz=100.0, latency_s=0.02))
+    cam = HeadRgbdCamera(model, config=RgbdCameraConfig(rate_hz=100.0, latency_s=0.02, **QVGA))
     frames = []
     try:
         for k in range(50):  # 0.1 s at 2 ms
@@ -121,7 +124,7 @@ def test_sky_has_no_depth_and_colour_and_depth_come_from_one_pass():
     model = mujoco.MjModel.from_xml_string(XML.format(x=p_world[0], y=p_world[1], z=p_world[2]))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    cam = HeadRgbdCamera(model, "head_rgbd", RgbdCameraConfig())
+    cam = HeadRgbdCamera(model, "head_rgbd", RgbdCameraConfig(**QVGA))
     try:
         rgb, depth = cam.render_raw(data)
         T = camera_pose_world(data, cam.camera_id)
@@ -134,3 +137,33 @@ def test_sky_has_no_depth_and_colour_and_depth_come_from_one_pass():
     assert rgb[int(v), int(u), 1] > rgb[int(v), int(u), 2] + 30
     assert np.isinf(depth[0]).all()  # the top row sees only sky (the wall at 25 m is 6 m high): no return
     assert np.isfinite(depth[-1]).all() and (depth[-1] < 10).all()  # the bottom row sees the ground a few metres ahead
+
+
+def test_stereo_shadow_matches_its_definition_on_rows_with_and_without_objects():
+    from pipeline.perception.geometry import D455_BASELINE_M
+    from sim.rgbd_camera import stereo_shadow_mask
+
+    rng = np.random.default_rng(4)
+    fx, max_px = 450.0, 24
+    z = np.full((40, 200), 12.0, np.float32) + rng.uniform(0, 0.05, (40, 200)).astype(np.float32)  # smooth background
+    for _ in range(6):  # near boxes on some rows only
+        r0, c0 = rng.integers(0, 35), rng.integers(0, 190)
+        z[r0 : r0 + 5, c0 : c0 + rng.integers(2, 10)] = rng.uniform(0.6, 6.0)
+    disp = fx * D455_BASELINE_M / z.astype(float)
+    brute = np.zeros_like(z, bool)  # j is hidden when some k in 1..max_px has disp[j + k] - k > disp[j] + 0.5
+    for k in range(1, max_px + 1):
+        brute[:, :-k] |= disp[:, k:] - k > disp[:, :-k] + 0.5
+    mask = stereo_shadow_mask(z, fx, max_px)
+    np.testing.assert_array_equal(mask, brute)
+    assert mask.any() and not mask.all(axis=1).any()
+
+
+def test_gaussian_field_windows_are_unit_normal_and_change_every_frame():
+    from sim.rgbd_camera import GaussianField
+
+    field = GaussianField(120, 200, np.random.default_rng(0))
+    a, b = field.window(), field.window()
+    assert a.shape == b.shape == (120, 200)
+    for w in (a, b):
+        assert abs(float(w.mean())) < 0.02 and abs(float(w.std()) - 1.0) < 0.02
+    assert abs(float(np.corrcoef(a.ravel(), b.ravel())[0, 1])) < 0.05  # another offset: other noise on each pixel
