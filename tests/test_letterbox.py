@@ -36,3 +36,16 @@ def test_crop_maps_back_to_image_pixels():
     ys, xs = np.nonzero(crop[:, :, 0] == 255)
     box_crop = np.array([[xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]], float)
     np.testing.assert_allclose(tf.boxes_to_original(box_crop), [[3, 5, 7, 9]])
+
+
+def test_rectangular_crop_pads_outside_and_maps_back():
+    from pipeline.perception.letterbox import PAD_VALUE, crop_rect
+
+    img = np.zeros((48, 80, 3), np.uint8)
+    img[40:44, 70:76] = 255
+    crop, tf = crop_rect(img, 64, 32, 24, 16)  # overhangs the right and bottom edges
+    assert crop.shape == (16, 24, 3) and tf.input_size == (24, 16)
+    assert crop[15, 23, 0] == PAD_VALUE and crop[0, 0, 0] == 0
+    ys, xs = np.nonzero(crop[:, :, 0] == 255)
+    box_crop = np.array([[xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]], float)
+    np.testing.assert_allclose(tf.boxes_to_original(box_crop), [[70, 40, 76, 44]])

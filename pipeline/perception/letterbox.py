@@ -91,15 +91,27 @@ def crop_around(
     Parts outside the image are filled with ``pad_value``. Returns the crop and the transform
     (scale 1, offset = -crop origin) that maps crop boxes back to the image.
     """
-    img = np.asarray(image)
-    if img.ndim != 3 or crop_size <= 0:
-        raise LetterboxError(f"need an (H, W, C) image and a positive crop size, got {img.shape}, {crop_size}")
-    h, w = img.shape[:2]
+    if crop_size <= 0:
+        raise LetterboxError(f"need a positive crop size, got {crop_size}")
     x0 = int(np.floor(center_uv[0] - crop_size / 2.0))
     y0 = int(np.floor(center_uv[1] - crop_size / 2.0))
-    out = np.full((crop_size, crop_size, img.shape[2]), pad_value, dtype=img.dtype)
+    return crop_rect(image, x0, y0, crop_size, crop_size, pad_value)
+
+
+def crop_rect(
+    image: np.ndarray, x0: int, y0: int, width: int, height: int, pad_value: int = PAD_VALUE
+) -> tuple[np.ndarray, LetterboxTransform]:
+    """``width`` x ``height`` crop of ``image`` with its top-left corner at pixel (x0, y0), native resolution.
+
+    Parts outside the image are filled with ``pad_value``; the transform has scale 1 and offset -origin.
+    """
+    img = np.asarray(image)
+    if img.ndim != 3 or width <= 0 or height <= 0:
+        raise LetterboxError(f"need an (H, W, C) image and a positive crop size, got {img.shape}, {width}x{height}")
+    h, w = img.shape[:2]
+    out = np.full((height, width, img.shape[2]), pad_value, dtype=img.dtype)
     sx0, sy0 = max(x0, 0), max(y0, 0)
-    sx1, sy1 = min(x0 + crop_size, w), min(y0 + crop_size, h)
+    sx1, sy1 = min(x0 + width, w), min(y0 + height, h)
     if sx1 > sx0 and sy1 > sy0:
         out[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = img[sy0:sy1, sx0:sx1]
-    return out, LetterboxTransform(scale_x=1.0, scale_y=1.0, pad_x=float(-x0), pad_y=float(-y0), input_size=(crop_size, crop_size))
+    return out, LetterboxTransform(scale_x=1.0, scale_y=1.0, pad_x=float(-x0), pad_y=float(-y0), input_size=(width, height))
