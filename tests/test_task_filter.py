@@ -46,3 +46,29 @@ def test_rejects_elongated_and_low_confidence_boxes():
     weak = Detection(box=det.box, confidence=0.05)
     res = f.filter([thin, weak], rgb, depth, INTR)
     assert [r for _, r in res.rejected] == ["aspect", "confidence"]
+
+
+def test_colour_mask_is_the_hsv_gate_in_degrees_and_unit_ranges():
+    import cv2
+
+    from pipeline.perception.task_filter import TaskFilterConfig, tennis_colour_mask
+
+    config = TaskFilterConfig()
+    rgb = np.random.default_rng(0).integers(0, 256, (200, 300, 3), dtype=np.uint8)
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL).astype(float)
+    hue_deg = hsv[..., 0] * 360.0 / 256.0
+    expected = ((hue_deg >= config.hue_range_deg[0]) & (hue_deg <= config.hue_range_deg[1])
+                & (hsv[..., 1] / 255 >= config.min_saturation) & (hsv[..., 2] / 255 >= config.min_value))  # fmt: skip
+    mask = tennis_colour_mask(rgb, config)
+    np.testing.assert_array_equal(mask, expected)
+    assert 0.05 < mask.mean() < 0.4  # a fifth of random colours are tennis yellow-green
+    assert tennis_colour_mask(np.array([[[205, 240, 40], [210, 30, 30]]], np.uint8), config).tolist() == [[True, False]]
+
+
+def test_ball_partly_behind_a_near_pole_keeps_its_scale_but_a_tiny_blob_on_a_near_object_does_not():
+    f = TaskFilter()
+    rgb, depth, det = _scene((205, 240, 40), z_ball=6.0)  # 2.4 px ball at 6 m
+    depth[:, :199] = 1.0  # a pole at 1 m covers the window's left half: a ball there would be 14 px
+    assert f.filter([det], rgb, depth, INTR).accepted == [det]
+    depth[:, :] = 1.0  # everything in the window at 1 m: no depth where a 2.4 px ball could be
+    assert f.filter([det], rgb, depth, INTR).rejected[0][1] == "scale"

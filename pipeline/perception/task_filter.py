@@ -7,12 +7,13 @@ is counted by reason so the console can show why candidates were dropped.
 from __future__ import annotations
 
 import collections
+import math
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
-from pipeline.perception.depth import DepthConfig, DepthEstimate, estimate_depth
+from pipeline.perception.depth import DepthConfig
 from pipeline.perception.detection import Detection
 from pipeline.perception.geometry import CameraIntrinsics
 
@@ -50,6 +51,20 @@ class FilterResult:
     rejected: list[tuple[Detection, str]]
 
 
+def tennis_colour_mask(rgb: np.ndarray, config: TaskFilterConfig) -> np.ndarray:
+    """(H, W) bool: pixels of ``rgb`` (H, W, 3) uint8 whose HSV lies in the tennis-ball range of ``config``.
+
+    OpenCV's full-range HSV has hue in 256 steps per turn and saturation/value in 0-255, so the
+    thresholds become the integer bounds ceil(40 * 256 / 360) = 29 ... floor(110 * 256 / 360) = 78 etc.
+    """
+    hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV_FULL)
+    h0, h1 = config.hue_range_deg
+    lower = (math.ceil(h0 * 256.0 / 360.0 - 1e-9), math.ceil(config.min_saturation * 255.0 - 1e-9),
+             math.ceil(config.min_value * 255.0 - 1e-9))  # fmt: skip
+    upper = (math.floor(h1 * 256.0 / 360.0 + 1e-9), 255, 255)
+    return cv2.inRange(hsv, lower, upper) > 0
+
+
 def colour_fraction(rgb: np.ndarray, box: np.ndarray, config: TaskFilterConfig) -> tuple[float, int]:
     """(fraction, count) of pixels in the inner box whose HSV lies in the tennis-ball range."""
     h, w = rgb.shape[:2]
@@ -59,13 +74,31 @@ def colour_fraction(rgb: np.ndarray, box: np.ndarray, config: TaskFilterConfig) 
     y0, y1 = max(int(np.floor(cv - hh)), 0), min(int(np.ceil(cv + hh)), h)
     if x1 <= x0 or y1 <= y0:
         return 0.0, 0
-    hsv = cv2.cvtColor(np.ascontiguousarray(rgb[y0:y1, x0:x1]), cv2.COLOR_RGB2HSV_FULL).reshape(-1, 3).astype(float)
-    hue_deg = hsv[:, 0] * 360.0 / 256.0
-    ok = (
-        (hue_deg >= config.hue_range_deg[0]) & (hue_deg <= config.hue_range_deg[1])
-        & (hsv[:, 1] / 255.0 >= config.min_saturation) & (hsv[:, 2] / 255.0 >= config.min_value)
-    )
+    ok = tennis_colour_mask(rgb[y0:y1, x0:x1], config)
     return float(ok.mean()), int(ok.sum())
+
+
+def scale_fits_some_depth(depth_m: np.ndarray, det: Detection, focal_px: float, config: TaskFilterConfig) -> bool:
+    """Does some valid depth sample in the box's window put a ball of the box's size there?
+
+    A ball at centre depth Z is f D / Z pixels wide; the box of diameter d fits depth Z when
+    f D / Z / tol - slack <= d <= f D / Z * tol + slack. One fitting sample suffices: a ball partly
+    hidden by a nearer pole, or beside a nearer object, keeps its own pixels in the window, whereas
+    a yellow-green thing of the wrong size has no pixel at a depth where a ball would look like it.
+    A window without valid depth cannot refute the box (True).
+    """
+    h, w = depth_m.shape
+    half = max(config.depth.min_half_window_px, config.depth.window_scale * det.size_px / 2)
+    u, v = det.center_uv
+    x0, x1 = max(int(np.floor(u - half)), 0), min(int(np.ceil(u + half)), w)
+    y0, y1 = max(int(np.floor(v - half)), 0), min(int(np.ceil(v + half)), h)
+    z = depth_m[y0:y1, x0:x1].ravel() if x1 > x0 and y1 > y0 else np.zeros(0, np.float32)
+    z = z[np.isfinite(z) & (z >= config.depth.min_range_m) & (z <= config.depth.max_range_m)]
+    if z.size == 0:
+        return True
+    expected = focal_px * config.ball_diameter_m / (z + config.depth.surface_to_centre_m)
+    d, tol, slack = det.size_px, config.scale_tolerance, config.scale_slack_px
+    return bool(np.any((expected / tol - slack <= d) & (d <= expected * tol + slack)))
 
 
 def check_detection(
@@ -80,13 +113,8 @@ def check_detection(
     diameter = det.size_px
     if diameter > config.max_diameter_px or diameter <= 0:
         return "scale"
-    if depth_m is not None and intr is not None:
-        est = estimate_depth(depth_m, det.center_uv, diameter / 2, config.depth)
-        if isinstance(est, DepthEstimate):
-            expected = intr.fx * config.ball_diameter_m / est.z_m
-            tol = config.scale_tolerance
-            if not (expected / tol - config.scale_slack_px <= diameter <= expected * tol + config.scale_slack_px):
-                return "scale"
+    if depth_m is not None and intr is not None and not scale_fits_some_depth(depth_m, det, intr.fx, config):
+        return "scale"
     fraction, count = colour_fraction(rgb, det.box, config)
     if diameter < config.small_box_px:
         if count < 1:
