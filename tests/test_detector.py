@@ -149,7 +149,7 @@ def test_frontend_tracks_a_moving_ball_and_measures_it_in_the_world():
             truths.append(p)
     finally:
         cam.close()
-    assert results[0].mode == "full" and all(r.mode == "crop" for r in results[2:])
+    assert results[0].mode == "colour" and all(r.mode == "crop" for r in results[2:])
     ids = {r.tracked.track_id for r in results if r.tracked is not None}
     assert len(ids) == 1
     meas = [(r.measurement, p) for r, p in zip(results, truths) if r.measurement is not None]

@@ -1,11 +1,16 @@
-"""Ball detector inference: letterboxed full-frame search without a track, a native crop around it otherwise.
+"""Ball detector inference: a native crop around a track; without one, native windows over tennis-coloured pixels.
 
-Both modes map boxes back to original-image pixels through a ``LetterboxTransform``. Weights
-are the ``.pt`` written by ``cyboracket train-detector``; the shipped ones live in
+Modes: "crop" (a ``crop_size`` square around the track's prediction), "colour" (the windows of
+``acquisition.plan_search`` over a candidate mask, one net pass each), "native" (the whole frame at
+native resolution, when the mask covers most of it), "none" (an empty mask: nothing to search) and
+"full" (the frame letterboxed to ``full_input_size``, used when no candidate mask is given, e.g. by
+``cyboracket detect --letterbox``). Every mode maps boxes back to original-image pixels through a
+``LetterboxTransform``. Weights are the ``.pt`` written by ``cyboracket train-detector``; the shipped ones live in
 ``pipeline/perception/weights/ball_detector.pt`` with a JSON sidecar describing their training.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,9 +18,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pipeline.perception.acquisition import AcquisitionConfig, SearchPlan, plan_search
 from pipeline.perception.detection import Detection
 from pipeline.perception.detector_net import BallDetectorNet, DetectorNetConfig, decode_output
-from pipeline.perception.letterbox import LetterboxTransform, crop_around, letterbox
+from pipeline.perception.letterbox import LetterboxTransform, crop_around, crop_rect, letterbox
 
 log = logging.getLogger(__name__)
 
@@ -29,13 +35,16 @@ class DetectorWeightsError(RuntimeError):
 @dataclass(frozen=True, kw_only=True)
 class DetectorConfig:
     """full_input_size: (width, height) of the letterboxed full-frame input [px], multiples of 8;
-    crop_size: side of the search crop around a track [px], multiple of 8;
+    crop_size: side of the search crop around a track [px], multiple of 8 (128 px at 848x480 holds a
+    ball of up to ~60 px and the track's prediction error at 100 Hz);
+    acquisition: the colour-gated native-resolution search used without a track;
     score_threshold: least heatmap score kept [-]; max_detections: most candidates per frame;
     duplicate_margin_px: a peak whose centre lies inside a stronger peak's box grown by this margin
     [input px] is the same ball (a motion-blurred ball's streak can hold two peaks) and is dropped."""
 
     full_input_size: tuple[int, int] = (424, 240)
-    crop_size: int = 96
+    crop_size: int = 128
+    acquisition: AcquisitionConfig = field(default_factory=AcquisitionConfig)
     score_threshold: float = 0.2
     max_detections: int = 5
     duplicate_margin_px: float = 1.0
@@ -43,11 +52,13 @@ class DetectorConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class DetectionSet:
-    """Candidates of one frame: ``mode`` is "full" or "crop"; ``transform`` maps input to image pixels."""
+    """Candidates of one frame: ``mode`` is "crop", "colour", "native", "none" or "full"; ``transform`` maps
+    input to image pixels (the first window's in "colour" mode, None in "none"); ``plan`` is the colour gate's."""
 
     detections: list[Detection]
     mode: str
-    transform: LetterboxTransform = field(repr=False)
+    transform: LetterboxTransform | None = field(repr=False)
+    plan: SearchPlan | None = field(default=None, repr=False)
 
 
 def suppress_duplicates(boxes: np.ndarray, scores: np.ndarray, margin_px: float) -> tuple[np.ndarray, np.ndarray]:
@@ -85,29 +96,69 @@ class BallDetector:
         self.net = weights if isinstance(weights, BallDetectorNet) else load_net(weights)
         self.net.eval()
 
-    def _run(self, image: np.ndarray, transform: LetterboxTransform, mode: str) -> DetectionSet:
+    def _forward(self, image: np.ndarray, transform: LetterboxTransform) -> tuple[np.ndarray, np.ndarray]:
+        """Boxes (N, 4) in original-image pixels and scores (N,) of one net input (h, w, 3) uint8."""
         x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float().div_(255.0)
         with torch.inference_mode():
             out = self.net(x)[0].numpy()
         boxes, scores = decode_output(out, self.config.score_threshold, self.config.max_detections)
         boxes, scores = suppress_duplicates(boxes, scores, self.config.duplicate_margin_px)
-        boxes = transform.boxes_to_original(boxes)
+        return transform.boxes_to_original(boxes), scores
+
+    def _result(self, boxes: np.ndarray, scores: np.ndarray, mode: str, transform: LetterboxTransform | None,
+                plan: SearchPlan | None = None) -> DetectionSet:  # fmt: skip
         return DetectionSet(
             detections=[Detection(box=b, confidence=float(s), source=f"net-{mode}") for b, s in zip(boxes, scores)],
             mode=mode,
             transform=transform,
+            plan=plan,
         )
 
+    def _run(self, image: np.ndarray, transform: LetterboxTransform, mode: str) -> DetectionSet:
+        return self._result(*self._forward(image, transform), mode, transform)
+
     def detect_full(self, rgb: np.ndarray) -> DetectionSet:
+        """The whole frame letterboxed (usually downscaled) to ``full_input_size``."""
         image, transform = letterbox(rgb, self.config.full_input_size)
         return self._run(image, transform, "full")
+
+    def detect_native(self, rgb: np.ndarray) -> DetectionSet:
+        """The whole frame at native resolution (padded to a multiple of 8)."""
+        h, w = rgb.shape[:2]
+        image, transform = crop_rect(rgb, 0, 0, -(-w // 8) * 8, -(-h // 8) * 8)
+        return self._run(image, transform, "native")
 
     def detect_crop(self, rgb: np.ndarray, center_uv: tuple[float, float]) -> DetectionSet:
         image, transform = crop_around(rgb, center_uv, self.config.crop_size)
         return self._run(image, transform, "crop")
 
-    def detect(self, rgb: np.ndarray, search_center_uv: tuple[float, float] | None = None) -> DetectionSet:
-        """Crop search around ``search_center_uv`` when given (a track exists), full frame otherwise."""
-        if search_center_uv is None:
-            return self.detect_full(rgb)
-        return self.detect_crop(rgb, search_center_uv)
+    def detect_candidates(self, rgb: np.ndarray, candidate_mask: np.ndarray) -> DetectionSet:
+        """Acquisition: native windows over ``candidate_mask`` (H, W) bool (see ``acquisition``)."""
+        if candidate_mask.shape != rgb.shape[:2]:
+            raise ValueError(f"candidate mask {candidate_mask.shape} does not match the image {rgb.shape[:2]}")
+        plan = plan_search(candidate_mask, self.config.acquisition)
+        if plan.dense:
+            return dataclasses.replace(self.detect_native(rgb), plan=plan)
+        if not plan.windows:
+            return self._result(np.zeros((0, 4)), np.zeros(0), "none", None, plan)
+        all_boxes, all_scores, first = [], [], None
+        for win in plan.windows:
+            image, transform = crop_rect(rgb, win.x0, win.y0, win.width, win.height)
+            boxes, scores = self._forward(image, transform)
+            all_boxes.append(boxes)
+            all_scores.append(scores)
+            first = first or transform
+        boxes, scores = np.concatenate(all_boxes), np.concatenate(all_scores)
+        order = np.argsort(-scores, kind="stable")[: self.config.max_detections * len(plan.windows)]
+        boxes, scores = suppress_duplicates(boxes[order], scores[order], self.config.duplicate_margin_px)
+        return self._result(boxes[: self.config.max_detections], scores[: self.config.max_detections], "colour", first, plan)
+
+    def detect(self, rgb: np.ndarray, search_center_uv: tuple[float, float] | None = None,
+               candidate_mask: np.ndarray | None = None) -> DetectionSet:  # fmt: skip
+        """Crop search around ``search_center_uv`` when given (a track exists); otherwise the colour-gated
+        acquisition over ``candidate_mask`` when given, else the letterboxed full frame."""
+        if search_center_uv is not None:
+            return self.detect_crop(rgb, search_center_uv)
+        if candidate_mask is not None:
+            return self.detect_candidates(rgb, candidate_mask)
+        return self.detect_full(rgb)

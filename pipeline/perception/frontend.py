@@ -1,5 +1,8 @@
 """Perception front end: one RGB-D frame -> detections -> task filter -> 2D track -> depth -> 3D measurement.
 
+Search: with a track, a native crop around its prediction; without one, native windows over the
+pixels the task filter's colour gate could accept (``acquisition``; the mask costs about 2 ms at 848x480).
+
 Pixel uncertainty (paper eq. uvz_cov): sigma_u = sigma_v = sqrt(s0^2 + (k_size * d)^2 + (|v| t_exp)^2 / 12)
 with s0 a base localisation error [px], d the box diameter [px] (larger boxes localise their centre
 less exactly in absolute pixels), |v| the track's image speed [px/s] and t_exp the exposure [s]
@@ -20,7 +23,7 @@ from pipeline.perception.depth import DepthConfig, DepthEstimate, NoDepth, box_r
 from pipeline.perception.detection import Detection
 from pipeline.perception.detector import DEFAULT_WEIGHTS, BallDetector, DetectorConfig
 from pipeline.perception.geometry import measurement_in_frame
-from pipeline.perception.task_filter import TaskFilter, TaskFilterConfig
+from pipeline.perception.task_filter import TaskFilter, TaskFilterConfig, tennis_colour_mask
 from pipeline.perception.tracker import BallTracker2D, TrackedObservation, TrackerConfig
 from pipeline.sources.base import RgbdFrame
 
@@ -37,12 +40,17 @@ class PixelSigmaConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class PerceptionConfig:
+    """Stage configs; box_range_gate: gate depth by the box-size range (module docstring);
+    colour_gated_acquisition: without a track, search native windows over the task filter's tennis-colour
+    pixels (``acquisition``) instead of the letterboxed full frame."""
+
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     task_filter: TaskFilterConfig = field(default_factory=TaskFilterConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     depth: DepthConfig = field(default_factory=DepthConfig)
     pixel_sigma: PixelSigmaConfig = field(default_factory=PixelSigmaConfig)
     box_range_gate: bool = True
+    colour_gated_acquisition: bool = True
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -102,7 +110,10 @@ class PerceptionFrontend:
         timings = {}
         t0 = time.perf_counter()
         search = self.tracker.predict(frame.t_s)
-        dets = self.detector.detect(frame.rgb, search)
+        mask = None
+        if search is None and self.config.colour_gated_acquisition:
+            mask = tennis_colour_mask(frame.rgb, self.task_filter.config)
+        dets = self.detector.detect(frame.rgb, search, candidate_mask=mask)
         t1 = time.perf_counter()
         filtered = self.task_filter.filter(dets.detections, frame.rgb, frame.depth_m, frame.intrinsics)
         t2 = time.perf_counter()

@@ -70,7 +70,8 @@ def decode_yolo_output(out: np.ndarray, class_id: int, score_threshold: float) -
 
 
 class OnnxYoloDetector:
-    """Same ``detect(rgb, search_center_uv=None)`` interface as ``BallDetector`` (always full frame)."""
+    """Same ``detect(rgb, search_center_uv=None, candidate_mask=None)`` interface as ``BallDetector``
+    (always the letterboxed full frame: a generic detector's input size is fixed by its export)."""
 
     def __init__(self, model_path: str | Path, config: OnnxDetectorConfig = OnnxDetectorConfig()) -> None:
         import onnxruntime as ort
@@ -91,7 +92,8 @@ class OnnxYoloDetector:
         else:
             self.input_size = config.input_size
 
-    def detect(self, rgb: np.ndarray, search_center_uv: tuple[float, float] | None = None) -> DetectionSet:
+    def detect(self, rgb: np.ndarray, search_center_uv: tuple[float, float] | None = None,
+               candidate_mask: np.ndarray | None = None) -> DetectionSet:  # fmt: skip
         image, transform = letterbox(rgb, self.input_size)
         x = image.transpose(2, 0, 1)[None].astype(np.float32) / 255.0
         out = np.asarray(self.session.run(None, {self.input_name: x})[0])
