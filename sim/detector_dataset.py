@@ -96,7 +96,7 @@ class DatasetSample:
     """One rendered frame with its labels; ``ball`` is None in an empty frame."""
 
     rgb: np.ndarray
-    depth_m: np.ndarray
+    depth_m: np.ndarray | None
     intrinsics: CameraIntrinsics
     T_world_camera: np.ndarray
     ball: BallLabel | None
@@ -233,8 +233,9 @@ class DetectorDatasetRenderer:
         return BallLabel(p_world=p_world, p_camera=p_cam, box=np.array([u - r_px, v - r_px, u + r_px, v + r_px]),
                          range_m=dist, center_occluded=occluded, blur_px=blur_px, colour=colour)
 
-    def sample(self) -> DatasetSample:
-        """Render one randomised frame."""
+    def sample(self, with_depth: bool = True) -> DatasetSample:
+        """Render one randomised frame; ``with_depth=False`` skips the D455 depth model (training crops use
+        colour only) and leaves ``depth_m`` None. The random stream differs between the two settings."""
         c, rng = self.config, self.rng
         self._random_colours()
         p_cam_world = np.array([rng.uniform(-3, 4), rng.uniform(-5, 5), rng.uniform(1.05, 1.6)])
@@ -292,7 +293,7 @@ class DetectorDatasetRenderer:
             rgb_noise_sigma=float(rng.uniform(0, c.max_rgb_noise)),
         )
         rgb = apply_rgb_model(rgb, cam_cfg, rng)
-        depth = apply_depth_model(depth_true, cam_cfg, self.intr.fx, rng)
+        depth = apply_depth_model(depth_true, cam_cfg, self.intr.fx, rng) if with_depth else None
         distractors = []
         for i, colour in enumerate(distractor_colours):
             if colour:
@@ -302,9 +303,9 @@ class DetectorDatasetRenderer:
         return DatasetSample(rgb=rgb, depth_m=depth, intrinsics=self.intr, T_world_camera=T, ball=ball,
                              distractors=tuple(distractors))
 
-    def samples(self, n: int) -> Iterator[DatasetSample]:
+    def samples(self, n: int, with_depth: bool = True) -> Iterator[DatasetSample]:
         for _ in range(n):
-            yield self.sample()
+            yield self.sample(with_depth)
 
 
 def _blur_ball(rgb: np.ndarray, box: np.ndarray, length_px: float, angle_rad: float) -> np.ndarray:

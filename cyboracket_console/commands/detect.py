@@ -1,4 +1,9 @@
-"""`cyboracket detect`: run the ball detector and task filter on one image (optionally with depth)."""
+"""`cyboracket detect`: run the ball detector and task filter on one image (optionally with depth).
+
+The shipped detector searches the image like the front end without a track: native-resolution
+windows over its tennis-coloured pixels (``--letterbox``: the whole image letterboxed to the
+detector's full-frame input instead); boxes are printed in the original image's pixels.
+"""
 from __future__ import annotations
 
 import argparse
@@ -18,6 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", type=Path, help="BallDetectorNet weights (.pt); default: the shipped ones")
     p.add_argument("--onnx", type=Path, help="use an Ultralytics YOLO ONNX model instead")
     p.add_argument("--class-id", type=int, default=32, help="ball class of the ONNX model (COCO sports ball = 32)")
+    p.add_argument("--letterbox", action="store_true", help="search the whole image letterboxed to 424x240 instead")
     p.add_argument("--json", action="store_true", help="print a JSON list (default: one line per detection)")
     p.set_defaults(func=run)
 
@@ -33,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
 
     from pipeline.perception.depth import DepthEstimate, estimate_depth
     from pipeline.perception.geometry import CameraIntrinsics, measurement_in_frame
-    from pipeline.perception.task_filter import TaskFilter
+    from pipeline.perception.task_filter import TaskFilter, tennis_colour_mask
 
     bgr = cv2.imread(str(args.rgb), cv2.IMREAD_COLOR) if args.rgb.is_file() else None
     if bgr is None:
@@ -56,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
             intr = CameraIntrinsics(fx=fx, fy=fy, cx=cx, cy=cy, width=w, height=h)
         except ValueError as exc:
             return _fail(str(exc))
+    task_filter = TaskFilter()
     try:
         if args.onnx is not None:
             from pipeline.perception.onnx_detector import OnnxDetectorConfig, OnnxYoloDetector
@@ -65,10 +72,10 @@ def run(args: argparse.Namespace) -> int:
             from pipeline.perception.detector import DEFAULT_WEIGHTS, BallDetector, DetectorConfig
 
             detector = BallDetector(DetectorConfig(), args.weights or DEFAULT_WEIGHTS)
-        dets = detector.detect(rgb).detections
+        mask = None if args.letterbox or args.onnx is not None else tennis_colour_mask(rgb, task_filter.config)
+        dets = detector.detect(rgb, candidate_mask=mask).detections
     except (RuntimeError, ValueError) as exc:
         return _fail(str(exc))
-    task_filter = TaskFilter()
     accepted = task_filter.filter(dets, rgb, depth, intr).accepted
     out = []
     for det in accepted:

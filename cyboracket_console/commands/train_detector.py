@@ -26,6 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-steps", type=int, default=0, help="stop after this many optimiser steps (0 = no limit)")
     p.add_argument("--no-hard-negatives", dest="hard_negatives", action="store_false",
                    help="skip the extra crop on each frame's most ball-coloured / textured patch")
+    p.add_argument("--width", type=int, default=848, help="render width [px] of the training frames (the head camera's)")
+    p.add_argument("--height", type=int, default=480, help="render height [px] of the training frames")
     p.add_argument("--init", type=Path, help="start from these weights (.pt) instead of a random initialisation")
     p.set_defaults(func=run)
 
@@ -37,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
 
     from pipeline.perception.detector_net import BallDetectorNet, DetectorNetConfig, STRIDE, build_targets, count_parameters, detection_loss
     from sim.detector_dataset import DatasetConfig, DetectorDatasetRenderer, training_crops
+    from sim.rgbd_camera import RgbdCameraConfig
 
     if args.frames <= 0 or args.epochs <= 0 or args.crop % 8:
         log.error("--frames and --epochs must be positive and --crop a multiple of 8")
@@ -44,20 +47,22 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
-    dataset_config = DatasetConfig()
+    dataset_config = DatasetConfig(camera=RgbdCameraConfig(width=args.width, height=args.height))
     images, heats, regs, masks = [], [], [], []
     out_hw = (args.crop // STRIDE, args.crop // STRIDE)
     t0 = time.perf_counter()
     if args.cache is not None and args.cache.is_file():
         cached = np.load(args.cache)
-        if int(cached["seed"]) != args.seed or int(cached["frames"]) != args.frames or cached["images"].shape[1] != args.crop:
+        resolution = tuple(int(r) for r in cached["resolution"]) if "resolution" in cached else (424, 240)
+        if (int(cached["seed"]) != args.seed or int(cached["frames"]) != args.frames or cached["images"].shape[1] != args.crop
+                or resolution != (args.width, args.height)):
             log.error("cache %s was rendered with other settings; delete it or drop --cache", args.cache)
             return 2
         images, heats, regs, masks = (cached[k] for k in ("images", "heats", "regs", "masks"))
     else:
         renderer = DetectorDatasetRenderer(dataset_config, seed=args.seed)
         try:
-            for sample in tqdm(renderer.samples(args.frames), total=args.frames, desc="render", unit="frame"):
+            for sample in tqdm(renderer.samples(args.frames, with_depth=False), total=args.frames, desc="render", unit="frame"):
                 for crop in training_crops(sample, args.crop, rng, hard_negatives=args.hard_negatives):
                     h, r, m = build_targets(list(crop.boxes), list(crop.ignore), out_hw)
                     images.append(crop.image)
@@ -66,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
             renderer.close()
         images, heats, regs, masks = (np.stack(a) for a in (images, heats, regs, masks))
         if args.cache is not None:
-            np.savez(args.cache, images=images, heats=heats, regs=regs, masks=masks, seed=args.seed, frames=args.frames)
+            np.savez(args.cache, images=images, heats=heats, regs=regs, masks=masks, seed=args.seed, frames=args.frames,
+                     resolution=np.array([args.width, args.height]))
     render_s = time.perf_counter() - t0
     x_all = torch.from_numpy(images).permute(0, 3, 1, 2).contiguous()  # (N, 3, S, S) uint8
     heat_all, reg_all, mask_all = (torch.from_numpy(a) for a in (heats, regs, masks))
