@@ -82,6 +82,24 @@ def test_small_t_hit_refinement_during_cock_retimes_contact():
     assert abs(0.5 * (entered[SwingPhase.CONTACT] + entered[SwingPhase.FOLLOW_THROUGH]) - 1.03) <= DT
 
 
+def _hit_point_script(t):
+    plan = _plan(1.0)
+    if t >= 0.85:  # a refinement during the forward swing (CONTACT spans 0.8-1.2 s)
+        plan = InterceptPlan(**{**plan.__dict__, "p_world_hit": np.array([0.3, -0.7, 1.05])})
+    return plan
+
+
+def test_contact_geometry_is_frozen_during_the_forward_swing_unless_asked():
+    import dataclasses
+
+    for refine, z in ((False, 0.95), (True, 1.05)):
+        sm = SwingStateMachine(dataclasses.replace(CFG, refine_in_contact=refine))
+        for i in range(96):
+            status, _ = sm.step(i * DT, _hit_point_script(i * DT), AT_TARGET)
+        assert status.phase == SwingPhase.CONTACT
+        assert status.committed_plan.p_world_hit[2] == z
+
+
 def test_estop_interrupts_and_release_returns_to_ready():
     t_hit = 1.0
     entered, events, _ = _run(lambda t: _plan(t_hit), 1.5, estop=lambda t: 0.9 <= t < 1.0)

@@ -13,8 +13,9 @@ half width of the impact window (also the forward-swing duration, cock pose -> c
 The machine commits from APPROACH to COCK when the base is within tolerance of its target
 and t_hit - now <= lead_time_s, or at the last moment a swing still fits whatever the base
 error (the plan is valid, so the arm covers the rest); a late commit compresses the backswing (never below
-min_backswing_s). Until CONTACT begins it re-times the swing onto the plan's t_hit; from
-CONTACT on the timeline is frozen. Once swinging it always finishes (plan loss is ignored);
+min_backswing_s). Until CONTACT begins it re-times the swing onto the plan's t_hit and takes
+the refined contact geometry; from CONTACT on (the forward swing) the timeline and, by default,
+the contact geometry are frozen. Once swinging it always finishes (plan loss is ignored);
 only an e-stop interrupts, into STOPPED, which returns to READY when the e-stop is released.
 """
 from __future__ import annotations
@@ -67,6 +68,10 @@ class SwingConfig:
     approach_timeout_s: time in APPROACH without a valid plan before falling back to READY [s]
     retime_limit_s: largest t_hit change accepted during COCK; bigger jumps keep the old timing [s]
     min_ball_separation_s: a plan whose t_hit is this close to the last contact is the same ball [s]
+    refine_in_contact: keep refining the contact geometry from the plan during the forward swing [-];
+        off freezes it at the cock pose, so the arm stays rigid while the waist drives the stroke (a
+        refinement in the last 0.2 s re-solves a torque-saturated arm mid-stroke and turns the face: 80
+        paired noisy trials, return 71.2 -> 76.2 % on seed 0, 56.2 -> 65.0 % on seed 1)
     last_chance_margin_s: once t_hit - now <= forward_swing_s + min_backswing_s + this, a valid plan is
         committed even with the base outside tolerance: the planner has found the contact within the
         arm's reach from where the base gets to, and waiting longer only leaves no swing at all [s]
@@ -83,6 +88,7 @@ class SwingConfig:
     retime_limit_s: float = 0.06
     min_ball_separation_s: float = 0.6
     last_chance_margin_s: float = 0.03
+    refine_in_contact: bool = False
 
     @property
     def lead_time_s(self) -> float:
@@ -211,7 +217,7 @@ class SwingStateMachine:
             if t >= tl.t_cock_s:
                 go(SwingPhase.CONTACT, "cock pose reached")
         elif phase == SwingPhase.CONTACT:
-            if plan is not None and t < tl.t_contact_s and abs(plan.t_hit_s - tl.t_contact_s) <= cfg.retime_limit_s:
+            if cfg.refine_in_contact and plan is not None and t < tl.t_contact_s and abs(plan.t_hit_s - tl.t_contact_s) <= cfg.retime_limit_s:
                 self.committed_plan = plan  # refine the contact geometry, keep the frozen timing
             if t >= tl.t_contact_end_s:
                 self._t_last_contact = tl.t_contact_s
