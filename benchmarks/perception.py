@@ -4,15 +4,20 @@ Held-out frames come from sim/detector_dataset.py with a seed the shipped weight
 A detection matches the ball when its centre lies within max(3 px, r + 2 px) of the true centre;
 balls whose centre is hidden by an occluder count neither way (nor do boxes on them), nor does a
 second box on the same ball. False positives are binned by the
-depth measured at them. "crop" mode searches a crop around the true centre displaced by 4 px
-(what the tracker provides); "full" is the letterboxed full-frame search used without a track.
+depth measured at them. "crop" mode searches a native crop around the true centre displaced by 4 px
+(what the tracker provides); "acquire" is the search without a track, native windows over the
+tennis-coloured pixels (``pipeline.perception.acquisition``); ``--letterbox`` adds "full", the
+whole frame letterboxed to the detector's ``full_input_size`` (424x240), for comparison.
 Timing: the front end (detector + filter + tracker + depth + back-projection) on a frame after a
-track exists, i.e. crop mode, and the full-frame acquisition separately; torch uses one thread.
-3D error: the full-frame detection's centre back-projected at the box-gated depth (the front end's
+track exists, i.e. crop mode, and the acquisition separately; torch uses one thread.
+3D error: the acquisition's detection centre back-projected at the box-gated depth (the front end's
 ``estimate_depth(..., diameter_px, focal_px)``), with the share of range errors within the
 reported 3 sigma and the share of estimates from the box-size range.
 Camera: ``HeadRgbdCamera.capture`` (colour + depth + D455 model) of the closed-loop scene
 (``sim.world.SimWorld``) with a ball in view, and ``render_raw`` alone, frames/s from the median.
+Sequences: ``RenderedPerception`` over ball-machine launches (standard preset) flying at the robot,
+which is held standing in its model pose, per 100 Hz tick and per processed frame (front end only,
+by search mode).
 """
 from __future__ import annotations
 
@@ -31,7 +36,7 @@ from pipeline.perception.depth import DepthEstimate, estimate_depth  # noqa: E40
 from pipeline.perception.detector import DEFAULT_WEIGHTS, BallDetector  # noqa: E402
 from pipeline.perception.frontend import PerceptionFrontend  # noqa: E402
 from pipeline.perception.geometry import backproject_pixel  # noqa: E402
-from pipeline.perception.task_filter import TaskFilter, TaskFilterConfig  # noqa: E402
+from pipeline.perception.task_filter import TaskFilter, TaskFilterConfig, tennis_colour_mask  # noqa: E402
 from pipeline.sources.base import RgbdFrame  # noqa: E402
 from sim.detector_dataset import DatasetConfig, DetectorDatasetRenderer  # noqa: E402
 from sim.rgbd_camera import RgbdCameraConfig  # noqa: E402
@@ -48,9 +53,10 @@ def _bin(r: float) -> int:
 
 def main(
     frames: int = 400, seed: int = 20261, weights: str = str(DEFAULT_WEIGHTS), crop_jitter_px: float = 4.0,
-    width: int = 424, height: int = 240, camera_frames: int = 200, min_confidence: float | None = None,
+    width: int = 848, height: int = 480, camera_frames: int = 200, min_confidence: float | None = None,
+    letterbox: bool = False, sequences: int = 6,
 ) -> None:
-    """width, height: render resolution [px]; full-frame search always letterboxes to the detector's input size."""
+    """width, height: render resolution [px]; the "full" mode (``letterbox``) letterboxes to the detector's input size."""
     torch.set_num_threads(1)
     rng = np.random.default_rng(seed)
     renderer = DetectorDatasetRenderer(DatasetConfig(camera=RgbdCameraConfig(width=width, height=height)), seed=seed)
@@ -60,12 +66,15 @@ def main(
     if min_confidence is not None:
         task_filter = TaskFilter(dataclasses.replace(TaskFilterConfig(), min_confidence=min_confidence))
     nb = len(BINS) + 1
-    stats = {m: {"tp": np.zeros(nb, int), "fn": np.zeros(nb, int), "fp": np.zeros(nb, int)} for m in ("full", "crop")}
+    modes = ("acquire", "crop", "full") if letterbox else ("acquire", "crop")
+    stats = {m: {"tp": np.zeros(nb, int), "fn": np.zeros(nb, int), "fp": np.zeros(nb, int)} for m in modes}
     err3d = [[] for _ in range(nb)]
     in3sigma = [[] for _ in range(nb)]
     from_box = [[] for _ in range(nb)]
-    t_track, t_full = [], []
-    n_ignored = {"full": 0, "crop": 0}
+    t_track, t_full, t_acq_mode = [], [], {}
+    n_ignored = {m: 0 for m in modes}
+    plan_modes: dict[str, int] = {}
+    searched_share = []
     try:
         for k in tqdm(range(frames), desc="benchmark", unit="frame"):
             s = renderer.sample()
@@ -74,9 +83,13 @@ def main(
             if s.ball is not None:
                 tc = np.array([(s.ball.box[0] + s.ball.box[2]) / 2, (s.ball.box[1] + s.ball.box[3]) / 2])
                 r_px = (s.ball.box[2] - s.ball.box[0]) / 2
-            for mode in ("full", "crop"):
+            for mode in modes:
                 if mode == "full":
                     ds = detector.detect_full(s.rgb)
+                elif mode == "acquire":
+                    ds = detector.detect_candidates(s.rgb, tennis_colour_mask(s.rgb, task_filter.config))
+                    plan_modes[ds.mode] = plan_modes.get(ds.mode, 0) + 1
+                    searched_share.append(1.0 if ds.plan.dense else ds.plan.searched_px / (s.rgb.shape[0] * s.rgb.shape[1]))
                 else:
                     if truth is None:
                         continue
@@ -89,7 +102,7 @@ def main(
                     if hit:
                         matched = True
                         stats[mode]["tp"][_bin(truth.range_m)] += 1
-                        if mode == "full":
+                        if mode == "acquire":
                             w_px, h_px = det.box[2] - det.box[0], det.box[3] - det.box[1]
                             est = estimate_depth(s.depth_m, det.center_uv, w_px / 2, diameter_px=min(w_px, h_px),
                                                  focal_px=s.intrinsics.fx)  # fmt: skip
@@ -111,6 +124,7 @@ def main(
             frame = RgbdFrame(t_s=k * 1.0, rgb=s.rgb, depth_m=s.depth_m, intrinsics=s.intrinsics, frame_id=k)
             r1 = frontend.process(frame, s.T_world_camera)
             t_full.append(r1.timings_ms["total"])
+            t_acq_mode.setdefault(r1.mode, []).append(r1.timings_ms["total"])
             if r1.tracked is not None:
                 frame2 = RgbdFrame(t_s=k * 1.0 + 0.01, rgb=s.rgb, depth_m=s.depth_m, intrinsics=s.intrinsics, frame_id=k)
                 r2 = frontend.process(frame2, s.T_world_camera)
@@ -121,7 +135,9 @@ def main(
     names = [f"{lo}-{hi} m" for lo, hi in BINS] + ["no depth"]
     print(f"held-out frames: {frames} (seed {seed}), resolution {renderer.intr.width}x{renderer.intr.height}, weights {weights},"
           f" confidence gate {task_filter.config.min_confidence}")
-    for mode in ("full", "crop"):
+    print(f"acquisition search plans: {plan_modes}; searched share of the frame: median {np.median(searched_share):.3f},"
+          f" mean {np.mean(searched_share):.3f}")
+    for mode in modes:
         st = stats[mode]
         print(f"\n[{mode}] range     recall    precision   (tp/fn/fp)")
         for i, name in enumerate(names):
@@ -135,31 +151,51 @@ def main(
         print(f"  up to 12 m: recall {100 * tp / max(tp + fn, 1):.1f} %, precision {100 * tp / max(tp + fp, 1):.1f} %"
               f"   (all ranges: precision {100 * st['tp'].sum() / max(st['tp'].sum() + st['fp'].sum(), 1):.1f} %;"
               f" {n_ignored[mode]} boxes on an occluded-centre ball or a second box on the ball, counted neither way)")
-    print("\n3D point error (full-frame detections, box-gated depth + back-projection) [cm]: median / p90 (n);"
+    print("\n3D point error (acquisition detections, box-gated depth + back-projection) [cm]: median / p90 (n);"
           " range error within 3 sigma; share from the box-size range")
     for i, name in enumerate(names[:-1]):
         if err3d[i]:
             e = 100 * np.array(err3d[i])
             print(f"  {name:>9}  {np.median(e):6.1f} / {np.percentile(e, 90):6.1f}  ({len(e)})   "
                   f"{100 * np.mean(in3sigma[i]):5.1f} %   {100 * np.mean(from_box[i]):5.1f} %")
-    for label, t in (("tracked frame (crop)", t_track), ("acquisition (full frame)", t_full)):
+    for label, t in (("tracked frame (crop)", t_track), ("acquisition", t_full),
+                     *((f"acquisition, {m} plan", t) for m, t in sorted(t_acq_mode.items()))):
         if t:
             print(f"per-frame time, {label}: median {np.median(t):.2f} ms, p90 {np.percentile(t, 90):.2f} ms (n={len(t)}, 1 thread)")
     if camera_frames > 0:
-        camera_speed(camera_frames, width, height)
+        camera_speed(camera_frames, width, height, sequences)
 
 
-def camera_speed(frames: int, width: int, height: int) -> None:
-    """Capture time of the closed-loop scene's head camera with a ball in view."""
+def _robot_holder(world):
+    """A ``pre_step`` that keeps the uncontrolled robot standing in its current pose (it would fall and look away)."""
+    from pipeline.frames import matrix_to_quat_wxyz
+
+    T = world.base_pose()
+    p0, quat0, q0 = T[:3, 3].copy(), matrix_to_quat_wxyz(T[:3, :3]), world.joint_q()
+
+    def hold(w) -> None:
+        w.set_base_state(p0, quat0, np.zeros(3), np.zeros(3))
+        w.data.qpos[w.joint_qadr] = q0
+        w.data.qvel[w.joint_dadr] = 0.0
+
+    return hold
+
+
+def camera_speed(frames: int, width: int, height: int, sequences: int) -> None:
+    """Capture time of the closed-loop scene's head camera with a ball in view, then rendered perception
+    over ``sequences`` ball-machine launches (standard preset, seed 0) until the ball passes the robot."""
     import mujoco
 
+    from sim.ball_machine import BallMachine
+    from sim.rendered_perception import RenderedPerception, RenderedPerceptionConfig
     from sim.rgbd_camera import HeadRgbdCamera
     from sim.world import SimWorld
 
     world = SimWorld()
     world.set_ball(np.array([6.0, 0.3, 1.3]), np.array([-12.0, 0.0, 2.0]))
     mujoco.mj_forward(world.model, world.data)
-    cam = HeadRgbdCamera(world.model, config=RgbdCameraConfig(width=width, height=height))
+    camera = RgbdCameraConfig(width=width, height=height)
+    cam = HeadRgbdCamera(world.model, config=camera)
     t_cap, t_raw = [], []
     try:
         for _ in range(5):
@@ -175,30 +211,43 @@ def camera_speed(frames: int, width: int, height: int) -> None:
             world.step(10)
     finally:
         cam.close()
-    # RenderedPerception (capture + ball blur + front end) per control tick over a ball flying at the robot.
-    from sim.rendered_perception import RenderedPerception
-
-    rendered = RenderedPerception(world, seed=0)
-    t_tick, n_meas, ticks = [], 0, 0
-    try:
-        for k in range(max(1, frames // 50)):
-            world.reset()
-            rendered.reset()
-            world.set_ball(np.array([9.0, 0.3 - 0.2 * k, 1.3]), np.array([-15.0, 0.1 * k, 2.0]))
-            mujoco.mj_forward(world.model, world.data)
-            for _ in range(50):  # 0.5 s at 100 Hz
-                t0 = time.perf_counter()
-                n_meas += rendered.measure(world.t_s) is not None
-                t_tick.append(1e3 * (time.perf_counter() - t0))
-                ticks += 1
-                world.step(10)
-    finally:
-        rendered.close()
-    print(f"rendered perception per 100 Hz tick (capture + blur + front end): median {np.median(t_tick):.2f} ms, "
-          f"p90 {np.percentile(t_tick, 90):.2f} ms; measurements on {100 * n_meas / ticks:.0f} % of ticks (n={ticks})")
     for label, t in (("capture (colour + depth + D455 model)", t_cap), ("render_raw (one pass)", t_raw)):
         print(f"head camera {width}x{height} ({world.info.g1_kind} G1), {label}: median {np.median(t):.2f} ms, "
               f"p90 {np.percentile(t, 90):.2f} ms -> {1e3 / np.median(t):.0f} frames/s (n={frames})")
+    # RenderedPerception (capture + ball blur + front end) per control tick over launches flying at the robot.
+    config = RenderedPerceptionConfig(camera=dataclasses.replace(RenderedPerceptionConfig().camera, width=width, height=height))
+    rendered = RenderedPerception(world, config, seed=0)
+    machine = BallMachine("standard", seed=0)
+    world.reset()
+    hold = _robot_holder(world)
+    t_tick, t_frame, n_meas, ticks = [], {}, 0, 0
+    try:
+        for _ in range(sequences):
+            launch = machine.sample()
+            world.reset()
+            rendered.reset()
+            world.set_ball(launch.p_world, launch.v_world)
+            mujoco.mj_forward(world.model, world.data)
+            last_id = None
+            while world.ball_state()[0][0] > 0.0 and world.t_s < 3.0:  # until the ball passes the robot's start line
+                t0 = time.perf_counter()
+                n_meas += rendered.measure(world.t_s) is not None
+                t_tick.append(1e3 * (time.perf_counter() - t0))
+                r = rendered.last_result
+                if r is not None and r.frame_id != last_id:
+                    last_id = r.frame_id
+                    t_frame.setdefault("all", []).append(r.timings_ms["total"])
+                    t_frame.setdefault(r.mode, []).append(r.timings_ms["total"])
+                ticks += 1
+                world.step(10, pre_step=hold)
+    finally:
+        rendered.close()
+    print(f"rendered perception per 100 Hz tick over {sequences} launches (capture + blur + front end): median "
+          f"{np.median(t_tick):.2f} ms, p90 {np.percentile(t_tick, 90):.2f} ms; measurements on {100 * n_meas / ticks:.0f} %"
+          f" of ticks (n={ticks})")
+    for mode, t in sorted(t_frame.items()):
+        print(f"  front end per frame over the sequences, {mode}: median {np.median(t):.2f} ms, p90 {np.percentile(t, 90):.2f} ms"
+              f" (n={len(t)})")
 
 
 if __name__ == "__main__":
@@ -207,10 +256,12 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=20261)
     ap.add_argument("--weights", default=str(DEFAULT_WEIGHTS))
     ap.add_argument("--crop-jitter-px", type=float, default=4.0)
-    ap.add_argument("--width", type=int, default=424)
-    ap.add_argument("--height", type=int, default=240)
+    ap.add_argument("--width", type=int, default=848)
+    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--letterbox", action="store_true", help="also score the letterboxed full-frame search")
+    ap.add_argument("--sequences", type=int, default=6, help="ball-machine launches for the rendered-perception figures")
     ap.add_argument("--camera-frames", type=int, default=200, help="frames for the head-camera speed figure (0: skip)")
     ap.add_argument("--min-confidence", type=float, help="task-filter confidence gate for the detection figures (tuning)")
     a = ap.parse_args()
     main(frames=a.frames, seed=a.seed, weights=a.weights, crop_jitter_px=a.crop_jitter_px, width=a.width, height=a.height,
-         camera_frames=a.camera_frames, min_confidence=a.min_confidence)
+         camera_frames=a.camera_frames, min_confidence=a.min_confidence, letterbox=a.letterbox, sequences=a.sequences)

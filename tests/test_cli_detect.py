@@ -43,6 +43,16 @@ def test_detect_json_with_depth_gives_box_and_camera_point(rendered, capsys):
     assert R.shape == (3, 3) and np.all(np.linalg.eigvalsh(R) > 0)
 
 
+@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped weights not built")
+def test_detect_letterboxed_maps_boxes_back_to_the_original_image(rendered, capsys):
+    d, s = rendered
+    assert main(["detect", "--rgb", str(d / "frame.png"), "--letterbox", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert s.rgb.shape[:2] == (480, 848) and out  # the 848x480 frame was searched at 424x240
+    best = max(out, key=lambda o: o["confidence"])
+    np.testing.assert_allclose(best["box"], s.ball.box, atol=3.0)
+
+
 def test_bad_inputs_exit_2(rendered, tmp_path, capsys):
     d, _ = rendered
     assert main(["detect", "--rgb", str(tmp_path / "missing.png"), "--json"]) == 2
