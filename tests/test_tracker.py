@@ -49,3 +49,25 @@ def test_rejects_detection_against_motion_direction_and_far_outlier():
     assert obs.extrapolated
     obs = tr.update(6 * DT, [behind, far, ahead])
     assert not obs.extrapolated and abs(obs.center_uv[0] - 125) < 3.0
+
+
+def test_camera_rotation_warp_keeps_the_track_on_a_ball_the_head_turns_to_follow():
+    from pipeline.perception.geometry import CameraIntrinsics
+
+    K = CameraIntrinsics.d455().K
+    # A static ball seen by a camera that pans 1 deg per frame about its vertical (optical y) axis.
+    p_world = np.array([0.4, 0.05, 12.0])
+    tracker = BallTracker2D(TrackerConfig(gate_px=4.0, gate_size_factor=0.0, gate_speed_factor=0.0))
+    R_prev = None
+    for k in range(8):
+        a = np.deg2rad(1.0 * k)
+        R_wc = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+        q = K @ (R_wc.T @ p_world)
+        u, v = q[:2] / q[2]
+        if R_prev is not None:
+            tracker.warp(K @ (R_wc.T @ R_prev) @ np.linalg.inv(K))
+        obs = tracker.update(0.01 * k, [_det(u, v)])
+        R_prev = R_wc
+        # The ball moves ~7 px per frame in the image; a 4 px gate holds only because the warp predicts it.
+        assert obs is not None and not obs.extrapolated and obs.track_id == 1
+        assert np.hypot(obs.center_uv[0] - u, obs.center_uv[1] - v) < 1.0

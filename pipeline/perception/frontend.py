@@ -42,7 +42,10 @@ class PixelSigmaConfig:
 class PerceptionConfig:
     """Stage configs; box_range_gate: gate depth by the box-size range (module docstring);
     colour_gated_acquisition: without a track, search native windows over the task filter's tennis-colour
-    pixels (``acquisition``) instead of the letterboxed full frame."""
+    pixels (``acquisition``) instead of the letterboxed full frame; compensate_camera_motion: warp the 2D
+    track by the camera's rotation between frames (the frame's T_world_camera) before predicting it;
+    measure_extrapolated: also emit a 3D measurement for a frame the track only extrapolated through (off:
+    a frame without a supporting detection measures nothing, the EKF predicts better than the image track)."""
 
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     task_filter: TaskFilterConfig = field(default_factory=TaskFilterConfig)
@@ -51,6 +54,8 @@ class PerceptionConfig:
     pixel_sigma: PixelSigmaConfig = field(default_factory=PixelSigmaConfig)
     box_range_gate: bool = True
     colour_gated_acquisition: bool = True
+    compensate_camera_motion: bool = True
+    measure_extrapolated: bool = False
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -101,14 +106,26 @@ class PerceptionFrontend:
         self.detector = detector if detector is not None else BallDetector(config.detector, weights)
         self.task_filter = TaskFilter(config.task_filter)
         self.tracker = BallTracker2D(config.tracker)
+        self._R_world_camera_prev: np.ndarray | None = None
 
     def reset(self) -> None:
         self.tracker.reset()
+        self._R_world_camera_prev = None
+
+    def _compensate_camera_motion(self, frame: RgbdFrame, T_world_camera: np.ndarray) -> None:
+        """Warp the track by the camera's rotation since the previous frame (infinite homography K R K^-1)."""
+        R_now = np.asarray(T_world_camera, dtype=float)[:3, :3]
+        R_prev, self._R_world_camera_prev = self._R_world_camera_prev, R_now.copy()
+        if R_prev is None or not self.config.compensate_camera_motion:
+            return
+        K = frame.intrinsics.K
+        self.tracker.warp(K @ (R_now.T @ R_prev) @ np.linalg.inv(K))
 
     def process(self, frame: RgbdFrame, T_world_camera: np.ndarray) -> PerceptionResult:
         """Run all stages on ``frame``; ``T_world_camera`` (4, 4) maps the optical frame to the world."""
         timings = {}
         t0 = time.perf_counter()
+        self._compensate_camera_motion(frame, T_world_camera)
         search = self.tracker.predict(frame.t_s)
         mask = None
         if search is None and self.config.colour_gated_acquisition:
@@ -121,7 +138,8 @@ class PerceptionFrontend:
         tracked = self.tracker.update(frame.t_s, filtered.accepted, meta)
         t3 = time.perf_counter()
         depth, measurement = None, None
-        if tracked is not None and (frame.depth_m is not None or self.config.box_range_gate):
+        observed = tracked is not None and (not tracked.extrapolated or self.config.measure_extrapolated)
+        if observed and (frame.depth_m is not None or self.config.box_range_gate):
             width, height = float(tracked.box[2] - tracked.box[0]), float(tracked.box[3] - tracked.box[1])
             diameter = min(width, height) if self.config.box_range_gate and min(width, height) > 0 else None
             if frame.depth_m is not None:

@@ -90,6 +90,24 @@ class BallTracker2D:
         c = self._c + self._v * (t_s - self._t)
         return float(c[0]), float(c[1])
 
+    def warp(self, H_new_prev: np.ndarray) -> None:
+        """Carry the track through the camera's own motion: ``H_new_prev`` (3, 3) maps pixels of the previous
+        frame to this one (for a pure rotation R of the camera, K R K^-1). A head that turns to follow the
+        ball shifts it in the image by tens of pixels per frame; without this the constant-velocity
+        prediction misses the detection, the gate rejects it and the track extrapolates off the ball."""
+        if self.track_id is None:
+            return
+        H = np.asarray(H_new_prev, dtype=float)
+
+        def apply(p: np.ndarray) -> np.ndarray:
+            q = H @ np.array([p[0], p[1], 1.0])
+            return q[:2] / q[2]
+
+        h = 0.01  # velocity carried as the image of a short step along it [s]
+        c_new = apply(self._c)
+        self._v = (apply(self._c + self._v * h) - c_new) / h
+        self._c = c_new
+
     def _associate(self, detections: list[Detection], dt: float) -> Detection | None:
         cfg = self.config
         c_pred = self._c + self._v * dt
