@@ -95,3 +95,18 @@ def test_low_bounce_still_gets_a_lower_plane():
     assert not [c for c in single.crossings if c.after_bounce]
     low = [c for c in band.crossings if c.after_bounce]
     assert low and {c.height_m for c in low} <= {0.55, 0.75}
+
+
+def test_no_contact_candidates_after_the_second_bounce():
+    # A slow ball dropped from 1.5 m: drag-free it bounces at t = sqrt(2 h / g) and again a bounce
+    # period later; every crossing of z0 after the second bounce belongs to a dead ball.
+    model = BallModel(k1_per_s=0.0, k2_per_m=0.0)
+    cfg = PredictionConfig(hit_height_m=0.3, horizon_s=3.0, dt_s=0.005)
+    pred = rollout(0.0, np.array([0.0, 0.0, 1.5, -1.0, 0.0, 0.0]), model, cfg)
+    assert len(pred.bounce_times_s) >= 3
+    second = pred.bounce_times_s[1]
+    assert pred.crossings and all(c.t_s < second for c in pred.crossings)
+    assert any(c.after_bounce for c in pred.crossings)  # the crossings between the bounces are kept
+    every = rollout(0.0, np.array([0.0, 0.0, 1.5, -1.0, 0.0, 0.0]), model, PredictionConfig(
+        hit_height_m=0.3, horizon_s=3.0, dt_s=0.005, playable_bounces=5))  # fmt: skip
+    assert any(c.t_s > second for c in every.crossings)

@@ -23,6 +23,8 @@ class PredictionConfig:
     reaction_window_s: (min, max) time from now to t_hit that can still be acted on [s]
     workspace_min_base / workspace_max_base: box, in the robot's heading frame centred on the
         pelvis ground point, that a contact must lie in to be exported [m]
+    playable_bounces: crossings are reported only until the ball has bounced this often; later ones
+        belong to a dead ball (tennis: strike it before its second bounce) [-]
     """
 
     hit_height_m: float = 0.95
@@ -33,6 +35,7 @@ class PredictionConfig:
     reaction_window_s: tuple[float, float] = (0.08, 1.6)
     workspace_min_base: tuple[float, float, float] = (-2.0, -4.5, 0.3)
     workspace_max_base: tuple[float, float, float] = (4.0, 4.5, 1.8)
+    playable_bounces: int = 1
 
     def __post_init__(self) -> None:
         if self.dt_s <= 0 or self.horizon_s <= 0:
@@ -140,6 +143,8 @@ def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionCon
                 if z_lo <= z0 <= z_hi:
                     for tau_c in roots_in_interval(pz - z0, vz, 0.5 * az, h):
                         step_crossings.append((tau_c, z0))
+            if len(bounces) > config.playable_bounces:
+                step_crossings = []  # a ball that has bounced twice is dead: no contact candidates
             for tau_c, z0 in sorted(step_crossings):
                 vzc = vz + az * tau_c
                 crossings.append(
