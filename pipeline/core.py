@@ -116,7 +116,7 @@ class PipelineCore:
         crossings: tuple = ()
         provisional: tuple = ()
         if estimate is not None:
-            prediction = rollout(t_s, estimate.x, cfg.estimation.model, cfg.prediction)
+            prediction = rollout(t_s, estimate.x, cfg.estimation.model, cfg.prediction, bounces_so_far=estimate.bounces)
             export = export_gate(prediction, estimate.P_pos, t_s, T_world_pelvis, cfg.prediction)
             if export.ok and invalid_reason is None:
                 crossings = prediction.crossings

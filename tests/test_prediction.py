@@ -110,3 +110,29 @@ def test_no_contact_candidates_after_the_second_bounce():
     every = rollout(0.0, np.array([0.0, 0.0, 1.5, -1.0, 0.0, 0.0]), model, PredictionConfig(
         hit_height_m=0.3, horizon_s=3.0, dt_s=0.005, playable_bounces=5))  # fmt: skip
     assert any(c.t_s > second for c in every.crossings)
+
+
+def test_a_ball_that_already_bounced_is_after_its_bounce_and_dead_at_the_next():
+    # Rolled out from its post-bounce arc, the ball's next ground contact is its second bounce.
+    model = BallModel(k1_per_s=0.0, k2_per_m=0.0)
+    cfg = PredictionConfig(hit_height_m=0.3, horizon_s=3.0, dt_s=0.005)
+    x = np.array([0.0, 0.0, 0.5, -1.0, 0.0, 2.0])  # rising after a bounce
+    fresh = rollout(0.0, x, model, cfg)
+    seen = rollout(0.0, x, model, cfg, bounces_so_far=1)
+    next_bounce = seen.bounce_times_s[0]
+    assert not any(c.after_bounce for c in fresh.crossings if c.t_s < next_bounce)  # what the rollout alone knows
+    assert seen.crossings and all(c.after_bounce and c.t_s < next_bounce for c in seen.crossings)
+    assert any(c.t_s > next_bounce for c in fresh.crossings)
+
+
+def test_filter_counts_the_bounces_of_its_track():
+    from pipeline.estimation.ekf import BallFilter, EkfConfig
+
+    model = BallModel(k1_per_s=0.0, k2_per_m=0.0)
+    f = BallFilter(EkfConfig(model=model))
+    g = model.gravity_mps2
+    for k in range(31):  # dropped from 0.6 m: the centre reaches the bounce height at about 0.34 s
+        t = 0.01 * k
+        f.step(t, np.array([0.0, 0.0, 0.6 - 0.5 * g * t * t]), np.eye(3) * 1e-6)
+    assert f.predict_to(0.30).bounces == 0
+    assert f.predict_to(0.50).bounces == 1  # propagated through the ground contact

@@ -145,7 +145,8 @@ class BallEstimate:
 
     t_s: time of the state [s]; x: [p, v] (6,) world frame [m, m/s]; P: covariance (6, 6);
     confidence: c in [0, 1]; n_updates: accepted measurements in this track;
-    last_update_s: time of the last accepted measurement [s]; track_id: increments at each reset.
+    last_update_s: time of the last accepted measurement [s]; track_id: increments at each reset;
+    bounces: ground contacts of this track up to t_s [-].
     """
 
     t_s: float
@@ -155,6 +156,7 @@ class BallEstimate:
     n_updates: int
     last_update_s: float
     track_id: int
+    bounces: int = 0
 
     @property
     def p_world(self) -> np.ndarray:
@@ -197,6 +199,7 @@ class BallFilter:
         self._last_update_t: float | None = None
         self._n_updates = 0
         self._rejections = 0
+        self._track_bounces = 0
         self._track_id = 0
         self._pending: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.counters = {"updates": 0, "gated": 0, "resets": 0, "invalid": 0, "bounces": 0}
@@ -212,6 +215,7 @@ class BallFilter:
         self._x = self._P = self._t = self._last_update_t = None
         self._n_updates = 0
         self._rejections = 0
+        self._track_bounces = 0
         self._pending.clear()
 
     def set_config(self, config: EkfConfig) -> None:
@@ -234,6 +238,7 @@ class BallFilter:
             return self._try_initialise(t_s, z, R)
         x_prior, P_prior, bounced = predict(self._x, self._P, t_s - self._t, self.config)
         self.counters["bounces"] += int(bounced)
+        self._track_bounces += int(bounced)
         self._x, self._P, self._t = x_prior, P_prior, t_s
         try:
             post = update(x_prior, P_prior, z, R)  # one solve gives the gate's d^2 and the posterior
@@ -270,14 +275,15 @@ class BallFilter:
             return None
         if t_s <= self._t:
             return self.estimate()
-        x, P, _ = predict(self._x, self._P, t_s - self._t, self.config)
-        return self._make_estimate(t_s, x, P)
+        x, P, bounced = predict(self._x, self._P, t_s - self._t, self.config)
+        return self._make_estimate(t_s, x, P, self._track_bounces + int(bounced))
 
-    def _make_estimate(self, t_s: float, x: np.ndarray, P: np.ndarray) -> BallEstimate:
+    def _make_estimate(self, t_s: float, x: np.ndarray, P: np.ndarray, bounces: int | None = None) -> BallEstimate:
         cfg = self.config
         staleness = max(0.0, t_s - (self._last_update_t if self._last_update_t is not None else t_s))
         conf = min(1.0, self._n_updates / max(cfg.confidence_updates, 1)) * math.exp(-staleness / cfg.confidence_timescale_s)
-        return BallEstimate(t_s, x.copy(), P.copy(), conf, self._n_updates, self._last_update_t or t_s, self._track_id)
+        bounces = self._track_bounces if bounces is None else bounces
+        return BallEstimate(t_s, x.copy(), P.copy(), conf, self._n_updates, self._last_update_t or t_s, self._track_id, bounces)
 
     def _measurement_cov(self, R_world: np.ndarray | None) -> np.ndarray | None:
         if R_world is None:
@@ -310,6 +316,7 @@ class BallFilter:
         self._last_update_t = t_s
         self._n_updates = 2
         self._rejections = 0
+        self._track_bounces = 0
         self._track_id += 1
         self._pending.clear()
         return FilterStep(True, "initialised", None, self.estimate())

@@ -97,8 +97,11 @@ class ExportDecision:
     pos_sigma_m: float
 
 
-def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionConfig) -> Prediction:
+def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionConfig, bounces_so_far: int = 0) -> Prediction:
     """Roll the flight model forward from (t0, x0) over the horizon, bounce included.
+
+    bounces_so_far: bounces the ball made before t0 (the filter's track knows them): a crossing is
+    after the bounce if either it or the rollout bounced, and the playable count includes them.
 
     Crossings of every hit height and the ground contact are located inside each step by
     solving the step's own polynomial p_z(tau) = p_z + v_z tau + a_z tau^2 / 2, so times are not
@@ -143,7 +146,7 @@ def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionCon
                 if z_lo <= z0 <= z_hi:
                     for tau_c in roots_in_interval(pz - z0, vz, 0.5 * az, h):
                         step_crossings.append((tau_c, z0))
-            if len(bounces) > config.playable_bounces:
+            if len(bounces) + bounces_so_far > config.playable_bounces:
                 step_crossings = []  # a ball that has bounced twice is dead: no contact candidates
             for tau_c, z0 in sorted(step_crossings):
                 vzc = vz + az * tau_c
@@ -152,7 +155,7 @@ def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionCon
                         t + tau_c,
                         np.array([px + vx * tau_c + 0.5 * ax * tau_c**2, py + vy * tau_c + 0.5 * ay * tau_c**2, z0]),
                         np.array([vx + ax * tau_c, vy + ay * tau_c, vzc]),
-                        bool(bounces),
+                        bool(bounces) or bounces_so_far > 0,
                         vzc < 0.0,
                         z0,
                     )
