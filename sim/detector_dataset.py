@@ -184,6 +184,17 @@ class DetectorDatasetRenderer:
         if quat is not None:
             self.data.mocap_quat[self._mocap[name]] = quat
 
+    def _resize_box(self, name: str, half_size_m: np.ndarray) -> None:
+        """Give box geom ``name`` new half-extents (3,) [m], with the bounding sphere and box that ``mj_ray`` culls by.
+
+        ``mj_ray`` skips a geom whose ``geom_rbound`` / ``geom_aabb`` the ray misses; left at the compiled
+        size, a box grown to 1.5 m hid the ball from the camera while the ray test called it visible.
+        """
+        gid = self._geom[name]
+        self.model.geom_size[gid] = half_size_m
+        self.model.geom_rbound[gid] = float(np.linalg.norm(half_size_m))
+        self.model.geom_aabb[gid, 3:] = half_size_m
+
     def _random_colours(self) -> None:
         m, rng = self.model, self.rng
         court = colorsys.hsv_to_rgb(rng.choice([0.55, 0.6, 0.33, 0.05, 0.0, 0.75]) + rng.normal(0, 0.03),
@@ -246,7 +257,7 @@ class DetectorDatasetRenderer:
         for i in range(N_CLUTTER):
             # Props somewhere in view (some floating: appearance variety matters more than realism here).
             p = self._random_visible_point(T, (4.0, 30.0)) if rng.random() < 0.6 else np.array([0, 0, -50.0])
-            self.model.geom_size[self._geom[f"clutter{i}"]] = rng.uniform([0.05, 0.05, 0.1], [1.5, 1.5, 1.5])
+            self._resize_box(f"clutter{i}", rng.uniform([0.05, 0.05, 0.1], [1.5, 1.5, 1.5]))
             self._place(f"clutter{i}", p, matrix_to_quat_wxyz(rot_z(rng.uniform(0, np.pi))))
         has_ball = rng.random() >= c.p_empty
         p_ball = self._random_visible_point(T, c.range_m) if has_ball else np.array([0, 0, -50.0])
@@ -272,7 +283,7 @@ class DetectorDatasetRenderer:
             side /= np.linalg.norm(side)
             half_w = rng.uniform(0.2, 1.0) * BALL_RADIUS_M * t
             shift = half_w + rng.uniform(-0.7, 0.7) * BALL_RADIUS_M * t
-            self.model.geom_size[self._geom["occluder"]] = [half_w, half_w, 1.0]
+            self._resize_box("occluder", np.array([half_w, half_w, 1.0]))
             self._place("occluder", p_cam_world + t * along + rng.choice([-1, 1]) * shift * side)
         else:
             self._place("occluder", np.array([0, 0, -50.0]))

@@ -159,3 +159,32 @@ def test_frontend_tracks_a_moving_ball_and_measures_it_in_the_world():
         # within 3 sigma of the reported covariance (plus 2 cm of model slack)
         assert np.sqrt(err @ np.linalg.solve(m.R_world + 4e-4 * np.eye(3), err)) < 3.0
         assert np.linalg.norm(err) < 0.12
+
+
+def test_ball_behind_a_grown_clutter_box_is_labelled_occluded():
+    """A clutter box grown beyond its compiled size must hide the ball from the label's ray test too."""
+    import mujoco
+
+    from pipeline.frames import matrix_to_quat_wxyz
+    from sim.detector_dataset import DatasetConfig, DetectorDatasetRenderer, camera_rotation
+
+    renderer = DetectorDatasetRenderer(DatasetConfig(p_empty=0.0), seed=5)
+    try:
+        renderer.sample()
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = camera_rotation(0.0, 0.0, 0.0), [0.0, 0.0, 1.3]
+        renderer._place("camera_rig", T[:3, 3], matrix_to_quat_wxyz(T[:3, :3]))
+        for i in range(8):
+            renderer._place(f"clutter{i}", np.array([0.0, 0.0, -50.0]))
+        # The ray to the ball passes 1 m beside the box centre: inside the grown box, outside the compiled one.
+        renderer._resize_box("clutter0", np.array([0.2, 1.4, 1.2]))
+        renderer._place("clutter0", np.array([5.0, 1.0, 1.3]), np.array([1.0, 0.0, 0.0, 0.0]))
+        p_ball = np.array([10.0, 0.0, 1.3])
+        renderer._place("ball", p_ball)
+        mujoco.mj_forward(renderer.model, renderer.data)
+        assert renderer._label("ball", p_ball, T, 0.0, "tennis").center_occluded
+        renderer._place("clutter0", np.array([5.0, 3.0, 1.3]))  # moved aside: the ball is in plain view
+        mujoco.mj_forward(renderer.model, renderer.data)
+        assert not renderer._label("ball", p_ball, T, 0.0, "tennis").center_occluded
+    finally:
+        renderer.close()
