@@ -164,6 +164,24 @@ def test_ready_phase_pursues_an_out_of_reach_contact_instead_of_the_ready_positi
     np.testing.assert_allclose(cmd.nav.movement_world[:2], [0.0, -1.0], atol=1e-12)  # towards the contact, not +y
 
 
+def test_approach_keeps_running_towards_a_contact_that_turned_infeasible():
+    import dataclasses
+
+    from pipeline.planning.swing import SwingStatus as S
+
+    # Mid-approach the planner finds the contact no longer reachable in time (it judges from the pose); the
+    # base must keep heading for the out-of-reach contact, not stop dead until APPROACH times out.
+    approaching = S(0.8, SwingPhase.APPROACH, 0.0, math.nan, None, None)
+    plan = dataclasses.replace(InterceptPlan.invalid(0.8, ("out of reach",)), pursuit_base_xy=np.array([2.0, 1.0]),
+                               pursuit_yaw_rad=0.0)  # fmt: skip
+    cmd = compute_task_command(plan, approaching, None, np.eye(4), TargetConfig())
+    assert cmd.nav.speed_mps > 1.0
+    np.testing.assert_allclose(cmd.nav.movement_world[:2], np.array([2.0, 1.0]) / math.sqrt(5.0), atol=1e-12)
+    # Without a pursuit target there is nothing to run to: the base holds.
+    held = compute_task_command(InterceptPlan.invalid(0.8, ("no crossing",)), approaching, None, np.eye(4), TargetConfig())
+    assert held.nav.speed_mps == 0.0
+
+
 def test_se3_midpoint_rotation_is_the_geodesic():
     A = make_transform(np.eye(3), np.zeros(3))
     B = make_transform(rot_z(1.0), np.array([1.0, 0.0, 0.0]))

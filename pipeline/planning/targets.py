@@ -334,8 +334,10 @@ def compute_task_command(
         # Approach, and keep closing on the base target through the backswing and forward swing (the
         # wrist keyframes are anchored in the world, so the arm takes up whatever the base has not).
         nav = nav_command(T_world_pelvis, active.p_world_base_des, active.psi_des_rad, config, previous_nav, dt_s)
-    elif phase == SwingPhase.READY and active is None and plan is not None and plan.pursuit_base_xy is not None:
-        # No feasible contact yet, but a predicted one just out of reach: close in on its base target.
+    elif phase in (SwingPhase.READY, SwingPhase.APPROACH) and active is None and plan is not None and plan.pursuit_base_xy is not None:
+        # No feasible contact (yet, or any more), but a predicted one out of reach: close in on its base
+        # target. In APPROACH this keeps the base running when a plan turns infeasible mid-approach (the
+        # planner judges the move from rest), instead of stopping it dead.
         nav = nav_command(T_world_pelvis, plan.pursuit_base_xy, plan.pursuit_yaw_rad, config, previous_nav, dt_s)
     elif phase == SwingPhase.READY and active is None and config.p_world_ready_xy is not None and ball_estimate is None:
         # Walk to the ready position only while no ball is tracked: heading there with a ball incoming (its
