@@ -113,9 +113,10 @@ class PlannerConfig:
     swing_axis_m: a point of the vertical axis the stroke turns the racket about (the waist yaw), pelvis
         frame [m]: the racket moves along z x (r_hit - axis) at contact (pipeline.planning.targets)
     use_base_velocity: judge base moves from the base's current velocity (given, or from successive poses),
-        not from rest [-]; off by default: 40 standard noisy trials, on vs off, seed 0 hit 80 vs 72.5 %, return
-        55 vs 65 %; seed 1 hit 72.5 vs 72.5 %, return 62.5 vs 57.5 % (`late` 14 -> 5 over both seeds, into_net
-        9 -> 12: the late balls it now reaches are hit, but often not returned)
+        not from rest [-]. On since the base keeps pursuing a contact that turned infeasible mid-approach
+        (targets.compute_task_command): judged from rest, a base already running at 2-3 m/s towards a far
+        contact was declared too slow, and the plan dropped (80 paired standard noisy trials, seeds 0 / 1:
+        hit 87.5 / 87.5 -> 88.8 / 90.0 %, return 80.0 / 70.0 -> 81.2 / 77.5 %, `late` 11 -> 0)
     base_velocity_max_dt_s: poses further apart than this give no velocity estimate [s]
     limits: base motion limits; impact: racket model and return target; court: court geometry
     """
@@ -135,7 +136,7 @@ class PlannerConfig:
     replan_time_s: float = 0.02
     match_time_tolerance_s: float = 0.15
     fallback_max_age_s: float = 0.3
-    use_base_velocity: bool = False
+    use_base_velocity: bool = True
     base_velocity_max_dt_s: float = 0.25
     nominal_hit_height_m: float = 0.95
     margin_cap_s: float = 0.25
