@@ -72,3 +72,14 @@ def test_ball_partly_behind_a_near_pole_keeps_its_scale_but_a_tiny_blob_on_a_nea
     assert f.filter([det], rgb, depth, INTR).accepted == [det]
     depth[:, :] = 1.0  # everything in the window at 1 m: no depth where a 2.4 px ball could be
     assert f.filter([det], rgb, depth, INTR).rejected[0][1] == "scale"
+
+
+def test_ball_behind_a_near_pole_in_its_stereo_shadow_is_not_refuted_by_the_poles_depth():
+    f = TaskFilter()
+    rgb, depth, det = _scene((205, 240, 40), z_ball=6.0)  # 2.4 px ball at 6 m
+    depth[:, 201:] = 1.0  # a pole at 1 m over the ball's right edge (a ball there would be 14 px) ...
+    rgb[:, 201:] = (90, 90, 90)
+    depth[:, :201] = 0.0  # ... whose stereo shadow covers the ball's visible pixels: none has depth
+    assert f.filter([det], rgb, depth, INTR).accepted == [det]
+    depth[:, 195:201] = 1.0  # the near depth on the ball's own pixels: a blob far smaller than a ball there
+    assert f.filter([det], rgb, depth, INTR).rejected[0][1] == "scale"

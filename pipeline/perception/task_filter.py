@@ -28,7 +28,9 @@ class TaskFilterConfig:
     scale_slack_px: absolute slack on the diameter [px]; max_diameter_px: largest box without depth [px];
     hue_range_deg: tennis yellow-green hue [deg, 0-360]; min_saturation, min_value: HSV floors [0-1];
     min_colour_fraction: share of box-core pixels that must match [-]; small_box_px: below this
-    diameter a single matching pixel suffices (the ball blends with its background) [px].
+    diameter a single matching pixel suffices (the ball blends with its background) [px];
+    min_valid_depth_fraction: least share of the ball's own pixels with valid depth for the depth to
+    refute the box's scale (``scale_fits_some_depth``) [-].
     """
 
     min_confidence: float = 0.4
@@ -42,6 +44,7 @@ class TaskFilterConfig:
     min_value: float = 0.2
     min_colour_fraction: float = 0.2
     small_box_px: float = 5.0
+    min_valid_depth_fraction: float = 0.5
     depth: DepthConfig = field(default_factory=DepthConfig)
 
 
@@ -78,24 +81,38 @@ def colour_fraction(rgb: np.ndarray, box: np.ndarray, config: TaskFilterConfig) 
     return float(ok.mean()), int(ok.sum())
 
 
-def scale_fits_some_depth(depth_m: np.ndarray, det: Detection, focal_px: float, config: TaskFilterConfig) -> bool:
-    """Does some valid depth sample in the box's window put a ball of the box's size there?
+def scale_fits_some_depth(depth_m: np.ndarray, det: Detection, focal_px: float, config: TaskFilterConfig,
+                          rgb: np.ndarray | None = None) -> bool:  # fmt: skip
+    """Does some valid depth sample of the ball's own pixels in the box's window put a ball of the box's size there?
 
     A ball at centre depth Z is f D / Z pixels wide; the box of diameter d fits depth Z when
-    f D / Z / tol - slack <= d <= f D / Z * tol + slack. One fitting sample suffices: a ball partly
-    hidden by a nearer pole, or beside a nearer object, keeps its own pixels in the window, whereas
-    a yellow-green thing of the wrong size has no pixel at a depth where a ball would look like it.
-    A window without valid depth cannot refute the box (True).
+    f D / Z / tol - slack <= d <= f D / Z * tol + slack. One fitting sample suffices: a ball beside a
+    nearer object keeps its own pixels in the window, whereas a yellow-green thing of the wrong size
+    has no pixel at a depth where a ball would look like it. With ``rgb`` (H, W, 3) given, only the
+    window's tennis-coloured pixels are the ball's own: a pole partly in front of a ball, or a nearer
+    object beside it, throws the D455's stereo shadow over the ball's pixels, and the window's valid
+    depth is then all the pole's (a 23 px ball at 1.4 m behind a pole at 0.7 m). Without such a pixel
+    every sample counts. Samples of which less than ``min_valid_depth_fraction`` have valid depth cannot
+    refute the box (True): the few that do are mixed pixels at the pole's edge, or a motion-blurred
+    ball smeared over it, and carry the pole's depth.
     """
     h, w = depth_m.shape
     half = max(config.depth.min_half_window_px, config.depth.window_scale * det.size_px / 2)
     u, v = det.center_uv
     x0, x1 = max(int(np.floor(u - half)), 0), min(int(np.ceil(u + half)), w)
     y0, y1 = max(int(np.floor(v - half)), 0), min(int(np.ceil(v + half)), h)
-    z = depth_m[y0:y1, x0:x1].ravel() if x1 > x0 and y1 > y0 else np.zeros(0, np.float32)
-    z = z[np.isfinite(z) & (z >= config.depth.min_range_m) & (z <= config.depth.max_range_m)]
-    if z.size == 0:
+    if x1 <= x0 or y1 <= y0:
         return True
+    z = depth_m[y0:y1, x0:x1]
+    if rgb is not None:
+        own = tennis_colour_mask(rgb[y0:y1, x0:x1], config)
+        if own.any():
+            z = z[own]
+    z = z.ravel()
+    valid = np.isfinite(z) & (z >= config.depth.min_range_m) & (z <= config.depth.max_range_m)
+    if not valid.any() or valid.mean() < config.min_valid_depth_fraction:
+        return True
+    z = z[valid]
     expected = focal_px * config.ball_diameter_m / (z + config.depth.surface_to_centre_m)
     d, tol, slack = det.size_px, config.scale_tolerance, config.scale_slack_px
     return bool(np.any((expected / tol - slack <= d) & (d <= expected * tol + slack)))
@@ -113,7 +130,7 @@ def check_detection(
     diameter = det.size_px
     if diameter > config.max_diameter_px or diameter <= 0:
         return "scale"
-    if depth_m is not None and intr is not None and not scale_fits_some_depth(depth_m, det, intr.fx, config):
+    if depth_m is not None and intr is not None and not scale_fits_some_depth(depth_m, det, intr.fx, config, rgb):
         return "scale"
     fraction, count = colour_fraction(rgb, det.box, config)
     if diameter < config.small_box_px:
