@@ -53,7 +53,9 @@ def test_full_cycle_contact_midpoint_lands_on_t_hit():
 def test_no_commit_until_base_within_tolerance():
     t_hit = 1.2
     far = BasePose(1.0, 0.0, 0.0)
-    arrive_at = 0.8
+    # Arrives after the nominal commit time t_hit - lead_time_s, before the last-chance commit.
+    arrive_at = t_hit - CFG.forward_swing_s - CFG.min_backswing_s - CFG.last_chance_margin_s - 0.05
+    assert t_hit - CFG.lead_time_s < arrive_at
     entered, _, _ = _run(lambda t: _plan(t_hit), 2.0, pose=lambda t: far if t < arrive_at else AT_TARGET)
     assert abs(entered[SwingPhase.COCK] - arrive_at) < 1e-9
     # The late commit still makes contact at t_hit: CONTACT spans t_hit +/- forward_swing_s.

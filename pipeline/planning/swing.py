@@ -74,7 +74,11 @@ class SwingConfig:
         paired noisy trials, return 71.2 -> 76.2 % on seed 0, 56.2 -> 65.0 % on seed 1)
     last_chance_margin_s: once t_hit - now <= forward_swing_s + min_backswing_s + this, a valid plan is
         committed even with the base outside tolerance: the planner has found the contact within the
-        arm's reach from where the base gets to, and waiting longer only leaves no swing at all [s]
+        arm's reach from where the base gets to, and waiting longer only leaves no swing at all [s]. 0.15
+        leaves a 0.3 s backswing: a commit squeezed to the 0.15 s minimum left the arm lagging its keyframes
+        into the forward swing, the racket 0.1-0.5 m high at contact (80 paired noisy trials, seeds 0 / 1,
+        0.03 -> 0.15: hit 88.8 / 90.0 -> 92.5 / 96.2 %, return 81.2 / 77.5 -> 88.8 / 80.0 %; 0.3, a commit
+        always at the full lead: hit 93.8 / 100 %, return 83.8 / 76.2 %)
     """
 
     backswing_s: float = 0.45
@@ -87,7 +91,7 @@ class SwingConfig:
     approach_timeout_s: float = 0.5
     retime_limit_s: float = 0.06
     min_ball_separation_s: float = 0.6
-    last_chance_margin_s: float = 0.03
+    last_chance_margin_s: float = 0.15
     refine_in_contact: bool = False
 
     @property
