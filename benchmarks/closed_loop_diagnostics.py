@@ -3,7 +3,7 @@
 Runs N ball-machine trials through the same loop as benchmarks/closed_loop.py and records,
 per trial: the planner's and the export gate's most frequent reasons while no plan was valid,
 the true ball's post-bounce apex, the committed swing's planned contact time against the
-first racket contact, the base position error at the planned contact, the racket
+first racket contact, the base position error and speed at the planned contact, the racket
 string-bed centre's distance to the ball at the planned contact (and the smallest distance
 over the trial with its time offset), the racket speed achieved against the planned one,
 and where a return landed. Prints a table and aggregates; ``--out FILE`` writes JSONL.
@@ -102,6 +102,9 @@ def analyse(probe: TrialProbe, result) -> dict:
         row["t_swing_start"] = round(tl.t_start_s, 3)
         row["backswing_s"] = round(tl.t_cock_s - tl.t_start_s, 3)
         row["base_err_m"] = round(float(np.linalg.norm(ticks[i]["p_base"][:2] - plan.p_world_base_des[:2])), 3)
+        if 0 < i < len(ticks) - 1:
+            v_base = (ticks[i + 1]["p_base"][:2] - ticks[i - 1]["p_base"][:2]) / (t[i + 1] - t[i - 1])
+            row["base_speed_mps"] = round(float(np.linalg.norm(v_base)), 2)
         row["racket_ball_err_m"] = round(float(np.linalg.norm(p_racket[i] - p_ball[i])), 3)
         row["racket_vs_plan_hit_m"] = np.round(p_racket[i] - plan.p_world_hit, 3).tolist()
         row["ball_vs_plan_hit_m"] = np.round(p_ball[i] - plan.p_world_hit, 3).tolist()
@@ -114,6 +117,12 @@ def analyse(probe: TrialProbe, result) -> dict:
             row["racket_speed_mps"] = round(float(np.linalg.norm(v_r)), 2)
             row["racket_speed_along_n_mps"] = round(float(v_r @ plan.d_swing_world), 2)
         row["racket_speed_planned_mps"] = round(float(plan.racket_speed_mps), 2)
+        # Fastest racket motion during the backswing: a normal one turns the racket back at 3-6 m/s; an arm
+        # that jumps between IK branches moves it at 10+ m/s.
+        cock = [j for j, k in enumerate(ticks) if k["phase"] == "COCK" and 0 < j < len(ticks) - 1]
+        if cock:
+            v_cock = [np.linalg.norm(p_racket[j + 1] - p_racket[j - 1]) / (t[j + 1] - t[j - 1]) for j in cock]
+            row["backswing_max_racket_mps"] = round(float(max(v_cock)), 2)
         n_act = ticks[i]["n_racket"]
         row["face_error_deg"] = round(float(np.degrees(np.arccos(min(abs(float(n_act @ plan.n_world_racket)), 1.0)))), 1)
         row["p_hit_planned"] = np.round(plan.p_world_hit, 2).tolist()
@@ -178,8 +187,8 @@ def main(*, trials: int = 30, seed: int = 0, preset: str = "standard", perceptio
         print(f"\n== {reason}: {len(sel)}")
         print("  planner reasons:", Counter(r["top_planner_reason"] for r in sel).most_common(4))
         print("  gate reasons:   ", Counter(r["top_gate_reason"] for r in sel).most_common(3))
-        for key in ("apex_after_bounce_m", "base_err_m", "racket_ball_err_m", "min_racket_ball_m", "t_min_minus_contact_s",
-                    "contact_late_s", "impact_e_apparent", "impact_k_t", "impact_v_out_mps", "racket_speed_mps", "racket_speed_along_n_mps", "racket_speed_planned_mps", "face_error_deg", "backswing_s"):  # fmt: skip
+        for key in ("apex_after_bounce_m", "base_err_m", "base_speed_mps", "racket_ball_err_m", "min_racket_ball_m", "t_min_minus_contact_s",
+                    "contact_late_s", "impact_e_apparent", "impact_k_t", "impact_v_out_mps", "racket_speed_mps", "racket_speed_along_n_mps", "racket_speed_planned_mps", "face_error_deg", "backswing_s", "backswing_max_racket_mps"):  # fmt: skip
             print("  " + _stats(sel, key))
     if out:
         with open(out, "w") as f:
