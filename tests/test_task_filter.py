@@ -83,3 +83,11 @@ def test_ball_behind_a_near_pole_in_its_stereo_shadow_is_not_refuted_by_the_pole
     assert f.filter([det], rgb, depth, INTR).accepted == [det]
     depth[:, 195:201] = 1.0  # the near depth on the ball's own pixels: a blob far smaller than a ball there
     assert f.filter([det], rgb, depth, INTR).rejected[0][1] == "scale"
+
+
+def test_dimly_lit_tennis_ball_passes_the_colour_gate_but_a_dim_red_ball_does_not():
+    f = TaskFilter()
+    rgb, depth, det = _scene((25, 30, 8))  # tennis yellow-green in deep shade: HSV value 0.12, saturation 0.73
+    assert f.filter([det], rgb, depth, INTR).accepted == [det]
+    rgb, depth, det = _scene((30, 6, 6))
+    assert f.filter([det], rgb, depth, INTR).rejected[0][1] == "colour"

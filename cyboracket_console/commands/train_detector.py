@@ -29,6 +29,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=848, help="render width [px] of the training frames (the head camera's)")
     p.add_argument("--height", type=int, default=480, help="render height [px] of the training frames")
     p.add_argument("--init", type=Path, help="start from these weights (.pt) instead of a random initialisation")
+    p.add_argument("--range-m", type=float, nargs=2, metavar=("NEAR", "FAR"), help="ball range [m] of the rendered frames")
+    p.add_argument("--p-occlusion", type=float, help="chance of a pole partly in front of the ball")
+    p.add_argument("--p-motion-blur", type=float, help="chance of a motion-blurred ball")
+    p.add_argument("--p-distractor", type=float, help="chance of each distractor ball being in view")
+    p.add_argument("--extra-cache", type=Path, action="append", default=[],
+                   help="crops (.npz written by --cache) of another rendering to train on as well (repeatable)")
     p.set_defaults(func=run)
 
 
@@ -47,7 +53,9 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
-    dataset_config = DatasetConfig(camera=RgbdCameraConfig(width=args.width, height=args.height))
+    overrides = {k: v for k, v in (("range_m", tuple(args.range_m) if args.range_m else None), ("p_occlusion", args.p_occlusion),
+                                    ("p_motion_blur", args.p_motion_blur), ("p_distractor", args.p_distractor)) if v is not None}
+    dataset_config = DatasetConfig(camera=RgbdCameraConfig(width=args.width, height=args.height), **overrides)
     images, heats, regs, masks = [], [], [], []
     out_hw = (args.crop // STRIDE, args.crop // STRIDE)
     t0 = time.perf_counter()
@@ -55,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         cached = np.load(args.cache)
         resolution = tuple(int(r) for r in cached["resolution"]) if "resolution" in cached else (424, 240)
         if (int(cached["seed"]) != args.seed or int(cached["frames"]) != args.frames or cached["images"].shape[1] != args.crop
-                or resolution != (args.width, args.height)):
+                or resolution != (args.width, args.height) or str(cached.get("overrides", "{}")) != json.dumps(overrides)):
             log.error("cache %s was rendered with other settings; delete it or drop --cache", args.cache)
             return 2
         images, heats, regs, masks = (cached[k] for k in ("images", "heats", "regs", "masks"))
@@ -72,7 +80,16 @@ def run(args: argparse.Namespace) -> int:
         images, heats, regs, masks = (np.stack(a) for a in (images, heats, regs, masks))
         if args.cache is not None:
             np.savez(args.cache, images=images, heats=heats, regs=regs, masks=masks, seed=args.seed, frames=args.frames,
-                     resolution=np.array([args.width, args.height]))
+                     resolution=np.array([args.width, args.height]), overrides=json.dumps(overrides))
+    extra = []
+    for path in args.extra_cache:
+        cached = np.load(path)
+        if cached["images"].shape[1] != args.crop:
+            log.error("extra cache %s holds %d px crops, not --crop %d", path, cached["images"].shape[1], args.crop)
+            return 2
+        extra.append({"cache": path.name, "seed": int(cached["seed"]), "frames": int(cached["frames"]), "crops": len(cached["images"])})
+        images, heats, regs, masks = (np.concatenate([a, cached[k]]) for a, k in
+                                      ((images, "images"), (heats, "heats"), (regs, "regs"), (masks, "masks")))
     render_s = time.perf_counter() - t0
     x_all = torch.from_numpy(images).permute(0, 3, 1, 2).contiguous()  # (N, 3, S, S) uint8
     heat_all, reg_all, mask_all = (torch.from_numpy(a) for a in (heats, regs, masks))
@@ -135,7 +152,9 @@ def run(args: argparse.Namespace) -> int:
         "dataset": {"seed": args.seed, "frames": args.frames, "crops": n, "crop_px": args.crop,
                     "resolution": [dataset_config.camera.width, dataset_config.camera.height],
                     "fovy_deg": dataset_config.fovy_deg, "range_m": list(dataset_config.range_m),
-                    "msaa_samples": dataset_config.camera.msaa_samples, "hard_negatives": args.hard_negatives},
+                    "msaa_samples": dataset_config.camera.msaa_samples, "hard_negatives": args.hard_negatives,
+                    "p_occlusion": dataset_config.p_occlusion, "p_motion_blur": dataset_config.p_motion_blur,
+                    "p_distractor": dataset_config.p_distractor, "extra": extra},
         "training": {"epochs": args.epochs, "steps": step, "batch": args.batch, "lr": args.lr, "optimizer": "AdamW+OneCycle",
                      "augment": ["hflip", "brightness 0.8-1.2"], "threads": args.threads,
                      "init": args.init.name if args.init is not None else None},

@@ -33,7 +33,7 @@ class TaskFilterConfig:
     refute the box's scale (``scale_fits_some_depth``) [-].
     """
 
-    min_confidence: float = 0.4
+    min_confidence: float = 0.45
     aspect_range: tuple[float, float] = (0.4, 2.5)
     ball_diameter_m: float = BALL_DIAMETER_M
     scale_tolerance: float = 2.0
@@ -41,7 +41,7 @@ class TaskFilterConfig:
     max_diameter_px: float = 120.0
     hue_range_deg: tuple[float, float] = (40.0, 110.0)
     min_saturation: float = 0.25
-    min_value: float = 0.2
+    min_value: float = 0.1
     min_colour_fraction: float = 0.2
     small_box_px: float = 5.0
     min_valid_depth_fraction: float = 0.5
