@@ -58,8 +58,9 @@ def test_interpolation_passes_exactly_through_templates_at_phase_boundaries():
     plan, T = _plan(), _pelvis()
     k = SwingKeyframes(plan, invert_transform(T), CFG)
     tl = make_timeline(T_HIT - CFG.swing.lead_time_s, T_HIT, CFG.swing)
-    # Swing start: the contact posture turned by the torso's ball-looking yaw (0 here), taken in APPROACH.
-    for t, expected in [(tl.t_start_s, k.turned(0.0)), (tl.t_cock_s, k.cock), (tl.t_contact_s, k.contact),
+    # Swing start: the contact posture turned by the torso's ball-looking yaw (0 here) less the unit turn,
+    # taken in APPROACH.
+    for t, expected in [(tl.t_start_s, k.turned(-min(CFG.approach_turn_rad, k.theta_back))), (tl.t_cock_s, k.cock), (tl.t_contact_s, k.contact),
                         (tl.t_follow_end_s, k.follow), (tl.t_recover_end_s, k.ready)]:  # fmt: skip
         got = right_wrist_target(_status(t, _phase_at(t, tl), plan), T, CFG)
         np.testing.assert_allclose(got, expected, atol=1e-9)
@@ -235,3 +236,43 @@ def test_task_command_approach_walks_and_swing_holds():
     other = _pelvis(-0.9, 0.4, 0.2)
     swing2 = compute_task_command(plan, _status(T_HIT, SwingPhase.CONTACT, plan), None, other, CFG)
     np.testing.assert_allclose(T @ swing.T_pelvis_right_wrist, other @ swing2.T_pelvis_right_wrist, atol=1e-12)
+
+
+def test_unit_turn_in_approach_turns_torso_and_racket_back_with_the_head_still_on_the_ball():
+    import dataclasses
+
+    from pipeline.planning.swing import SwingStatus as S
+
+    turn = 0.4
+    cfg = dataclasses.replace(CFG, approach_turn_rad=turn)
+    plan, T = _plan(), _pelvis()
+    ball = np.array([6.0, -0.8, 1.1])  # world, ahead of the robot
+    approaching = S(0.3, SwingPhase.APPROACH, 0.0, math.nan, None, None)
+    est = type("E", (), {"x": np.concatenate([ball, [-15.0, 0.0, 0.0]])})()
+    plain = compute_task_command(plan, approaching, est, T, dataclasses.replace(CFG, approach_turn_rad=0.0))
+    early = compute_task_command(plan, approaching, est, T, cfg)
+    # The racket target is the no-turn approach pose turned back (clockwise seen from above) by the turn
+    # about the stroke axis: same height, same distance from the axis.
+    axis = np.asarray(cfg.p_pelvis_swing_axis_m)
+    expected = turn_about_axis(plain.T_pelvis_right_wrist, -turn, axis)
+    np.testing.assert_allclose(early.T_pelvis_right_wrist, expected, atol=1e-9)
+    # The head (torso) yaw turns back by the same angle; its pitch still points at the ball.
+    yaw = lambda M: math.atan2(M[1, 0], M[0, 0])  # noqa: E731
+    assert yaw(early.T_pelvis_head) == pytest.approx(yaw(plain.T_pelvis_head) - turn, abs=1e-9)
+    pitch = lambda M: math.asin(-M[2, 0])  # noqa: E731
+    assert pitch(early.T_pelvis_head) == pytest.approx(pitch(plain.T_pelvis_head), abs=1e-9)
+    assert abs(pitch(plain.T_pelvis_head)) > 0.01  # the check above is not vacuous
+
+
+def test_backswing_starts_where_the_unit_turn_left_the_racket():
+    import dataclasses
+
+    cfg = dataclasses.replace(CFG, approach_turn_rad=0.4)
+    plan, T = _plan(), _pelvis()
+    est = type("E", (), {"x": np.array([6.0, -0.8, 1.1, -15.0, 0.0, 0.0])})()
+    tl = make_timeline(T_HIT - cfg.swing.lead_time_s, T_HIT, cfg.swing)
+    approach = compute_task_command(plan, SwingStatus(tl.t_start_s, SwingPhase.APPROACH, 0.0, math.nan, None, None), est, T, cfg)
+    cock = compute_task_command(plan, SwingStatus(tl.t_start_s, SwingPhase.COCK, 0.0, tl.t_start_s, tl, plan), est, T, cfg)
+    np.testing.assert_allclose(cock.T_pelvis_right_wrist, approach.T_pelvis_right_wrist, atol=1e-9)
+    later = compute_task_command(plan, SwingStatus(tl.t_cock_s, SwingPhase.COCK, 0.0, tl.t_start_s, tl, plan), est, T, cfg)
+    assert not np.allclose(later.T_pelvis_right_wrist, approach.T_pelvis_right_wrist, atol=1e-3)

@@ -64,6 +64,12 @@ class TargetConfig:
     turn_speed_mps: speed sent with SLOW_WALK while only turning in place [m/s]
     limits: speed and acceleration saturation of u_nav; swing: template timing (shared with swing.py)
     compliance: VR compliance for left arm, right arm, head [-]
+    approach_turn_rad: the early part of the backswing taken in APPROACH (a player's unit turn): the torso
+        and the racket turn back by this much (at most the full backswing) while the base runs, the head
+        keeps its pitch on the ball, so that a late commit has less backswing left; it stays well inside
+        the camera's half field of view, so the ball stays in sight [rad]. 0.4 (80 paired noisy trials, seeds
+        0 / 1, against none: hit 92.5 / 96.2 -> 96.2 / 96.2 %, return 88.8 / 80.0 -> 85.0 / 87.5 %; 0.6: hit
+        96.2 / 96.2 %, return 86.2 / 81.2 %)
     tracking_lead_s: the right-wrist swing is previewed by this much: the target sent at t is the
         keyframe pose for t + tracking_lead_s, so that the whole-body controller's command-to-motion
         delay (message latency, IK/policy period, servo lag) puts the racket there at that time [s]
@@ -98,6 +104,7 @@ class TargetConfig:
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     swing: SwingConfig = field(default_factory=SwingConfig)
     compliance: tuple[float, float, float] = (0.5, 0.5, 0.0)
+    approach_turn_rad: float = 0.4
     tracking_lead_s: float = 0.06
     stroke_speed_gain: float = 1.2
     p_world_ready_xy: tuple[float, float] | None = (0.0, 0.6)
@@ -206,6 +213,9 @@ def stroke_target(
     plan, tl, t = status.committed_plan, status.timeline, status.t_s
     if status.phase == SwingPhase.APPROACH and approach_plan is not None and approach_plan.valid:
         k = SwingKeyframes(approach_plan, invert_transform(T_world_pelvis), config)
+        if config.approach_turn_rad > 0.0:
+            angle = look_yaw_rad - min(config.approach_turn_rad, k.theta_back)
+            return StrokeTarget(k.turned(angle), angle, 1.0)
         return StrokeTarget(k.turned(look_yaw_rad), None, 0.0)
     if plan is None or tl is None or not (status.phase.is_swinging or status.phase == SwingPhase.RECOVER):
         return StrokeTarget(ready, None, 0.0)
@@ -213,7 +223,7 @@ def stroke_target(
     t = t + config.tracking_lead_s
     if t < tl.t_cock_s:
         s = minimum_jerk(_frac(t, tl.t_start_s, tl.t_cock_s))
-        angle = (1.0 - s) * look_yaw_rad - s * k.theta_back
+        angle = (1.0 - s) * (look_yaw_rad - min(config.approach_turn_rad, k.theta_back)) - s * k.theta_back
         return StrokeTarget(k.turned(angle), angle, 1.0)
     if t < tl.t_contact_s:
         angle = -k.theta_back * (1.0 - ease_in(_frac(t, tl.t_cock_s, tl.t_contact_s), k.slope_in))
@@ -233,10 +243,12 @@ def right_wrist_target(
 
 
 def head_target(
-    p_pelvis_look: np.ndarray | None, config: TargetConfig, stroke_yaw_rad: float | None = None, blend: float = 0.0
+    p_pelvis_look: np.ndarray | None, config: TargetConfig, stroke_yaw_rad: float | None = None, blend: float = 0.0,
+    keep_pitch: bool = False,
 ) -> np.ndarray:
     """Head (torso + 0.35 m) target (4, 4): forward axis towards a pelvis-frame point, within the limits;
-    during a stroke its yaw is blended (weight ``blend``) onto the stroke's torso yaw, level."""
+    during a stroke its yaw is blended (weight ``blend``) onto the stroke's torso yaw, level (``keep_pitch``:
+    the pitch stays on the point)."""
     p_torso = np.asarray(config.p_pelvis_torso_m)
     head_offset = np.asarray(config.p_pelvis_head_m) - p_torso
     yaw = pitch = 0.0
@@ -246,7 +258,7 @@ def head_target(
         pitch = float(np.clip(math.atan2(-d[2], math.hypot(d[0], d[1])), -config.head_pitch_limit_rad, config.head_pitch_limit_rad))
     if stroke_yaw_rad is not None:
         w = min(max(float(blend), 0.0), 1.0)
-        yaw, pitch = (1.0 - w) * yaw + w * float(stroke_yaw_rad), (1.0 - w) * pitch
+        yaw, pitch = (1.0 - w) * yaw + w * float(stroke_yaw_rad), pitch if keep_pitch else (1.0 - w) * pitch
     c, s = math.cos(pitch), math.sin(pitch)
     R = rot_z(yaw) @ np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
     return make_transform(R, p_torso + R @ head_offset)
@@ -320,7 +332,8 @@ def compute_task_command(
     T_look = head_target(look_pelvis, config)
     look_yaw = math.atan2(T_look[1, 0], T_look[0, 0])
     stroke = stroke_target(swing_status, T_world_pelvis, config, approach_plan=active, look_yaw_rad=look_yaw)
-    T_head = head_target(look_pelvis, config, stroke.yaw_rad, stroke.blend)
+    # In APPROACH the unit turn (approach_turn_rad) turns the head's yaw with the torso, its pitch stays on the ball.
+    T_head = head_target(look_pelvis, config, stroke.yaw_rad, stroke.blend, keep_pitch=phase == SwingPhase.APPROACH)
     T_left = make_transform(
         quat_wxyz_to_matrix(np.asarray(config.q_pelvis_left_support_wxyz)), np.asarray(config.p_pelvis_left_support_m)
     )
