@@ -226,10 +226,21 @@ def test_task_command_approach_walks_and_swing_holds():
     np.testing.assert_allclose(cmd.nav.movement_world[:2], goal / np.linalg.norm(goal))
     assert cmd.nav.speed_mps > 0 and cmd.base_height_m == plan.base_height_m
     # Approaching, the arm already holds its contact posture (turned with the torso towards the ball: no
-    # ball estimate here, so the head looks at the planned contact).
-    k = SwingKeyframes(plan, invert_transform(T), CFG)
+    # ball estimate here, so the head looks at the planned contact), placed for the pelvis at contact: the
+    # base is 1.4 m away and cannot arrive in 0.8 s, so the wrist target lies between the contact posture
+    # for the base target and the world-anchored contact (which would need the arm 1.4 m longer).
     yaw = math.atan2(cmd.T_pelvis_head[1, 0], cmd.T_pelvis_head[0, 0])
-    np.testing.assert_allclose(cmd.T_pelvis_right_wrist, k.turned(yaw), atol=1e-12)
+    T_target = make_transform(rot_z(plan.psi_des_rad), np.array([*plan.p_world_base_des[:2], T[2, 3]]))
+    at_target = SwingKeyframes(plan, invert_transform(T_target), CFG).turned(yaw)
+    world_anchored = SwingKeyframes(plan, invert_transform(T), CFG).turned(yaw)
+    reach = lambda M: float(np.linalg.norm(M[:3, 3]))  # noqa: E731
+    assert reach(at_target) < reach(cmd.T_pelvis_right_wrist) < reach(world_anchored) - 0.3
+    # A base that arrives in time: the wrist target is the contact posture for the base target pose.
+    near = make_transform(rot_z(0.0), np.array([0.0, -0.2, T[2, 3]]))
+    cmd_near = compute_task_command(plan, approach, None, near, CFG)
+    yaw_near = math.atan2(cmd_near.T_pelvis_head[1, 0], cmd_near.T_pelvis_head[0, 0])
+    expected = SwingKeyframes(plan, invert_transform(T_target), CFG).turned(yaw_near)
+    np.testing.assert_allclose(cmd_near.T_pelvis_right_wrist, expected, atol=1e-9)
     swing = compute_task_command(plan, _status(T_HIT, SwingPhase.CONTACT, plan), None, T, CFG)
     assert swing.nav.speed_mps == 0.0 and swing.t_s == T_HIT
     # The contact target is fixed in the world: the same world pose whatever the pelvis pose.
@@ -276,3 +287,18 @@ def test_backswing_starts_where_the_unit_turn_left_the_racket():
     np.testing.assert_allclose(cock.T_pelvis_right_wrist, approach.T_pelvis_right_wrist, atol=1e-9)
     later = compute_task_command(plan, SwingStatus(tl.t_cock_s, SwingPhase.COCK, 0.0, tl.t_start_s, tl, plan), est, T, cfg)
     assert not np.allclose(later.T_pelvis_right_wrist, approach.T_pelvis_right_wrist, atol=1e-3)
+
+
+def test_stroke_riding_with_a_moving_base_is_shaped_slower_by_the_base_speed_along_the_swing():
+    plan, T = _plan(speed=8.0), _pelvis()
+    still = SwingKeyframes(plan, invert_transform(T), CFG)
+    moving = SwingKeyframes(plan, invert_transform(T), CFG, base_speed_along_mps=2.0)
+    # Waist rate at contact = the ease-in end slope x backswing angle / forward-swing time; the base's 2 m/s
+    # along the swing is subtracted from the racket speed the stroke itself must produce.
+    def contact_speed(k):
+        return k.slope_in * k.theta_back / CFG.swing.forward_swing_s * k.radius_m
+    assert contact_speed(still) == pytest.approx(CFG.stroke_speed_gain * 8.0, rel=1e-9)
+    assert contact_speed(moving) == pytest.approx(CFG.stroke_speed_gain * 8.0 - 2.0, rel=1e-9)
+    # However fast the base runs along the swing, the stroke keeps at least half its nominal speed.
+    fast = SwingKeyframes(plan, invert_transform(T), CFG, base_speed_along_mps=20.0)
+    assert contact_speed(fast) == pytest.approx(0.5 * CFG.stroke_speed_gain * 8.0, rel=1e-9)

@@ -34,7 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from pipeline.frames import invert_transform, make_transform, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
-from pipeline.planning.base_motion import BaseMotionLimits
+from pipeline.planning.base_motion import BaseMotionLimits, BasePose, reachable_pose
 from pipeline.planning.command import LocomotionMode, NavCommand, TaskSpaceCommand
 from pipeline.planning.command import mode_for_speed as command_mode_for_speed
 from pipeline.planning.intercept import NOMINAL_PELVIS_HEIGHT_M, RACKET_CENTRE_IN_WRIST_M, InterceptPlan
@@ -70,6 +70,15 @@ class TargetConfig:
         the camera's half field of view, so the ball stays in sight [rad]. 0.4 (80 paired noisy trials, seeds
         0 / 1, against none: hit 92.5 / 96.2 -> 96.2 / 96.2 %, return 88.8 / 80.0 -> 85.0 / 87.5 %; 0.6: hit
         96.2 / 96.2 %, return 86.2 / 81.2 %)
+    stroke_on_predicted_base: the stroke's keyframes are placed, relative to the pelvis, where they must be
+        relative to the pelvis *at contact*: the pose the base reaches by t_hit (base_motion.reachable_pose from
+        its commanded velocity), so that the racket rides with a base still closing in and the arm holds its
+        stroke posture. Off, they are anchored in the world from the current pelvis: with the base 1 m short
+        at the commit, the wrist target lay 1.3 m ahead of the pelvis, the arm IK stretched for it through
+        the backswing and missed it by 0.3-0.8 m (frame hits, face errors). The stroke is then shaped for the
+        planned racket speed less the base's speed along the swing, which the racket gets by riding with it
+        (80 paired noisy trials, seeds 0 / 1: hit 96.2 / 96.2 -> 96.2 / 98.8 %, return 85.0 / 87.5 -> 85.0 /
+        91.2 %; without the speed correction the returns fell to 83.8 / 83.8 %: balls went long) [-]
     tracking_lead_s: the right-wrist swing is previewed by this much: the target sent at t is the
         keyframe pose for t + tracking_lead_s, so that the whole-body controller's command-to-motion
         delay (message latency, IK/policy period, servo lag) puts the racket there at that time [s]
@@ -105,6 +114,7 @@ class TargetConfig:
     swing: SwingConfig = field(default_factory=SwingConfig)
     compliance: tuple[float, float, float] = (0.5, 0.5, 0.0)
     approach_turn_rad: float = 0.4
+    stroke_on_predicted_base: bool = True
     tracking_lead_s: float = 0.06
     stroke_speed_gain: float = 1.2
     p_world_ready_xy: tuple[float, float] | None = (0.0, 0.6)
@@ -152,7 +162,11 @@ def swing_tangent_pelvis(p_pelvis_centre: np.ndarray, p_pelvis_axis: np.ndarray)
 class SwingKeyframes:
     """The right-wrist keyframe poses (4, 4), pelvis frame, for one plan and pelvis pose, and the stroke angles."""
 
-    def __init__(self, plan: InterceptPlan, T_pelvis_world: np.ndarray, config: TargetConfig) -> None:
+    def __init__(
+        self, plan: InterceptPlan, T_pelvis_world: np.ndarray, config: TargetConfig, base_speed_along_mps: float = 0.0
+    ) -> None:
+        """base_speed_along_mps: the base's speed along the plan's swing direction at contact [m/s]; a stroke that
+        rides with the base gets it for free, so the stroke itself is shaped for that much less (at least half)."""
         R_pw = T_pelvis_world[:3, :3]
         n = R_pw @ plan.n_world_racket
         shaft = R_pw @ (rot_z(plan.psi_des_rad) @ np.asarray(config.shaft_heading_frame))
@@ -169,6 +183,7 @@ class SwingKeyframes:
         self.radius_m = max(float(np.hypot(*(p_centre[:2] - self.p_axis[:2]))), 0.2)
         self.tangent = swing_tangent_pelvis(p_centre, self.p_axis)
         speed = config.stroke_speed_gain * (plan.racket_speed_mps if np.isfinite(plan.racket_speed_mps) else 0.0)
+        speed = max(speed - float(base_speed_along_mps), 0.5 * speed)
         sw = config.swing
         t_in, t_out = sw.forward_swing_s, sw.forward_swing_s + sw.follow_through_s
         rate = speed / self.radius_m  # waist rate at contact [rad/s]
@@ -193,6 +208,23 @@ def turn_about_axis(T: np.ndarray, angle_rad: float, p_axis: np.ndarray) -> np.n
     return A @ T
 
 
+def pelvis_at_contact(
+    plan: InterceptPlan, T_world_pelvis: np.ndarray, t_s: float, config: TargetConfig, v_world_xy: np.ndarray | None = None
+) -> np.ndarray:
+    """Predicted pelvis pose (4, 4) at the plan's contact: the base pose reachable by t_hit heading for the plan's
+    base target at the motion limits (from the base's planar velocity v_world_xy (2,) [m/s], None: from rest),
+    the current height and tilt; the current pose once t_hit has passed or the plan has no base target."""
+    T = np.asarray(T_world_pelvis, dtype=float)
+    lead = float(plan.t_hit_s) - float(t_s)
+    target = np.asarray(plan.p_world_base_des, dtype=float)[:2]
+    if not (lead > 0.0 and np.all(np.isfinite(target)) and math.isfinite(plan.psi_des_rad)):
+        return T
+    pose = BasePose.from_transform(T)
+    at = reachable_pose(pose, target, float(plan.psi_des_rad), lead, config.limits, v_world_xy)
+    R = rot_z(wrap_angle(at.yaw_rad - pose.yaw_rad)) @ T[:3, :3]
+    return make_transform(R, np.array([at.x_m, at.y_m, T[2, 3]]))
+
+
 class StrokeTarget(NamedTuple):
     """Right VR wrist target (4, 4) and the stroke's torso yaw (None outside the swing) with its blend weight."""
 
@@ -203,23 +235,35 @@ class StrokeTarget(NamedTuple):
 
 def stroke_target(
     status: SwingStatus, T_world_pelvis: np.ndarray, config: TargetConfig, *,
-    approach_plan: InterceptPlan | None = None, look_yaw_rad: float = 0.0,
+    approach_plan: InterceptPlan | None = None, look_yaw_rad: float = 0.0, v_world_base_xy: np.ndarray | None = None,
 ) -> StrokeTarget:
     """Right VR wrist target and torso (head) yaw of the stroke for the swing status (ready pose when idle).
 
     In APPROACH with a plan the arm takes its contact posture early (the contact pose turned by the torso's
-    ball-looking yaw ``look_yaw_rad``), so that the backswing only turns the torso."""
+    ball-looking yaw ``look_yaw_rad``), so that the backswing only turns the torso. With
+    ``config.stroke_on_predicted_base`` the keyframes are placed for the pelvis pose predicted at contact
+    (pelvis_at_contact, from the base velocity ``v_world_base_xy``)."""
+
+    def keyframes(p: InterceptPlan) -> SwingKeyframes:
+        if not config.stroke_on_predicted_base:
+            return SwingKeyframes(p, invert_transform(T_world_pelvis), config)
+        T = pelvis_at_contact(p, T_world_pelvis, status.t_s, config, v_world_base_xy)
+        along = 0.0
+        if v_world_base_xy is not None and np.all(np.isfinite(p.d_swing_world)):
+            along = float(np.asarray(v_world_base_xy, dtype=float)[:2] @ np.asarray(p.d_swing_world, dtype=float)[:2])
+        return SwingKeyframes(p, invert_transform(T), config, base_speed_along_mps=along)
+
     ready = make_transform(quat_wxyz_to_matrix(np.asarray(config.q_pelvis_ready_wxyz)), np.asarray(config.p_pelvis_ready_m))
     plan, tl, t = status.committed_plan, status.timeline, status.t_s
     if status.phase == SwingPhase.APPROACH and approach_plan is not None and approach_plan.valid:
-        k = SwingKeyframes(approach_plan, invert_transform(T_world_pelvis), config)
+        k = keyframes(approach_plan)
         if config.approach_turn_rad > 0.0:
             angle = look_yaw_rad - min(config.approach_turn_rad, k.theta_back)
             return StrokeTarget(k.turned(angle), angle, 1.0)
         return StrokeTarget(k.turned(look_yaw_rad), None, 0.0)
     if plan is None or tl is None or not (status.phase.is_swinging or status.phase == SwingPhase.RECOVER):
         return StrokeTarget(ready, None, 0.0)
-    k = SwingKeyframes(plan, invert_transform(T_world_pelvis), config)
+    k = keyframes(plan)
     t = t + config.tracking_lead_s
     if t < tl.t_cock_s:
         s = minimum_jerk(_frac(t, tl.t_start_s, tl.t_cock_s))
@@ -331,7 +375,8 @@ def compute_task_command(
     look_pelvis = None if look_world is None else T_pelvis_world[:3, :3] @ look_world + T_pelvis_world[:3, 3]
     T_look = head_target(look_pelvis, config)
     look_yaw = math.atan2(T_look[1, 0], T_look[0, 0])
-    stroke = stroke_target(swing_status, T_world_pelvis, config, approach_plan=active, look_yaw_rad=look_yaw)
+    v_base = None if previous_nav is None else previous_nav.speed_mps * np.asarray(previous_nav.movement_world, dtype=float)[:2]
+    stroke = stroke_target(swing_status, T_world_pelvis, config, approach_plan=active, look_yaw_rad=look_yaw, v_world_base_xy=v_base)
     # In APPROACH the unit turn (approach_turn_rad) turns the head's yaw with the torso, its pitch stays on the ball.
     T_head = head_target(look_pelvis, config, stroke.yaw_rad, stroke.blend, keep_pitch=phase == SwingPhase.APPROACH)
     T_left = make_transform(
@@ -345,7 +390,8 @@ def compute_task_command(
     stepping_in = phase in (SwingPhase.COCK, SwingPhase.CONTACT) and t_before_contact(swing_status)
     if active is not None and (phase == SwingPhase.APPROACH or stepping_in):
         # Approach, and keep closing on the base target through the backswing and forward swing (the
-        # wrist keyframes are anchored in the world, so the arm takes up whatever the base has not).
+        # wrist keyframes are placed for the pelvis pose predicted at contact, so the arm takes up only
+        # what the base will not have covered by then).
         nav = nav_command(T_world_pelvis, active.p_world_base_des, active.psi_des_rad, config, previous_nav, dt_s)
     elif phase in (SwingPhase.READY, SwingPhase.APPROACH) and active is None and plan is not None and plan.pursuit_base_xy is not None:
         # No feasible contact (yet, or any more), but a predicted one out of reach: close in on its base
