@@ -302,3 +302,25 @@ def test_stroke_riding_with_a_moving_base_is_shaped_slower_by_the_base_speed_alo
     # However fast the base runs along the swing, the stroke keeps at least half its nominal speed.
     fast = SwingKeyframes(plan, invert_transform(T), CFG, base_speed_along_mps=20.0)
     assert contact_speed(fast) == pytest.approx(0.5 * CFG.stroke_speed_gain * 8.0, rel=1e-9)
+
+
+def test_pelvis_at_contact_is_where_the_base_gets_to_by_the_contact():
+    from pipeline.frames import yaw_of_matrix
+    from pipeline.planning.targets import pelvis_at_contact
+
+    plan = _plan()  # base target (0.1, -0.3), heading 0.1 rad, contact at T_HIT = 1.0 s
+    # Near, with time to spare: the base target pose, at the current height.
+    T = _pelvis(0.0, -0.2, 0.0, z=0.7)
+    P = pelvis_at_contact(plan, T, 0.2, CFG)
+    np.testing.assert_allclose(P[:3, 3], [0.1, -0.3, 0.7], atol=1e-12)
+    assert yaw_of_matrix(P[:3, :3]) == pytest.approx(0.1)
+    # Far: from rest with a 5 m/s^2 trapezoid the base covers a * t^2 / 4 in t = 0.8 s - 0.06 s latency.
+    far = _pelvis(-3.0, -0.3, 0.1)
+    P = pelvis_at_contact(plan, far, 0.2, CFG)
+    d = CFG.limits.max_accel_mps2 * (0.8 - CFG.limits.command_latency_s) ** 2 / 4.0
+    np.testing.assert_allclose(P[:2, 3], [-3.0 + d, -0.3], atol=1e-9)
+    # Already running at 3 m/s towards the target, it gets further.
+    P_run = pelvis_at_contact(plan, far, 0.2, CFG, np.array([3.0, 0.0]))
+    assert P_run[0, 3] > P[0, 3] + 0.5
+    # After the contact time: the current pose.
+    np.testing.assert_allclose(pelvis_at_contact(plan, far, 1.1, CFG), far)
