@@ -109,7 +109,11 @@ class PlannerConfig:
     fallback_max_age_s: how long after the last valid cycle the fallback plan may be used [s]
     nominal_hit_height_m: the contact template's own height, preferred when several fit [m]
     margin_cap_s: base-time margin beyond which a candidate counts as "enough time" [s]
-    height_weight_s_per_m: score lost per metre away from the nominal hitting height [s/m]
+    height_weight_s_per_m: score lost per metre away from the nominal hitting height [s/m]; 2.0: a contact 0.3 m
+        below the nominal costs more than the capped base-time margin, so a low crossing is taken only when
+        no nearer one is feasible (returns from 0.65 m were 79 % against 93-99 % from 0.95-1.25 m; 80 paired
+        noisy trials, 1.0 -> 2.0, seeds 0 / 2 / 3: hit 96.2 / 96.2 / 97.5 -> 97.5 / 96.2 / 98.8 %, return
+        85.0 / 90.0 / 87.5 -> 87.5 / 92.5 / 88.8 %)
     swing_axis_m: a point of the vertical axis the stroke turns the racket about (the waist yaw), pelvis
         frame [m]: the racket moves along z x (r_hit - axis) at contact (pipeline.planning.targets)
     use_base_velocity: judge base moves from the base's current velocity (given, or from successive poses),
@@ -140,7 +144,7 @@ class PlannerConfig:
     base_velocity_max_dt_s: float = 0.25
     nominal_hit_height_m: float = 0.95
     margin_cap_s: float = 0.25
-    height_weight_s_per_m: float = 1.0
+    height_weight_s_per_m: float = 2.0
     swing_axis_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     impact: ImpactConfig = field(default_factory=ImpactConfig)
