@@ -60,7 +60,7 @@ def test_interpolation_passes_exactly_through_templates_at_phase_boundaries():
     tl = make_timeline(T_HIT - CFG.swing.lead_time_s, T_HIT, CFG.swing)
     # Swing start: the contact posture turned by the torso's ball-looking yaw (0 here) less the unit turn,
     # taken in APPROACH.
-    for t, expected in [(tl.t_start_s, k.turned(-min(CFG.approach_turn_rad, k.theta_back))), (tl.t_cock_s, k.cock), (tl.t_contact_s, k.contact),
+    for t, expected in [(tl.t_start_s, k.turned(-k.unit_turn)), (tl.t_cock_s, k.cock), (tl.t_contact_s, k.contact),
                         (tl.t_follow_end_s, k.follow), (tl.t_recover_end_s, k.ready)]:  # fmt: skip
         got = right_wrist_target(_status(t, _phase_at(t, tl), plan), T, CFG)
         np.testing.assert_allclose(got, expected, atol=1e-9)

@@ -189,6 +189,7 @@ class SwingKeyframes:
         rate = speed / self.radius_m  # waist rate at contact [rad/s]
         self.theta_back = float(np.clip(0.5 * rate * t_in, *config.backswing_range_rad))
         self.theta_follow = float(np.clip(0.5 * rate * t_out, *config.follow_range_rad))
+        self.unit_turn = min(config.approach_turn_rad, self.theta_back)  # backswing taken early, in APPROACH
         # Normalised end slopes of the strokes that give speed V at contact (<= 3 keeps them monotone).
         self.slope_in = min(rate * t_in / self.theta_back, 3.0)
         self.slope_out = min(rate * t_out / self.theta_follow, 3.0)
@@ -258,7 +259,7 @@ def stroke_target(
     if status.phase == SwingPhase.APPROACH and approach_plan is not None and approach_plan.valid:
         k = keyframes(approach_plan)
         if config.approach_turn_rad > 0.0:
-            angle = look_yaw_rad - min(config.approach_turn_rad, k.theta_back)
+            angle = look_yaw_rad - k.unit_turn
             return StrokeTarget(k.turned(angle), angle, 1.0)
         return StrokeTarget(k.turned(look_yaw_rad), None, 0.0)
     if plan is None or tl is None or not (status.phase.is_swinging or status.phase == SwingPhase.RECOVER):
@@ -267,7 +268,7 @@ def stroke_target(
     t = t + config.tracking_lead_s
     if t < tl.t_cock_s:
         s = minimum_jerk(_frac(t, tl.t_start_s, tl.t_cock_s))
-        angle = (1.0 - s) * (look_yaw_rad - min(config.approach_turn_rad, k.theta_back)) - s * k.theta_back
+        angle = (1.0 - s) * (look_yaw_rad - k.unit_turn) - s * k.theta_back
         return StrokeTarget(k.turned(angle), angle, 1.0)
     if t < tl.t_contact_s:
         angle = -k.theta_back * (1.0 - ease_in(_frac(t, tl.t_cock_s, tl.t_contact_s), k.slope_in))
@@ -396,7 +397,7 @@ def compute_task_command(
     elif phase in (SwingPhase.READY, SwingPhase.APPROACH) and active is None and plan is not None and plan.pursuit_base_xy is not None:
         # No feasible contact (yet, or any more), but a predicted one out of reach: close in on its base
         # target. In APPROACH this keeps the base running when a plan turns infeasible mid-approach (the
-        # planner judges the move from rest), instead of stopping it dead.
+        # prediction moved the contact beyond what the base covers in time), instead of stopping it dead.
         nav = nav_command(T_world_pelvis, plan.pursuit_base_xy, plan.pursuit_yaw_rad, config, previous_nav, dt_s)
     elif phase == SwingPhase.READY and active is None and config.p_world_ready_xy is not None and ball_estimate is None:
         # Walk to the ready position only while no ball is tracked: heading there with a ball incoming (its
