@@ -73,6 +73,11 @@ class TrialProbe:
         })  # fmt: skip
 
 
+def _central_velocity(p: np.ndarray, t: np.ndarray, i: int) -> np.ndarray:
+    """Central-difference velocity of the samples p (N, ...) at times t (N,) at index 0 < i < N - 1."""
+    return (p[i + 1] - p[i - 1]) / (t[i + 1] - t[i - 1])
+
+
 def analyse(probe: TrialProbe, result) -> dict:
     """Per-trial figures from a probe and the trial's result."""
     ticks = probe.ticks
@@ -103,7 +108,7 @@ def analyse(probe: TrialProbe, result) -> dict:
         row["backswing_s"] = round(tl.t_cock_s - tl.t_start_s, 3)
         row["base_err_m"] = round(float(np.linalg.norm(ticks[i]["p_base"][:2] - plan.p_world_base_des[:2])), 3)
         if 0 < i < len(ticks) - 1:
-            v_base = (ticks[i + 1]["p_base"][:2] - ticks[i - 1]["p_base"][:2]) / (t[i + 1] - t[i - 1])
+            v_base = _central_velocity(np.array([k["p_base"][:2] for k in ticks[i - 1:i + 2]]), t[i - 1:i + 2], 1)
             row["base_speed_mps"] = round(float(np.linalg.norm(v_base)), 2)
         row["racket_ball_err_m"] = round(float(np.linalg.norm(p_racket[i] - p_ball[i])), 3)
         row["racket_vs_plan_hit_m"] = np.round(p_racket[i] - plan.p_world_hit, 3).tolist()
@@ -113,7 +118,7 @@ def analyse(probe: TrialProbe, result) -> dict:
         row["min_racket_ball_m"] = round(float(d[j]), 3)
         row["t_min_minus_contact_s"] = round(float(t[j] - t_c), 3)
         if 0 < i < len(ticks) - 1:
-            v_r = (p_racket[i + 1] - p_racket[i - 1]) / (t[i + 1] - t[i - 1])
+            v_r = _central_velocity(p_racket, t, i)
             row["racket_speed_mps"] = round(float(np.linalg.norm(v_r)), 2)
             row["racket_speed_along_n_mps"] = round(float(v_r @ plan.d_swing_world), 2)
         row["racket_speed_planned_mps"] = round(float(plan.racket_speed_mps), 2)
@@ -121,7 +126,7 @@ def analyse(probe: TrialProbe, result) -> dict:
         # that jumps between IK branches moves it at 10+ m/s.
         cock = [j for j, k in enumerate(ticks) if k["phase"] == "COCK" and 0 < j < len(ticks) - 1]
         if cock:
-            v_cock = [np.linalg.norm(p_racket[j + 1] - p_racket[j - 1]) / (t[j + 1] - t[j - 1]) for j in cock]
+            v_cock = [np.linalg.norm(_central_velocity(p_racket, t, j)) for j in cock]
             row["backswing_max_racket_mps"] = round(float(max(v_cock)), 2)
         n_act = ticks[i]["n_racket"]
         row["face_error_deg"] = round(float(np.degrees(np.arccos(min(abs(float(n_act @ plan.n_world_racket)), 1.0)))), 1)
