@@ -18,7 +18,7 @@ import numpy as np
 from pipeline.config import PipelineConfig
 from pipeline.estimation.ekf import BallEstimate, BallFilter, FilterStep
 from pipeline.estimation.prediction import ExportDecision, Prediction, export_gate, rollout
-from pipeline.planning.base_motion import BasePose
+from pipeline.planning.base_motion import BasePose, BaseVelocityEstimator
 from pipeline.planning.command import NavCommand, TaskSpaceCommand
 from pipeline.planning.intercept import InterceptPlan, InterceptPlanner, ReachRegion, provisional_pursuit
 from pipeline.planning.swing import SwingEvent, SwingPhase, SwingStateMachine, SwingStatus
@@ -78,6 +78,7 @@ class PipelineCore:
         self.last_command: CommandCycle | None = None
         self._prev_nav: NavCommand | None = None
         self._t_prev_cmd: float | None = None
+        self._base_velocity = BaseVelocityEstimator()
         self.plan_invalidated_reason: str | None = None
 
     def reset(self) -> None:
@@ -89,6 +90,7 @@ class PipelineCore:
         self.last_command = None
         self._prev_nav = None
         self._t_prev_cmd = None
+        self._base_velocity.reset()
         self.plan_invalidated_reason = None
 
     def set_config(self, config: PipelineConfig) -> None:
@@ -146,7 +148,10 @@ class PipelineCore:
         estimate = self.filter.predict_to(t_s) if self.filter.initialised else None
         dt = None if self._t_prev_cmd is None else t_s - self._t_prev_cmd
         self._t_prev_cmd = t_s
-        cmd = compute_task_command(plan, status, estimate, T_world_pelvis, cfg.targets, previous_nav=self._prev_nav, dt_s=dt)
+        v_base = self._base_velocity.update(t_s, pose.p_world_xy)
+        cmd = compute_task_command(
+            plan, status, estimate, T_world_pelvis, cfg.targets, previous_nav=self._prev_nav, dt_s=dt, v_world_base_xy=v_base
+        )
         self._prev_nav = cmd.nav
         message = task_command_to_planner(cmd, cfg.sonic.mapping)
         self.last_command = CommandCycle(t_s, status, tuple(events), cmd, message)

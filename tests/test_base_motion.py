@@ -9,7 +9,9 @@ from hypothesis import strategies as st
 from pipeline.planning.base_motion import (
     BaseMotionLimits,
     BasePose,
+    BaseVelocityEstimator,
     check_base_motion,
+    predict_pursuit,
     reachable_pose,
     required_peak_speed,
     trapezoid_distance,
@@ -136,3 +138,67 @@ def test_check_and_reachable_pose_use_the_base_velocity():
     x0 = -0.06
     assert away.x_m == pytest.approx(x0 + trapezoid_distance_from_speed(0.94, -1.0, 3.0, 5.0))
     assert away.x_m < reachable_pose(BasePose(0, 0, 0), target, 0.0, 1.0, lim).x_m
+
+
+LIM = BaseMotionLimits()
+
+
+def test_pursuit_from_rest_accelerates_after_the_latency_then_cruises():
+    # 10 m away, 0.8 s: the base stands through the 0.06 s latency, accelerates at a to v_max (0.6 s at
+    # 5 m/s^2 to 3 m/s), then cruises; nowhere near the braking distance.
+    p, v = predict_pursuit(np.zeros(2), None, np.array([10.0, 0.0]), 0.8, LIM)
+    t_acc = LIM.max_speed_mps / LIM.max_accel_mps2
+    t_cruise = 0.8 - LIM.command_latency_s - t_acc
+    expected = 0.5 * LIM.max_accel_mps2 * t_acc**2 + LIM.max_speed_mps * t_cruise
+    np.testing.assert_allclose(p, [expected, 0.0], atol=1e-9)
+    np.testing.assert_allclose(v, [LIM.max_speed_mps, 0.0], atol=1e-9)
+
+
+def test_pursuit_of_a_target_inside_the_stopping_distance_overshoots_and_comes_back():
+    # Running at 2.5 m/s with the target 0.5 m ahead: the base holds its speed through the latency, then
+    # brakes at a_max, so it gets v0 * latency + v0^2 / (2 a) = 0.775 m out before it can turn back.
+    v0, d = 2.5, 0.5
+    t_stop = LIM.command_latency_s + v0 / LIM.max_accel_mps2
+    p, v = predict_pursuit(np.zeros(2), np.array([v0, 0.0]), np.array([d, 0.0]), t_stop, LIM)
+    excursion = v0 * LIM.command_latency_s + v0**2 / (2 * LIM.max_accel_mps2)
+    assert p[0] == pytest.approx(excursion, abs=0.01)
+    assert abs(v[0]) < 0.1
+    # Given time, it walks back and settles at the target (inside the arrival tolerance).
+    p, v = predict_pursuit(np.zeros(2), np.array([v0, 0.0]), np.array([d, 0.0]), 4.0, LIM)
+    assert abs(p[0] - d) < 0.05 + 1e-9 and abs(p[1]) < 1e-9 and np.linalg.norm(v) < 0.05
+
+
+def test_pursuit_across_the_line_drifts_sideways_while_it_turns():
+    # Running at 2 m/s along +y with the target on the x axis: the sideways speed is held through the latency
+    # and decays no faster than a_max after it (the acceleration budget is shared with speeding up towards
+    # the target), so the base drifts at least v0 * latency + v0^2 / (2 a) sideways (the turn is not free).
+    v0 = 2.0
+    drift = max(
+        predict_pursuit(np.zeros(2), np.array([0.0, v0]), np.array([3.0, 0.0]), t, LIM)[0][1]
+        for t in np.arange(0.1, 1.5, 0.01)
+    )
+    assert drift >= v0 * LIM.command_latency_s + v0**2 / (2 * LIM.max_accel_mps2) - 1e-9
+    # It does get there in the end.
+    p, _ = predict_pursuit(np.zeros(2), np.array([0.0, v0]), np.array([3.0, 0.0]), 5.0, LIM)
+    assert np.linalg.norm(p - [3.0, 0.0]) < 0.05 + 1e-9
+
+
+def test_pursuit_with_no_time_left_is_the_current_state():
+    p, v = predict_pursuit(np.array([1.0, 2.0]), np.array([0.5, 0.0]), np.array([3.0, 0.0]), 0.0, LIM)
+    np.testing.assert_allclose(p, [1.0, 2.0])
+    np.testing.assert_allclose(v, [0.5, 0.0])
+
+
+def test_base_velocity_estimate_is_the_window_difference_and_forgets_gaps():
+    est = BaseVelocityEstimator(window_s=0.05)
+    assert est.update(0.0, np.array([0.0, 0.0])) is None  # one sample: unknown
+    v = None
+    for k in range(1, 11):
+        v = est.update(0.01 * k, np.array([1.5 * 0.01 * k, -0.5 * 0.01 * k]))
+    np.testing.assert_allclose(v, [1.5, -0.5], atol=1e-9)
+    # A gap longer than the window: unknown again, not at rest.
+    assert est.update(1.0, np.array([5.0, 5.0])) is None
+    # The clock going backwards (a reset) starts over.
+    assert est.update(0.5, np.array([0.0, 0.0])) is None
+    with pytest.raises(ValueError, match="min_span_s"):
+        BaseVelocityEstimator(window_s=0.01, min_span_s=0.02)

@@ -240,7 +240,9 @@ def test_task_command_approach_walks_and_swing_holds():
     cmd_near = compute_task_command(plan, approach, None, near, CFG)
     yaw_near = math.atan2(cmd_near.T_pelvis_head[1, 0], cmd_near.T_pelvis_head[0, 0])
     expected = SwingKeyframes(plan, invert_transform(T_target), CFG).turned(yaw_near)
-    np.testing.assert_allclose(cmd_near.T_pelvis_right_wrist, expected, atol=1e-9)
+    # (the pursuit stops inside nav's arrival tolerance of the base target)
+    np.testing.assert_allclose(cmd_near.T_pelvis_right_wrist[:3, :3], expected[:3, :3], atol=1e-9)
+    assert np.linalg.norm(cmd_near.T_pelvis_right_wrist[:3, 3] - expected[:3, 3]) <= CFG.arrive_tolerance_m + 1e-9
     swing = compute_task_command(plan, _status(T_HIT, SwingPhase.CONTACT, plan), None, T, CFG)
     assert swing.nav.speed_mps == 0.0 and swing.t_s == T_HIT
     # The contact target is fixed in the world: the same world pose whatever the pelvis pose.
@@ -309,6 +311,7 @@ def test_pelvis_at_contact_is_where_the_base_gets_to_by_the_contact():
     from pipeline.planning.targets import pelvis_at_contact
 
     plan = _plan()  # base target (0.1, -0.3), heading 0.1 rad, contact at T_HIT = 1.0 s
+    CFG = TargetConfig(tracking_lead_s=0.0, predict_base_pursuit=False)  # reachable_pose's prediction
     # Near, with time to spare: the base target pose, at the current height.
     T = _pelvis(0.0, -0.2, 0.0, z=0.7)
     P = pelvis_at_contact(plan, T, 0.2, CFG)
@@ -324,3 +327,47 @@ def test_pelvis_at_contact_is_where_the_base_gets_to_by_the_contact():
     assert P_run[0, 3] > P[0, 3] + 0.5
     # After the contact time: the current pose.
     np.testing.assert_allclose(pelvis_at_contact(plan, far, 1.1, CFG), far)
+
+
+def test_pelvis_at_contact_follows_the_pursuit_through_an_overshoot():
+    from pipeline.planning.targets import base_at_contact
+
+    plan = _plan()  # base target (0.1, -0.3), contact at T_HIT = 1.0 s
+    lim = CFG.limits
+    # Running at 2.5 m/s along +x, 0.1 m short of the target at t = 0.9 (0.1 s before contact): it cannot
+    # stop there; at contact it has held its speed through the latency and braked at a_max for the rest.
+    T = _pelvis(0.0, -0.3, 0.1)
+    P, v = base_at_contact(plan, T, 0.9, CFG, np.array([2.5, 0.0]))
+    t_brake = 0.1 - lim.command_latency_s
+    x = 2.5 * 0.1 - 0.5 * lim.max_accel_mps2 * t_brake**2
+    assert P[0, 3] == pytest.approx(x, abs=0.01) and P[0, 3] > 0.1 + 0.05
+    assert v[0] == pytest.approx(2.5 - lim.max_accel_mps2 * t_brake, abs=0.05)
+
+
+def test_nav_brakes_a_latency_early_and_stops_at_the_goal():
+    """Closed loop of nav_command and a base that realises each command one latency later under the
+    acceleration limit (the executor's model): braking on the distance now overshoots by about v * latency;
+    braking on the distance left after the latency stops at the goal."""
+    lim = CFG.limits
+    dt = 0.01
+    delay = int(round(lim.command_latency_s / dt))
+
+    def run(brake_for_latency: bool) -> float:
+        cfg = TargetConfig(tracking_lead_s=0.0, brake_for_latency=brake_for_latency)
+        x, v, furthest = 0.0, 2.5, 0.0
+        queue = [v] * delay
+        prev = None
+        for _ in range(300):
+            nav = nav_command(_pelvis(x, 0.0, 0.0), np.array([1.2, 0.0]), 0.0, cfg, prev, dt, np.array([v, 0.0]))
+            prev = nav
+            queue.append(nav.speed_mps * nav.movement_world[0])
+            v_cmd = queue.pop(0)
+            dv = float(np.clip(v_cmd - v, -lim.max_accel_mps2 * dt, lim.max_accel_mps2 * dt))
+            x += (v + 0.5 * dv) * dt
+            v += dv
+            furthest = max(furthest, x)
+        return furthest - 1.2
+
+    late, early = run(False), run(True)
+    assert late > 0.5 * 2.5 * lim.command_latency_s  # about v * latency past the goal
+    assert early < 0.02

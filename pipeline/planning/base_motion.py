@@ -229,3 +229,91 @@ def reachable_pose(
     yaw_step = float(np.clip(yaw_error, -yaw_reach, yaw_reach))
     p = p0 + frac * delta
     return BasePose(float(p[0]), float(p[1]), wrap_angle(pose_from.yaw_rad + yaw_step))
+
+
+def predict_pursuit(
+    p_world_xy: np.ndarray,
+    v_world_xy: np.ndarray | None,
+    p_world_to_xy: np.ndarray,
+    t_s: float,
+    limits: BaseMotionLimits,
+    arrive_tolerance_m: float = 0.05,
+    brake_for_latency: bool = True,
+    dt_s: float = 0.01,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Planar position and velocity (2,), (2,) [m, m/s] of the base ``t_s`` seconds from now, when it pursues
+    ``p_world_to_xy`` under targets.nav_command's law: towards the target at min(v_max, sqrt(2 a (d - tol))),
+    that velocity reached under the acceleration limit and taking effect ``limits.command_latency_s`` after it
+    is commanded (the base holds v_world_xy, None: rest, through the first latency); with brake_for_latency the
+    braking distance is shortened by the base's speed towards the target times the latency, as nav_command does.
+
+    Unlike reachable_pose this keeps what the feasibility check ignores: a base running at the target too fast
+    to stop there (stopping distance v^2 / (2 a) beyond it, plus v times the latency) overshoots it and walks
+    back, and one running across the line drifts sideways while it turns. Forward Euler (trapezoidal position)
+    at dt_s."""
+    if not (math.isfinite(t_s) and t_s > 0.0):
+        p = np.asarray(p_world_xy, dtype=float)[:2]
+        v = np.zeros(2) if v_world_xy is None else np.asarray(v_world_xy, dtype=float)[:2]
+        return p.copy(), v.copy()
+    px, py = (float(c) for c in np.asarray(p_world_xy, dtype=float)[:2])
+    vx, vy = (0.0, 0.0) if v_world_xy is None else (float(c) for c in np.asarray(v_world_xy, dtype=float)[:2])
+    gx, gy = (float(c) for c in np.asarray(p_world_to_xy, dtype=float)[:2])
+    v_max, a_max = limits.max_speed_mps, limits.max_accel_mps2
+    n = max(int(math.ceil(t_s / dt_s)), 1)
+    h = t_s / n
+    delay = int(round(limits.command_latency_s / h))
+    # Commands in flight: what the base tracks during the first latency is its current velocity.
+    queue = [(vx, vy)] * delay
+    dv_max = a_max * h
+    for _ in range(n):
+        dx, dy = gx - px, gy - py
+        d = math.hypot(dx, dy)
+        if d > arrive_tolerance_m:
+            d_brake = d - arrive_tolerance_m
+            if brake_for_latency:
+                d_brake -= max((vx * dx + vy * dy) / d, 0.0) * limits.command_latency_s
+            s = min(v_max, math.sqrt(2.0 * a_max * max(d_brake, 0.0))) / d
+            cmd = (dx * s, dy * s)
+        else:
+            cmd = (0.0, 0.0)
+        if delay:
+            queue.append(cmd)
+            cmd = queue.pop(0)
+        ex, ey = cmd[0] - vx, cmd[1] - vy
+        e = math.hypot(ex, ey)
+        if e > dv_max:
+            ex, ey = ex * dv_max / e, ey * dv_max / e
+        px += (vx + 0.5 * ex) * h
+        py += (vy + 0.5 * ey) * h
+        vx, vy = vx + ex, vy + ey
+    return np.array([px, py]), np.array([vx, vy])
+
+
+class BaseVelocityEstimator:
+    """Planar base velocity from successive pelvis positions: the difference over the newest sample and the
+    oldest one at most window_s older (a window rather than the last pair, so that pose jitter of the
+    odometry is divided by the window, not by one command period). None until two samples are at least
+    min_span_s apart, and again after a gap longer than window_s (the base is then unknown, not at rest)."""
+
+    def __init__(self, window_s: float = 0.05, min_span_s: float = 0.005) -> None:
+        if not (window_s > 0.0 and 0.0 < min_span_s <= window_s):
+            raise ValueError(f"BaseVelocityEstimator needs 0 < min_span_s <= window_s, got {min_span_s!r}, {window_s!r}")
+        self.window_s, self.min_span_s = float(window_s), float(min_span_s)
+        self._samples: list[tuple[float, float, float]] = []
+
+    def reset(self) -> None:
+        self._samples.clear()
+
+    def update(self, t_s: float, p_world_xy: np.ndarray) -> np.ndarray | None:
+        """Add the position (2,) [m] at t_s [s]; the velocity estimate (2,) [m/s] or None."""
+        x, y = (float(c) for c in np.asarray(p_world_xy, dtype=float)[:2])
+        if self._samples and not t_s > self._samples[-1][0]:
+            self._samples.clear()  # time went backwards (a reset clock): start over
+        self._samples.append((float(t_s), x, y))
+        while self._samples and t_s - self._samples[0][0] > self.window_s:
+            self._samples.pop(0)
+        t0, x0, y0 = self._samples[0]
+        span = t_s - t0
+        if span < self.min_span_s:
+            return None
+        return np.array([(x - x0) / span, (y - y0) / span])

@@ -34,7 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from pipeline.frames import invert_transform, make_transform, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
-from pipeline.planning.base_motion import BaseMotionLimits, BasePose, reachable_pose
+from pipeline.planning.base_motion import BaseMotionLimits, BasePose, predict_pursuit, reachable_pose
 from pipeline.planning.command import LocomotionMode, NavCommand, TaskSpaceCommand
 from pipeline.planning.command import mode_for_speed as command_mode_for_speed
 from pipeline.planning.intercept import NOMINAL_PELVIS_HEIGHT_M, RACKET_CENTRE_IN_WRIST_M, InterceptPlan
@@ -86,6 +86,20 @@ class TargetConfig:
         whole-body controller realises a fast stroke short of its keyframes (lag under torque limits), so
         the contact speed it reaches is a fraction of the commanded one; the gain is that fraction's inverse
         (the simulator's stand-in reached a median 0.82 of the plan over 80 noisy trials, 0.99 with 1.2)
+    predict_base_pursuit: the pelvis at contact is predicted by base_motion.predict_pursuit (nav_command's law
+        through the latency and the acceleration limit) instead of reachable_pose, which puts a feasible move
+        exactly on its target: a base running at its target too fast to stop there overshoots it, and a stroke
+        placed for the target then asks the arm for the overshoot (0.25 m past the target left the racket 0.1 m
+        short of the ball and high, into the net) [-]
+    brake_for_latency: nav_command brakes on the distance left after the command latency at the base's measured
+        speed towards the goal: a command takes effect that much later, so braking on the distance now ran the
+        base v * latency (0.15 m at 2.5 m/s) past the goal. Both together, 80 paired noisy trials on seeds 0 / 1
+        / 2 / 3: hit 97.5 / 98.8 / 96.2 / 98.8 -> 98.8 / 98.8 / 100 / 100 %, return 87.5 / 91.2 / 92.5 / 88.8 ->
+        96.2 / 95.0 / 96.2 / 91.2 %; on seed 0 the braking alone gave 93.8 %, the prediction alone 88.8 % [-]
+    speed_correction_at_contact: the stroke's speed correction uses the base velocity predicted at contact
+        (predict_pursuit) rather than the current one [-]
+    measured_base_velocity: the stroke's base prediction starts from the measured base velocity
+        (compute_task_command's v_world_base_xy) rather than the previous command's [-]
     p_world_ready_xy / ready_yaw_rad: where the base waits for a ball in READY (a player's ready
         position; None: stay where it is) [m, rad]. With a forehand-only swing the racket contact sits
         to the robot's right, so the position that centres the reachable band on the court is left of
@@ -117,6 +131,10 @@ class TargetConfig:
     stroke_on_predicted_base: bool = True
     tracking_lead_s: float = 0.06
     stroke_speed_gain: float = 1.2
+    predict_base_pursuit: bool = True
+    brake_for_latency: bool = True
+    speed_correction_at_contact: bool = False
+    measured_base_velocity: bool = True
     p_world_ready_xy: tuple[float, float] | None = (0.0, 0.6)
     ready_yaw_rad: float = 0.0
 
@@ -209,21 +227,39 @@ def turn_about_axis(T: np.ndarray, angle_rad: float, p_axis: np.ndarray) -> np.n
     return A @ T
 
 
-def pelvis_at_contact(
+def base_at_contact(
     plan: InterceptPlan, T_world_pelvis: np.ndarray, t_s: float, config: TargetConfig, v_world_xy: np.ndarray | None = None
-) -> np.ndarray:
-    """Predicted pelvis pose (4, 4) at the plan's contact: the base pose reachable by t_hit heading for the plan's
-    base target at the motion limits (from the base's planar velocity v_world_xy (2,) [m/s], None: from rest),
-    the current height and tilt; the current pose once t_hit has passed or the plan has no base target."""
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Predicted pelvis pose (4, 4) at the plan's contact and the base's planar velocity (2,) [m/s] there (None
+    when not predicted), from the base's planar velocity v_world_xy (2,) [m/s] (None: from rest), at the current
+    height and tilt; the current pose and velocity once t_hit has passed or the plan has no base target.
+
+    With config.predict_base_pursuit the position is base_motion.predict_pursuit's (nav_command's law through
+    the latency and the acceleration limit: a base too fast to stop at its target overshoots it), else
+    base_motion.reachable_pose's (the target itself when the move is feasible). The heading is
+    reachable_pose's in both."""
     T = np.asarray(T_world_pelvis, dtype=float)
+    v = None if v_world_xy is None else np.asarray(v_world_xy, dtype=float)[:2]
     lead = float(plan.t_hit_s) - float(t_s)
     target = np.asarray(plan.p_world_base_des, dtype=float)[:2]
     if not (lead > 0.0 and np.all(np.isfinite(target)) and math.isfinite(plan.psi_des_rad)):
-        return T
+        return T, v
     pose = BasePose.from_transform(T)
-    at = reachable_pose(pose, target, float(plan.psi_des_rad), lead, config.limits, v_world_xy)
+    at = reachable_pose(pose, target, float(plan.psi_des_rad), lead, config.limits, v)
+    p_xy, v_at = np.array([at.x_m, at.y_m]), None
+    if config.predict_base_pursuit:
+        p_xy, v_at = predict_pursuit(
+            pose.p_world_xy, v, target, lead, config.limits, config.arrive_tolerance_m, config.brake_for_latency
+        )
     R = rot_z(wrap_angle(at.yaw_rad - pose.yaw_rad)) @ T[:3, :3]
-    return make_transform(R, np.array([at.x_m, at.y_m, T[2, 3]]))
+    return make_transform(R, np.array([p_xy[0], p_xy[1], T[2, 3]])), v_at
+
+
+def pelvis_at_contact(
+    plan: InterceptPlan, T_world_pelvis: np.ndarray, t_s: float, config: TargetConfig, v_world_xy: np.ndarray | None = None
+) -> np.ndarray:
+    """Predicted pelvis pose (4, 4) at the plan's contact (base_at_contact's pose)."""
+    return base_at_contact(plan, T_world_pelvis, t_s, config, v_world_xy)[0]
 
 
 class StrokeTarget(NamedTuple):
@@ -248,10 +284,11 @@ def stroke_target(
     def keyframes(p: InterceptPlan) -> SwingKeyframes:
         if not config.stroke_on_predicted_base:
             return SwingKeyframes(p, invert_transform(T_world_pelvis), config)
-        T = pelvis_at_contact(p, T_world_pelvis, status.t_s, config, v_world_base_xy)
+        T, v_at = base_at_contact(p, T_world_pelvis, status.t_s, config, v_world_base_xy)
+        v_along = v_at if config.speed_correction_at_contact and v_at is not None else v_world_base_xy
         along = 0.0
-        if v_world_base_xy is not None and np.all(np.isfinite(p.d_swing_world)):
-            along = float(np.asarray(v_world_base_xy, dtype=float)[:2] @ np.asarray(p.d_swing_world, dtype=float)[:2])
+        if v_along is not None and np.all(np.isfinite(p.d_swing_world)):
+            along = float(np.asarray(v_along, dtype=float)[:2] @ np.asarray(p.d_swing_world, dtype=float)[:2])
         return SwingKeyframes(p, invert_transform(T), config, base_speed_along_mps=along)
 
     ready = make_transform(quat_wxyz_to_matrix(np.asarray(config.q_pelvis_ready_wxyz)), np.asarray(config.p_pelvis_ready_m))
@@ -322,9 +359,14 @@ def nav_command(
     config: TargetConfig,
     previous: NavCommand | None = None,
     dt_s: float | None = None,
+    v_world_base_xy: np.ndarray | None = None,
 ) -> NavCommand:
     """u_nav towards a planar goal: speed <= max and <= sqrt(2 a d) (can still brake to a stop at the goal),
-    and within a_max * dt of the previous command when given; mode from the commanded speed."""
+    and within a_max * dt of the previous command when given; mode from the commanded speed.
+
+    With the base's measured planar velocity v_world_base_xy (2,) [m/s] and config.brake_for_latency, d is
+    the distance left after the command latency at the base's speed towards the goal: a command takes effect
+    that much later, so braking on the distance now runs v * latency past the goal."""
     yaw_now = yaw_of_matrix(T_world_pelvis[:3, :3])
     psi = yaw_now if psi_goal_rad is None else float(psi_goal_rad)
     facing = np.array([math.cos(psi), math.sin(psi), 0.0])
@@ -336,7 +378,11 @@ def nav_command(
         if distance > config.arrive_tolerance_m:
             movement = np.array([delta[0] / distance, delta[1] / distance, 0.0])
             lim = config.limits
-            speed = min(lim.max_speed_mps, math.sqrt(2.0 * lim.max_accel_mps2 * (distance - config.arrive_tolerance_m)))
+            d_brake = distance - config.arrive_tolerance_m
+            if config.brake_for_latency and v_world_base_xy is not None:
+                v_towards = float(np.asarray(v_world_base_xy, dtype=float)[:2] @ movement[:2])
+                d_brake -= max(v_towards, 0.0) * lim.command_latency_s
+            speed = min(lim.max_speed_mps, math.sqrt(2.0 * lim.max_accel_mps2 * max(d_brake, 0.0)))
     if previous is not None and dt_s is not None:
         speed = min(speed, previous.speed_mps + config.limits.max_accel_mps2 * max(dt_s, 0.0))
     mode = mode_for_speed(speed)
@@ -360,8 +406,11 @@ def compute_task_command(
     *,
     previous_nav: NavCommand | None = None,
     dt_s: float | None = None,
+    v_world_base_xy: np.ndarray | None = None,
 ) -> TaskSpaceCommand:
-    """u_plan for this command cycle. ball_estimate: a BallEstimate (x[:3] is the ball position) or None."""
+    """u_plan for this command cycle. ball_estimate: a BallEstimate (x[:3] is the ball position) or None.
+    v_world_base_xy: the base's measured planar velocity (2,) [m/s] (None: unknown; the stroke then predicts
+    the base from the previous navigation command's velocity)."""
     T_world_pelvis = np.asarray(T_world_pelvis, dtype=float)
     T_pelvis_world = invert_transform(T_world_pelvis)
     phase = swing_status.phase
@@ -377,6 +426,9 @@ def compute_task_command(
     T_look = head_target(look_pelvis, config)
     look_yaw = math.atan2(T_look[1, 0], T_look[0, 0])
     v_base = None if previous_nav is None else previous_nav.speed_mps * np.asarray(previous_nav.movement_world, dtype=float)[:2]
+    v_measured = None if v_world_base_xy is None else np.asarray(v_world_base_xy, dtype=float)[:2]
+    if config.measured_base_velocity and v_measured is not None:
+        v_base = v_measured
     stroke = stroke_target(swing_status, T_world_pelvis, config, approach_plan=active, look_yaw_rad=look_yaw, v_world_base_xy=v_base)
     # In APPROACH the unit turn (approach_turn_rad) turns the head's yaw with the torso, its pitch stays on the ball.
     T_head = head_target(look_pelvis, config, stroke.yaw_rad, stroke.blend, keep_pitch=phase == SwingPhase.APPROACH)
@@ -393,19 +445,19 @@ def compute_task_command(
         # Approach, and keep closing on the base target through the backswing and forward swing (the
         # wrist keyframes are placed for the pelvis pose predicted at contact, so the arm takes up only
         # what the base will not have covered by then).
-        nav = nav_command(T_world_pelvis, active.p_world_base_des, active.psi_des_rad, config, previous_nav, dt_s)
+        nav = nav_command(T_world_pelvis, active.p_world_base_des, active.psi_des_rad, config, previous_nav, dt_s, v_measured)
     elif phase in (SwingPhase.READY, SwingPhase.APPROACH) and active is None and plan is not None and plan.pursuit_base_xy is not None:
         # No feasible contact (yet, or any more), but a predicted one out of reach: close in on its base
         # target. In APPROACH this keeps the base running when a plan turns infeasible mid-approach (the
         # prediction moved the contact beyond what the base covers in time), instead of stopping it dead.
-        nav = nav_command(T_world_pelvis, plan.pursuit_base_xy, plan.pursuit_yaw_rad, config, previous_nav, dt_s)
+        nav = nav_command(T_world_pelvis, plan.pursuit_base_xy, plan.pursuit_yaw_rad, config, previous_nav, dt_s, v_measured)
     elif phase == SwingPhase.READY and active is None and config.p_world_ready_xy is not None and ball_estimate is None:
         # Walk to the ready position only while no ball is tracked: heading there with a ball incoming (its
         # plan not yet valid) carries the base away from a ball on the other side just when it must go there.
-        nav = nav_command(T_world_pelvis, np.asarray(config.p_world_ready_xy), config.ready_yaw_rad, config, previous_nav, dt_s)
+        nav = nav_command(T_world_pelvis, np.asarray(config.p_world_ready_xy), config.ready_yaw_rad, config, previous_nav, dt_s, v_measured)
     else:
         # After contact, recovering, ready or stopped: hold the base and its current heading.
-        nav = nav_command(T_world_pelvis, None, None, config, previous_nav, dt_s)
+        nav = nav_command(T_world_pelvis, None, None, config, previous_nav, dt_s, v_measured)
     return TaskSpaceCommand(
         T_pelvis_head=T_head, T_pelvis_left_wrist=T_left, T_pelvis_right_wrist=T_right,
         base_height_m=float(height), nav=nav, compliance=config.compliance, t_s=float(swing_status.t_s),
