@@ -6,7 +6,8 @@ balls whose centre is hidden by an occluder count neither way (nor do boxes on t
 second box on the same ball. False positives are binned by the
 depth measured at them. "crop" mode searches a native crop around the true centre displaced by 4 px
 (what the tracker provides); "acquire" is the search without a track, native windows over the
-tennis-coloured pixels (``pipeline.perception.acquisition``); ``--letterbox`` adds "full", the
+tennis-coloured pixels (``pipeline.perception.acquisition``), candidates re-scored over five views
+(``BallDetector.rescore_views``); ``--letterbox`` adds "full", the
 whole frame letterboxed to the detector's ``full_input_size`` (424x240), for comparison.
 Timing: the front end (detector + filter + tracker + depth + back-projection) on a frame after a
 track exists, i.e. crop mode, and the acquisition separately; torch uses one thread.

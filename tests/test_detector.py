@@ -100,6 +100,47 @@ def test_targets_decode_back_to_the_box():
     assert STRIDE == 4
 
 
+def _constant_net(logit):
+    """A BallDetectorNet whose heatmap logit is ``logit`` everywhere (head weights zeroed)."""
+    import torch
+
+    from pipeline.perception.detector_net import BallDetectorNet
+
+    net = BallDetectorNet()
+    with torch.no_grad():
+        net.head.weight.zero_()
+        net.head.bias.zero_()
+        net.head.bias[0] = logit
+    return net.eval()
+
+
+def test_rescore_views_averages_the_window_logit_with_four_crop_views():
+    from pipeline.perception.detector import DetectorConfig
+
+    rgb = np.zeros((120, 160, 3), np.uint8)
+    boxes = np.array([[40.0, 40.0, 50.0, 50.0], [0.0, 0.0, 6.0, 6.0]])  # one box on the image corner (padded crops)
+    scores = np.array([0.9, 0.3])
+    rescored = BallDetector(weights=_constant_net(-1.0)).rescore_views(rgb, boxes, scores)
+    expected = 1 / (1 + np.exp(-(np.log(scores / (1 - scores)) - 4.0) / 5))
+    np.testing.assert_allclose(rescored, expected, rtol=1e-5)
+    off = BallDetector(DetectorConfig(rescore_crop_px=0), weights=_constant_net(-1.0))
+    np.testing.assert_allclose(off.rescore_views(rgb, boxes, scores), scores)
+    with pytest.raises(ValueError, match="multiples of 8"):
+        BallDetector(DetectorConfig(rescore_crop_px=60), weights=_constant_net(-1.0))
+
+
+def test_detect_candidates_reports_rescored_confidences_in_descending_order():
+    rgb = np.zeros((192, 256, 3), np.uint8)
+    rgb[80:88, 80:88] = (200, 230, 60)  # a tennis-coloured patch in one 64 px cell: one search window
+    mask = np.zeros(rgb.shape[:2], bool)
+    mask[80:88, 80:88] = True
+    ds = BallDetector(weights=_constant_net(0.0)).detect_candidates(rgb, mask)
+    assert ds.mode == "colour" and ds.detections
+    conf = [d.confidence for d in ds.detections]
+    np.testing.assert_allclose(conf, 0.5, atol=1e-6)  # every view scores logit 0
+    assert conf == sorted(conf, reverse=True)
+
+
 def test_missing_weights_error_is_clear(tmp_path):
     with pytest.raises(DetectorWeightsError, match="train-detector"):
         BallDetector(weights=tmp_path / "none.pt")
@@ -123,6 +164,27 @@ def test_shipped_detector_finds_ball_at_5m_in_fresh_render():
     finally:
         renderer.close()
     assert hits >= 4
+
+
+@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped weights not built")
+def test_shipped_detector_acquires_balls_at_8_to_11m_without_a_track():
+    from pipeline.perception.task_filter import tennis_colour_mask
+    from sim.detector_dataset import DatasetConfig, DetectorDatasetRenderer
+
+    cfg = DatasetConfig(range_m=(8.0, 11.0), p_empty=0.0, p_occlusion=0.0, p_motion_blur=0.0, p_distractor=0.5)
+    renderer = DetectorDatasetRenderer(cfg, seed=515151)  # seed unseen in training and validation
+    detector, task_filter = BallDetector(), TaskFilter()
+    hits = 0
+    try:
+        for _ in range(6):
+            s = renderer.sample()
+            truth = ((s.ball.box[0] + s.ball.box[2]) / 2, (s.ball.box[1] + s.ball.box[3]) / 2)
+            ds = detector.detect_candidates(s.rgb, tennis_colour_mask(s.rgb, task_filter.config))
+            acc = task_filter.filter(ds.detections, s.rgb, s.depth_m, s.intrinsics).accepted
+            hits += any(np.hypot(d.center_uv[0] - truth[0], d.center_uv[1] - truth[1]) < 3.0 for d in acc)
+    finally:
+        renderer.close()
+    assert hits >= 5
 
 
 @pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped weights not built")

@@ -5,7 +5,10 @@ Modes: "crop" (a ``crop_size`` square around the track's prediction), "colour" (
 native resolution, when the mask covers most of it), "none" (an empty mask: nothing to search) and
 "full" (the frame letterboxed to ``full_input_size``, used when no candidate mask is given, e.g. by
 ``cyboracket detect --letterbox``). Every mode maps boxes back to original-image pixels through a
-``LetterboxTransform``. Weights are the ``.pt`` written by ``cyboracket train-detector``; the shipped ones live in
+``LetterboxTransform``. Acquisition candidates (modes "colour" and "native") are re-scored over
+several views (``rescore_views``): without a track nothing else vets a box, and the net's score of one
+view is noisy near the gate (for window scores of 0.3-0.7 on validation, the mirrored 64 px crop
+differs from the window by 0.15 in median, 0.29 at p90). Weights are the ``.pt`` written by ``cyboracket train-detector``; the shipped ones live in
 ``pipeline/perception/weights/ball_detector.pt`` with a JSON sidecar describing their training.
 """
 from __future__ import annotations
@@ -20,7 +23,7 @@ import torch
 
 from pipeline.perception.acquisition import AcquisitionConfig, SearchPlan, plan_search
 from pipeline.perception.detection import Detection
-from pipeline.perception.detector_net import BallDetectorNet, DetectorNetConfig, decode_output
+from pipeline.perception.detector_net import STRIDE, BallDetectorNet, DetectorNetConfig, decode_output
 from pipeline.perception.letterbox import LetterboxTransform, crop_around, crop_rect, letterbox
 
 log = logging.getLogger(__name__)
@@ -40,7 +43,9 @@ class DetectorConfig:
     acquisition: the colour-gated native-resolution search used without a track;
     score_threshold: least heatmap score kept [-]; max_detections: most candidates per frame;
     duplicate_margin_px: a peak whose centre lies inside a stronger peak's box grown by this margin
-    [input px] is the same ball (a motion-blurred ball's streak can hold two peaks) and is dropped."""
+    [input px] is the same ball (a motion-blurred ball's streak can hold two peaks) and is dropped;
+    rescore_crop_px: side of the re-scoring crops of acquisition candidates [px], multiple of 8 (the
+    training crop size), 0 = keep the window's score (see ``rescore_views``)."""
 
     full_input_size: tuple[int, int] = (424, 240)
     crop_size: int = 128
@@ -48,6 +53,7 @@ class DetectorConfig:
     score_threshold: float = 0.2
     max_detections: int = 5
     duplicate_margin_px: float = 1.0
+    rescore_crop_px: int = 64
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -90,8 +96,10 @@ class BallDetector:
     """Runs ``BallDetectorNet`` on an RGB image (H, W, 3) uint8."""
 
     def __init__(self, config: DetectorConfig = DetectorConfig(), weights: str | Path | BallDetectorNet = DEFAULT_WEIGHTS) -> None:
-        if any(s % 8 for s in (*config.full_input_size, config.crop_size)):
-            raise ValueError(f"input sizes must be multiples of 8, got {config.full_input_size}, {config.crop_size}")
+        sizes = (*config.full_input_size, config.crop_size, config.rescore_crop_px)
+        if any(s % 8 for s in sizes) or config.rescore_crop_px < 0:
+            raise ValueError(f"input sizes must be non-negative multiples of 8, got {config.full_input_size}, {config.crop_size},"
+                             f" {config.rescore_crop_px}")
         self.config = config
         self.net = weights if isinstance(weights, BallDetectorNet) else load_net(weights)
         self.net.eval()
@@ -132,8 +140,44 @@ class BallDetector:
         image, transform = crop_around(rgb, center_uv, self.config.crop_size)
         return self._run(image, transform, "crop")
 
+    def rescore_views(self, rgb: np.ndarray, boxes: np.ndarray, scores: np.ndarray) -> np.ndarray:
+        """Scores (N,) of candidate boxes (N, 4) in image pixels, given their window scores (N,): the mean
+        heatmap logit of five views, the window's and four ``rescore_crop_px`` crops (centred on the box,
+        shifted by half a cell, and the mirror images of both), each view's logit being its maximum over
+        the 3x3 cells at the crop centre. Chosen on validation seeds 778 and 5 (see the weights' sidecar)."""
+        size = self.config.rescore_crop_px
+        if size == 0 or len(boxes) == 0:
+            return scores
+        crops, cells = [], []
+        for b in boxes:
+            cu, cv = (b[0] + b[2]) / 2, (b[1] + b[3]) / 2
+            for shift in (0.0, STRIDE / 2):
+                image, transform = crop_around(rgb, (cu + shift, cv + shift), size)
+                crops.append(image)
+                cells.append((int((cu + shift + transform.pad_x) // STRIDE), int((cv + shift + transform.pad_y) // STRIDE)))
+        x = torch.from_numpy(np.stack(crops)).permute(0, 3, 1, 2).float().div_(255.0)  # (2N, 3, S, S)
+        with torch.inference_mode():
+            heat = self.net(torch.cat([x, x.flip(-1)]))[:, 0].numpy()  # (4N, S/4, S/4)
+        n = len(crops)
+        heat = np.concatenate([heat[:n], heat[n:, :, ::-1]])
+        views = np.array([heat[j, max(iy - 1, 0) : iy + 2, max(ix - 1, 0) : ix + 2].max()
+                          for j, (ix, iy) in enumerate(cells + cells)]).reshape(2, len(boxes), 2)  # fmt: skip
+        p = np.clip(scores, 1e-6, 1 - 1e-6)
+        logit = (np.log(p / (1 - p)) + views.sum(axis=(0, 2))) / 5.0
+        return 1.0 / (1.0 + np.exp(-logit))
+
+    def _rescored(self, rgb: np.ndarray, ds: DetectionSet) -> DetectionSet:
+        boxes = np.array([d.box for d in ds.detections]).reshape(-1, 4)
+        scores = self.rescore_views(rgb, boxes, np.array([d.confidence for d in ds.detections]))
+        order = np.argsort(-scores, kind="stable")
+        return self._result(boxes[order], scores[order], ds.mode, ds.transform, ds.plan)
+
     def detect_candidates(self, rgb: np.ndarray, candidate_mask: np.ndarray) -> DetectionSet:
-        """Acquisition: native windows over ``candidate_mask`` (H, W) bool (see ``acquisition``)."""
+        """Acquisition: native windows over ``candidate_mask`` (H, W) bool (see ``acquisition``), candidates
+        re-scored by ``rescore_views``."""
+        return self._rescored(rgb, self._search_candidates(rgb, candidate_mask))
+
+    def _search_candidates(self, rgb: np.ndarray, candidate_mask: np.ndarray) -> DetectionSet:
         if candidate_mask.shape != rgb.shape[:2]:
             raise ValueError(f"candidate mask {candidate_mask.shape} does not match the image {rgb.shape[:2]}")
         plan = plan_search(candidate_mask, self.config.acquisition)
