@@ -9,6 +9,9 @@ depth measured at them. "crop" mode searches a native crop around the true centr
 tennis-coloured pixels (``pipeline.perception.acquisition``), candidates re-scored over five views
 (``BallDetector.rescore_views``); ``--letterbox`` adds "full", the
 whole frame letterboxed to the detector's ``full_input_size`` (424x240), for comparison.
+The task filter gates "acquire" and "full" detections at ``acquisition_min_confidence`` and "crop"
+ones at ``min_confidence`` (``TaskFilterConfig.confidence_gate``; ``--acquisition-min-confidence`` and
+``--min-confidence`` override them for tuning).
 Timing: the front end (detector + filter + tracker + depth + back-projection) on a frame after a
 track exists, i.e. crop mode, and the acquisition separately; torch uses one thread.
 3D error: the acquisition's detection centre back-projected at the box-gated depth (the front end's
@@ -55,17 +58,21 @@ def _bin(r: float) -> int:
 def main(
     frames: int = 400, seed: int = 20261, weights: str = str(DEFAULT_WEIGHTS), crop_jitter_px: float = 4.0,
     width: int = 848, height: int = 480, camera_frames: int = 200, min_confidence: float | None = None,
-    letterbox: bool = False, sequences: int = 6,
+    letterbox: bool = False, sequences: int = 6, acquisition_min_confidence: float | None = None,
 ) -> None:
-    """width, height: render resolution [px]; the "full" mode (``letterbox``) letterboxes to the detector's input size."""
+    """width, height: render resolution [px]; the "full" mode (``letterbox``) letterboxes to the detector's input size;
+    min_confidence / acquisition_min_confidence: override the task filter's tracked / no-track gates of the
+    detection figures (the front-end timings keep the defaults)."""
     torch.set_num_threads(1)
     rng = np.random.default_rng(seed)
     renderer = DetectorDatasetRenderer(DatasetConfig(camera=RgbdCameraConfig(width=width, height=height)), seed=seed)
     detector = BallDetector(weights=weights)
     task_filter = TaskFilter()
     frontend = PerceptionFrontend(weights=weights)
-    if min_confidence is not None:
-        task_filter = TaskFilter(dataclasses.replace(TaskFilterConfig(), min_confidence=min_confidence))
+    gates = {"min_confidence": min_confidence, "acquisition_min_confidence": acquisition_min_confidence}
+    gates = {name: value for name, value in gates.items() if value is not None}
+    if gates:
+        task_filter = TaskFilter(dataclasses.replace(TaskFilterConfig(), **gates))
     nb = len(BINS) + 1
     modes = ("acquire", "crop", "full") if letterbox else ("acquire", "crop")
     stats = {m: {"tp": np.zeros(nb, int), "fn": np.zeros(nb, int), "fp": np.zeros(nb, int)} for m in modes}
@@ -95,7 +102,7 @@ def main(
                     if truth is None:
                         continue
                     ds = detector.detect_crop(s.rgb, tuple(tc + rng.normal(0, crop_jitter_px, 2)))
-                acc = task_filter.filter(ds.detections, s.rgb, s.depth_m, s.intrinsics).accepted
+                acc = task_filter.filter(ds.detections, s.rgb, s.depth_m, s.intrinsics, mode=ds.mode).accepted
                 matched = False
                 for det in acc:
                     on_ball = tc is not None and np.hypot(*(np.array(det.center_uv) - tc)) <= max(3.0, r_px + 2.0)
@@ -135,7 +142,8 @@ def main(
         renderer.close()
     names = [f"{lo}-{hi} m" for lo, hi in BINS] + ["no depth"]
     print(f"held-out frames: {frames} (seed {seed}), resolution {renderer.intr.width}x{renderer.intr.height}, weights {weights},"
-          f" confidence gate {task_filter.config.min_confidence}")
+          f" confidence gate {task_filter.config.min_confidence} (tracked crop),"
+          f" {task_filter.config.acquisition_min_confidence} (without a track)")
     print(f"acquisition search plans: {plan_modes}; searched share of the frame: median {np.median(searched_share):.3f},"
           f" mean {np.mean(searched_share):.3f}")
     for mode in modes:
@@ -262,7 +270,10 @@ if __name__ == "__main__":
     ap.add_argument("--letterbox", action="store_true", help="also score the letterboxed full-frame search")
     ap.add_argument("--sequences", type=int, default=6, help="ball-machine launches for the rendered-perception figures")
     ap.add_argument("--camera-frames", type=int, default=200, help="frames for the head-camera speed figure (0: skip)")
-    ap.add_argument("--min-confidence", type=float, help="task-filter confidence gate for the detection figures (tuning)")
+    ap.add_argument("--min-confidence", type=float, help="task-filter confidence gate of tracked (crop) detections (tuning)")
+    ap.add_argument("--acquisition-min-confidence", type=float,
+                    help="task-filter confidence gate of detections without a track (acquire, full) (tuning)")
     a = ap.parse_args()
     main(frames=a.frames, seed=a.seed, weights=a.weights, crop_jitter_px=a.crop_jitter_px, width=a.width, height=a.height,
-         camera_frames=a.camera_frames, min_confidence=a.min_confidence, letterbox=a.letterbox, sequences=a.sequences)
+         camera_frames=a.camera_frames, min_confidence=a.min_confidence, letterbox=a.letterbox, sequences=a.sequences,
+         acquisition_min_confidence=a.acquisition_min_confidence)

@@ -91,3 +91,30 @@ def test_dimly_lit_tennis_ball_passes_the_colour_gate_but_a_dim_red_ball_does_no
     assert f.filter([det], rgb, depth, INTR).accepted == [det]
     rgb, depth, det = _scene((30, 6, 6))
     assert f.filter([det], rgb, depth, INTR).rejected[0][1] == "colour"
+
+
+def test_acquisition_gate_rejects_a_no_track_detection_that_the_tracked_crop_gate_passes():
+    from dataclasses import replace
+
+    import pytest
+
+    from pipeline.perception.task_filter import ACQUISITION_MODES, TaskFilterConfig
+
+    config = TaskFilterConfig(min_confidence=0.45, acquisition_min_confidence=0.6)
+    f = TaskFilter(config)
+    rgb, depth, det = _scene((205, 240, 40))
+    between = replace(det, confidence=0.5)  # above the crop gate, below the acquisition gate
+    for mode in ACQUISITION_MODES:
+        res = f.filter([between], rgb, depth, INTR, mode=mode)
+        assert res.accepted == [] and res.rejected == [(between, "confidence")]
+    assert f.filter([between], rgb, depth, INTR, mode="crop").accepted == [between]
+    # without an explicit mode the gate follows the source BallDetector writes ("net-<mode>")
+    assert f.filter([replace(between, source="net-colour")], rgb, depth, INTR).rejected[0][1] == "confidence"
+    assert len(f.filter([replace(between, source="net-crop")], rgb, depth, INTR).accepted) == 1
+    assert len(f.filter([between], rgb, depth, INTR).accepted) == 1  # unknown mode: the tracked gate
+    strong = replace(det, confidence=0.65)
+    assert f.filter([strong], rgb, depth, INTR, mode="colour").accepted == [strong]
+    assert f.rejections["confidence"] == len(ACQUISITION_MODES) + 1
+    for bad in (-0.1, 1.5, float("nan"), True, "0.5"):
+        with pytest.raises(ValueError, match="acquisition_min_confidence"):
+            TaskFilterConfig(acquisition_min_confidence=bad)

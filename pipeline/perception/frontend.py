@@ -132,7 +132,7 @@ class PerceptionFrontend:
             mask = tennis_colour_mask(frame.rgb, self.task_filter.config)
         dets = self.detector.detect(frame.rgb, search, candidate_mask=mask)
         t1 = time.perf_counter()
-        filtered = self.task_filter.filter(dets.detections, frame.rgb, frame.depth_m, frame.intrinsics)
+        filtered = self.task_filter.filter(dets.detections, frame.rgb, frame.depth_m, frame.intrinsics, mode=dets.mode)
         t2 = time.perf_counter()
         meta = {"frame_id": frame.frame_id, **dict(frame.metadata)}
         tracked = self.tracker.update(frame.t_s, filtered.accepted, meta)

@@ -19,11 +19,16 @@ from pipeline.perception.geometry import CameraIntrinsics
 
 BALL_DIAMETER_M = 0.067
 REJECT_REASONS = ("confidence", "aspect", "scale", "colour")
+ACQUISITION_MODES = ("colour", "native", "full")  # BallDetector modes without a track
 
 
 @dataclass(frozen=True, kw_only=True)
 class TaskFilterConfig:
-    """min_confidence: detector score threshold [-]; aspect_range: accepted width/height [-];
+    """min_confidence: detector score threshold of tracked ("crop" mode) detections, and of detections
+    whose search mode is unknown [-]; acquisition_min_confidence: the threshold of detections found
+    without a track (modes in ``ACQUISITION_MODES``), whose boxes nothing else vets - no track gate,
+    one frame - so a false positive starts a wrong track; 0.5 by the validation rule in the weights'
+    sidecar ``ball_detector.json`` (gates) [-]; aspect_range: accepted width/height [-];
     ball_diameter_m [m]; scale_tolerance: accepted ratio observed/expected diameter (and inverse) [-];
     scale_slack_px: absolute slack on the diameter [px]; max_diameter_px: largest box without depth [px];
     hue_range_deg: tennis yellow-green hue [deg, 0-360]; min_saturation, min_value: HSV floors [0-1];
@@ -34,6 +39,7 @@ class TaskFilterConfig:
     """
 
     min_confidence: float = 0.45
+    acquisition_min_confidence: float = 0.5
     aspect_range: tuple[float, float] = (0.4, 2.5)
     ball_diameter_m: float = BALL_DIAMETER_M
     scale_tolerance: float = 2.0
@@ -46,6 +52,21 @@ class TaskFilterConfig:
     small_box_px: float = 5.0
     min_valid_depth_fraction: float = 0.5
     depth: DepthConfig = field(default_factory=DepthConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("min_confidence", "acquisition_min_confidence"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+                raise ValueError(f"TaskFilterConfig.{name} must be a score in [0, 1], got {value!r}")
+
+    def confidence_gate(self, mode: str | None) -> float:
+        """The score threshold of a detection found in detector ``mode`` ("crop", "colour", ...; None: unknown)."""
+        return self.acquisition_min_confidence if mode in ACQUISITION_MODES else self.min_confidence
+
+
+def detection_mode(det: Detection) -> str | None:
+    """The search mode ``BallDetector`` found ``det`` in, read from its source "net-<mode>"; None for other sources."""
+    return det.source[4:] if det.source.startswith("net-") else None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -119,10 +140,15 @@ def scale_fits_some_depth(depth_m: np.ndarray, det: Detection, focal_px: float, 
 
 
 def check_detection(
-    det: Detection, rgb: np.ndarray, depth_m: np.ndarray | None, intr: CameraIntrinsics | None, config: TaskFilterConfig
+    det: Detection, rgb: np.ndarray, depth_m: np.ndarray | None, intr: CameraIntrinsics | None, config: TaskFilterConfig,
+    mode: str | None = None,
 ) -> str | None:
-    """The first failed check's reason ("confidence" | "aspect" | "scale" | "colour"), or None if it passes."""
-    if det.confidence < config.min_confidence:
+    """The first failed check's reason ("confidence" | "aspect" | "scale" | "colour"), or None if it passes.
+
+    ``mode`` is the detector's search mode (``DetectionSet.mode``) and picks the confidence gate
+    (``TaskFilterConfig.confidence_gate``); None reads it from ``det.source`` (``detection_mode``).
+    """
+    if det.confidence < config.confidence_gate(mode if mode is not None else detection_mode(det)):
         return "confidence"
     lo, hi = config.aspect_range
     if not lo <= det.aspect <= hi:
@@ -155,10 +181,12 @@ class TaskFilter:
         rgb: np.ndarray,
         depth_m: np.ndarray | None = None,
         intr: CameraIntrinsics | None = None,
+        mode: str | None = None,
     ) -> FilterResult:
+        """Split ``detections`` into accepted and rejected; ``mode``: the detector's search mode, see ``check_detection``."""
         accepted, rejected = [], []
         for det in detections:
-            reason = check_detection(det, rgb, depth_m, intr, self.config)
+            reason = check_detection(det, rgb, depth_m, intr, self.config, mode)
             if reason is None:
                 accepted.append(det)
             else:
