@@ -95,9 +95,8 @@ class TargetConfig:
         speed towards the goal: a command takes effect that much later, so braking on the distance now ran the
         base v * latency (0.15 m at 2.5 m/s) past the goal. Both together, 80 paired noisy trials on seeds 0 / 1
         / 2 / 3: hit 97.5 / 98.8 / 96.2 / 98.8 -> 98.8 / 98.8 / 100 / 100 %, return 87.5 / 91.2 / 92.5 / 88.8 ->
-        96.2 / 95.0 / 96.2 / 91.2 %; on seed 0 the braking alone gave 93.8 %, the prediction alone 88.8 % [-]
-    speed_correction_at_contact: the stroke's speed correction uses the base velocity predicted at contact
-        (predict_pursuit) rather than the current one [-]
+        96.2 / 95.0 / 96.2 / 91.2 %; on seed 0 the braking alone gave 93.8 %, the prediction alone 88.8 %; the
+        stroke's speed correction from the velocity predicted at contact instead of the current one: no change) [-]
     measured_base_velocity: the stroke's base prediction starts from the measured base velocity
         (compute_task_command's v_world_base_xy) rather than the previous command's [-]
     p_world_ready_xy / ready_yaw_rad: where the base waits for a ball in READY (a player's ready
@@ -133,7 +132,6 @@ class TargetConfig:
     stroke_speed_gain: float = 1.2
     predict_base_pursuit: bool = True
     brake_for_latency: bool = True
-    speed_correction_at_contact: bool = False
     measured_base_velocity: bool = True
     p_world_ready_xy: tuple[float, float] | None = (0.0, 0.6)
     ready_yaw_rad: float = 0.0
@@ -284,11 +282,10 @@ def stroke_target(
     def keyframes(p: InterceptPlan) -> SwingKeyframes:
         if not config.stroke_on_predicted_base:
             return SwingKeyframes(p, invert_transform(T_world_pelvis), config)
-        T, v_at = base_at_contact(p, T_world_pelvis, status.t_s, config, v_world_base_xy)
-        v_along = v_at if config.speed_correction_at_contact and v_at is not None else v_world_base_xy
+        T, _ = base_at_contact(p, T_world_pelvis, status.t_s, config, v_world_base_xy)
         along = 0.0
-        if v_along is not None and np.all(np.isfinite(p.d_swing_world)):
-            along = float(np.asarray(v_along, dtype=float)[:2] @ np.asarray(p.d_swing_world, dtype=float)[:2])
+        if v_world_base_xy is not None and np.all(np.isfinite(p.d_swing_world)):
+            along = float(np.asarray(v_world_base_xy, dtype=float)[:2] @ np.asarray(p.d_swing_world, dtype=float)[:2])
         return SwingKeyframes(p, invert_transform(T), config, base_speed_along_mps=along)
 
     ready = make_transform(quat_wxyz_to_matrix(np.asarray(config.q_pelvis_ready_wxyz)), np.asarray(config.p_pelvis_ready_m))
