@@ -73,7 +73,8 @@ def _default_specs() -> tuple[ParamSpec, ...]:
         _spec("swing_lead", "swing.backswing_s", 0.12, 0.8, 0.01, "s", "execution window (backswing lead)", "planning"),
         _spec("forward_swing", "swing.forward_swing_s", 0.04, 0.3, 0.01, "s", "forward swing / half impact window", "planning"),
         # Perception front end (paper IV-A, IV-B).
-        _spec("detector_confidence", "perception.task_filter.min_confidence", 0.05, 0.95, 0.01, "", "detector confidence", "perception"),
+        _spec("detector_confidence", "perception.task_filter.min_confidence", 0.05, 0.95, 0.01, "", "detector confidence (tracked)", "perception"),
+        _spec("acquisition_confidence", "perception.task_filter.acquisition_min_confidence", 0.05, 0.95, 0.01, "", "detector confidence (no track)", "perception"),
         _spec("tracker_extrapolation_frames", "perception.tracker.max_missed_frames", 0, 30, 1, "frames", "tracker extrapolation frames", "perception", integer=True),
         _spec("tracker_reset_gap", "perception.tracker.max_dt_s", 0.02, 2.0, 0.01, "s", "tracker reset gap", "perception"),
         _spec("hue_min", "perception.task_filter.hue_range_deg[0]", 0.0, 360.0, 1.0, "deg", "ball hue min (HSV)", "perception"),

@@ -8,7 +8,7 @@ from pipeline.config import ConfigPathError, PipelineConfig, get_path, replace_p
 
 REQUIRED = ("gate_confidence", "bounce_height", "restitution", "k1", "k2", "hit_height", "reaction_window_min",
             "reaction_window_max", "export_max_sigma", "swing_lead", "tracker_extrapolation_frames",
-            "tracker_reset_gap", "detector_confidence", "hue_min", "hue_max", "saturation_min", "value_min")
+            "tracker_reset_gap", "detector_confidence", "acquisition_confidence", "hue_min", "hue_max", "saturation_min", "value_min")
 
 
 def test_registry_covers_the_thresholds_and_defaults_match_the_config():
