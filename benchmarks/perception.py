@@ -157,7 +157,9 @@ def main(
             prec = f"{100 * tp / (tp + fp):6.1f} %" if tp + fp else "    -   "
             print(f"  {name:>9}  {rec}  {prec}    ({tp}/{fn}/{fp})")
         tp, fn, fp = (st[k][:3].sum() for k in ("tp", "fn", "fp"))
-        print(f"  up to 12 m: recall {100 * tp / max(tp + fn, 1):.1f} %, precision {100 * tp / max(tp + fp, 1):.1f} %"
+        # Two decimals: against a 99 % target, 98.97 % must not print as 99.0 %.
+        print(f"  up to 12 m: recall {100 * tp / max(tp + fn, 1):.2f} %, precision {100 * tp / max(tp + fp, 1):.2f} %"
+              f" ({tp}/{fn}/{fp})"
               f"   (all ranges: precision {100 * st['tp'].sum() / max(st['tp'].sum() + st['fp'].sum(), 1):.1f} %;"
               f" {n_ignored[mode]} boxes on an occluded-centre ball or a second box on the ball, counted neither way)")
     print("\n3D point error (acquisition detections, box-gated depth + back-projection) [cm]: median / p90 (n);"
