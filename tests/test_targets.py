@@ -330,18 +330,17 @@ def test_pelvis_at_contact_is_where_the_base_gets_to_by_the_contact():
 
 
 def test_pelvis_at_contact_follows_the_pursuit_through_an_overshoot():
-    from pipeline.planning.targets import base_at_contact
+    from pipeline.planning.targets import pelvis_at_contact
 
     plan = _plan()  # base target (0.1, -0.3), contact at T_HIT = 1.0 s
     lim = CFG.limits
     # Running at 2.5 m/s along +x, 0.1 m short of the target at t = 0.9 (0.1 s before contact): it cannot
     # stop there; at contact it has held its speed through the latency and braked at a_max for the rest.
     T = _pelvis(0.0, -0.3, 0.1)
-    P, v = base_at_contact(plan, T, 0.9, CFG, np.array([2.5, 0.0]))
+    P = pelvis_at_contact(plan, T, 0.9, CFG, np.array([2.5, 0.0]))
     t_brake = 0.1 - lim.command_latency_s
     x = 2.5 * 0.1 - 0.5 * lim.max_accel_mps2 * t_brake**2
     assert P[0, 3] == pytest.approx(x, abs=0.01) and P[0, 3] > 0.1 + 0.05
-    assert v[0] == pytest.approx(2.5 - lim.max_accel_mps2 * t_brake, abs=0.05)
 
 
 def test_nav_brakes_a_latency_early_and_stops_at_the_goal():

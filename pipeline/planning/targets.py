@@ -225,39 +225,31 @@ def turn_about_axis(T: np.ndarray, angle_rad: float, p_axis: np.ndarray) -> np.n
     return A @ T
 
 
-def base_at_contact(
+def pelvis_at_contact(
     plan: InterceptPlan, T_world_pelvis: np.ndarray, t_s: float, config: TargetConfig, v_world_xy: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Predicted pelvis pose (4, 4) at the plan's contact and the base's planar velocity (2,) [m/s] there (None
-    when not predicted), from the base's planar velocity v_world_xy (2,) [m/s] (None: from rest), at the current
-    height and tilt; the current pose and velocity once t_hit has passed or the plan has no base target.
+) -> np.ndarray:
+    """Predicted pelvis pose (4, 4) at the plan's contact, from the base's planar velocity v_world_xy (2,) [m/s]
+    (None: from rest), at the current height and tilt; the current pose once t_hit has passed or the plan has
+    no base target.
 
     With config.predict_base_pursuit the position is base_motion.predict_pursuit's (nav_command's law through
     the latency and the acceleration limit: a base too fast to stop at its target overshoots it), else
     base_motion.reachable_pose's (the target itself when the move is feasible). The heading is
     reachable_pose's in both."""
     T = np.asarray(T_world_pelvis, dtype=float)
-    v = None if v_world_xy is None else np.asarray(v_world_xy, dtype=float)[:2]
     lead = float(plan.t_hit_s) - float(t_s)
     target = np.asarray(plan.p_world_base_des, dtype=float)[:2]
     if not (lead > 0.0 and np.all(np.isfinite(target)) and math.isfinite(plan.psi_des_rad)):
-        return T, v
+        return T
     pose = BasePose.from_transform(T)
-    at = reachable_pose(pose, target, float(plan.psi_des_rad), lead, config.limits, v)
-    p_xy, v_at = np.array([at.x_m, at.y_m]), None
+    at = reachable_pose(pose, target, float(plan.psi_des_rad), lead, config.limits, v_world_xy)
+    p_xy = np.array([at.x_m, at.y_m])
     if config.predict_base_pursuit:
-        p_xy, v_at = predict_pursuit(
-            pose.p_world_xy, v, target, lead, config.limits, config.arrive_tolerance_m, config.brake_for_latency
+        p_xy, _ = predict_pursuit(
+            pose.p_world_xy, v_world_xy, target, lead, config.limits, config.arrive_tolerance_m, config.brake_for_latency
         )
     R = rot_z(wrap_angle(at.yaw_rad - pose.yaw_rad)) @ T[:3, :3]
-    return make_transform(R, np.array([p_xy[0], p_xy[1], T[2, 3]])), v_at
-
-
-def pelvis_at_contact(
-    plan: InterceptPlan, T_world_pelvis: np.ndarray, t_s: float, config: TargetConfig, v_world_xy: np.ndarray | None = None
-) -> np.ndarray:
-    """Predicted pelvis pose (4, 4) at the plan's contact (base_at_contact's pose)."""
-    return base_at_contact(plan, T_world_pelvis, t_s, config, v_world_xy)[0]
+    return make_transform(R, np.array([p_xy[0], p_xy[1], T[2, 3]]))
 
 
 class StrokeTarget(NamedTuple):
@@ -282,7 +274,7 @@ def stroke_target(
     def keyframes(p: InterceptPlan) -> SwingKeyframes:
         if not config.stroke_on_predicted_base:
             return SwingKeyframes(p, invert_transform(T_world_pelvis), config)
-        T, _ = base_at_contact(p, T_world_pelvis, status.t_s, config, v_world_base_xy)
+        T = pelvis_at_contact(p, T_world_pelvis, status.t_s, config, v_world_base_xy)
         along = 0.0
         if v_world_base_xy is not None and np.all(np.isfinite(p.d_swing_world)):
             along = float(np.asarray(v_world_base_xy, dtype=float)[:2] @ np.asarray(p.d_swing_world, dtype=float)[:2])
