@@ -43,6 +43,7 @@ def _console_client(url: str, stop: threading.Event, n_messages: list, errors: l
 
 
 def test_loop_rates_hold_under_concurrent_clients(tmp_path):
+    from cyboracket_console.api import ApiConfig
     from cyboracket_console.runtime import commands as cmd
     from tests.console_stack import console_stack
 
@@ -73,6 +74,10 @@ def test_loop_rates_hold_under_concurrent_clients(tmp_path):
             rate = metrics.rates_hz.get(name)
             assert rate is not None and abs(rate - target) <= 0.1 * target, f"{name}: {rate} Hz vs target {target} Hz"
         telemetry_hz = min(b - a for a, b in zip(n0, n1)) / elapsed
-        assert telemetry_hz >= 15.0, f"telemetry reached only {telemetry_hz:.1f} Hz per client"
+        # Every client keeps getting telemetry: at least half the configured push rate (a client that
+        # starves the others, e.g. by a blocking send, cuts it to a few Hz). The margin is for a loaded
+        # 2-core CI machine, where 5 clients, the simulation and the scene share the cores (15.0 Hz seen).
+        push_hz = ApiConfig().telemetry_hz
+        assert telemetry_hz >= 0.5 * push_hz, f"telemetry reached only {telemetry_hz:.1f} Hz per client (push rate {push_hz} Hz)"
         assert all(m[0] > 0 for m in viser_msgs), "console clients got no scene messages"
         assert console.frames_drawn > 0 and console.draw_errors == 0
