@@ -13,10 +13,11 @@ from pipeline.estimation.prediction import PredictionConfig, rollout
 from pipeline.frames import make_transform, rot_z
 from pipeline.kinematics.g1 import G1Kinematics
 from pipeline.kinematics.reach import ReachConfig, build_reach_region
-from pipeline.planning.base_motion import BasePose
-from pipeline.planning.intercept import RACKET_CENTRE_IN_WRIST_M, InterceptPlanner
-from pipeline.planning.swing import SwingStateMachine
-from pipeline.planning.targets import compute_task_command
+from pipeline.planning.base_motion import BaseMotionLimits, BasePose
+from pipeline.planning.intercept import InterceptPlanner
+from pipeline.planning.swing import SwingConfig, SwingStateMachine
+from pipeline.planning.targets import TargetConfig, compute_task_command
+from pipeline.robot import RACKET_CENTRE_IN_WRIST_M, SONIC_RIGHT_WRIST_OFFSET_M
 from pipeline.sonic.mapping import task_command_to_planner
 from pipeline.sonic.protocol import encode_planner
 from sim.g1_model import resolve_g1_mjcf
@@ -36,14 +37,16 @@ def main(*, balls: int = 20, dt_s: float = 0.01, sigma_m: float = 0.01, seed: in
     """
     source = resolve_g1_mjcf()
     kin = G1Kinematics.from_mjcf(source.path)
-    reach = build_reach_region(kin, ReachConfig(racket_offset_m=RACKET_CENTRE_IN_WRIST_M[0] - 0.18))
+    reach = build_reach_region(kin, ReachConfig(racket_offset_m=RACKET_CENTRE_IN_WRIST_M[0] - SONIC_RIGHT_WRIST_OFFSET_M[0]))
     rng = np.random.default_rng(seed)
+    pred_cfg = PredictionConfig(horizon_s=2.0)
+    target_cfg, swing_cfg, limits = TargetConfig(), SwingConfig(), BaseMotionLimits()
     t_plan, t_impact_cycles, t_swing, t_targets, t_encode = [], [], [], [], []
     valid_cycles = cycles = 0
     for _ in range(balls):
         # Released 14 m out, bouncing around x = 4 m, crossing z0 = 0.95 m near the robot's baseline.
         x0 = np.array([14.0, rng.uniform(-1.5, 0.5), 1.6, -14.0 + rng.uniform(-1, 1), rng.uniform(-0.6, 0.3), 2.5])
-        pred = rollout(0.0, x0, BallModel(), PredictionConfig(horizon_s=2.0))
+        pred = rollout(0.0, x0, BallModel(), pred_cfg)
         if not pred.crossings:
             continue
         planner, swing = InterceptPlanner(reach), SwingStateMachine()
@@ -58,12 +61,12 @@ def main(*, balls: int = 20, dt_s: float = 0.01, sigma_m: float = 0.01, seed: in
                 if c.t_s > t
             ]  # fmt: skip
             t0 = time.perf_counter()
-            plan = planner.update(t, crossings, pose, swing.phase)
+            plan = planner.update(t, crossings, pose, swing.phase, hit_height_m=pred_cfg.hit_height_m)
             t1 = time.perf_counter()
             status, _ = swing.step(t, plan, pose)
             t2 = time.perf_counter()
             T_world_pelvis = make_transform(rot_z(pose.yaw_rad), np.array([pose.x_m, pose.y_m, 0.79]))
-            cmd = compute_task_command(plan, status, None, T_world_pelvis)
+            cmd = compute_task_command(plan, status, None, T_world_pelvis, target_cfg, swing=swing_cfg, limits=limits)
             t3 = time.perf_counter()
             encode_planner(task_command_to_planner(cmd))
             t4 = time.perf_counter()

@@ -6,9 +6,12 @@ built with ``replace_path(config, "estimation.gate_confidence", 0.99)``; nothing
 config in place. Paths are attribute names joined by dots, with ``[i]`` to address one element
 of a tuple field, e.g. ``"planner.reaction_window_s[1]"``.
 
-Two values live in two stage configs and are kept equal by ``replace_path``: the swing timing
-(``swing`` and ``targets.swing``) and the ball model the EKF and the rollout share
-(``estimation.model``). Edit ``swing.*`` and ``estimation.model.*``; the copies follow.
+Each quantity has one field: the swing timing is ``swing`` (the target generator is handed it),
+the base motion limits are ``planner.limits`` (navigation saturates u_nav with the same ones), the
+hit plane z0 is ``prediction.hit_height_m`` (the rollout intersects it and the planner prefers
+contacts near it), the reaction window is ``planner.reaction_window_s`` (the export gate lets
+through what the planner can still use), and the ball model is ``estimation.model`` (the EKF and
+the rollout share it). The robot's fixed numbers are in pipeline.robot.
 """
 from __future__ import annotations
 
@@ -23,7 +26,7 @@ from pipeline.perception.frontend import PerceptionConfig
 from pipeline.perception.geometry import CameraIntrinsics, CameraMount
 from pipeline.planning.intercept import PlannerConfig
 from pipeline.planning.swing import SwingConfig
-from pipeline.planning.targets import TargetConfig
+from pipeline.planning.targets_config import TargetConfig
 from pipeline.sonic.bridge import BridgeConfig
 from pipeline.sonic.mapping import MappingConfig
 
@@ -105,13 +108,11 @@ class WatchdogConfig:
 
 
 # The band of hitting heights intersected besides z0 (PredictionConfig.extra_hit_heights_m): the
-# hitting height is designated per ball, so low post-bounce balls still get a contact [m]. 0.65 m (with
-# PlannerConfig.min_pelvis_height_m 0.55) reaches the flat, fast balls whose post-bounce apex stays below
-# 0.85 m: 60 standard trials, true ball, seed 0: hit 83.3 -> 90 %.
+# hitting height is designated per ball, so low post-bounce balls still get a contact [m]; 0.65 m pairs
+# with PlannerConfig.min_pelvis_height_m 0.55 m (docs/BENCHMARKS.md, "Why the defaults").
 HIT_HEIGHT_BAND_M: tuple[float, ...] = (0.65, 0.75, 0.85, 1.05, 1.15, 1.25)
-# Export gate on the position sigma [m]: a first, still uncertain plan only moves the base (the swing commits
-# near contact, when the track has converged); 0.3 m lets a far, depth-noisy track start the base early
-# (40 standard trials, seed 0, with a 20 m camera range: hit 65 -> 72.5 %, no_valid_plan 5 -> 2).
+# Export gate on the position sigma [m]: a first, still uncertain plan only moves the base (the swing
+# commits near contact, when the track has converged), so a far, depth-noisy track may start the base.
 EXPORT_POS_SIGMA_M = 0.3
 
 
@@ -131,11 +132,6 @@ class PipelineConfig:
     sonic: SonicConfig = field(default_factory=SonicConfig)
     loops: LoopConfig = field(default_factory=LoopConfig)
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
-
-    def __post_init__(self) -> None:
-        if self.targets.swing != self.swing:
-            # Frozen: fix the copy through object.__setattr__ once, at construction.
-            object.__setattr__(self, "targets", dataclasses.replace(self.targets, swing=self.swing))
 
 
 _TOKEN = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
@@ -197,14 +193,9 @@ def _set(obj: Any, tokens: list[tuple[str, int | None]], value: Any, path: str) 
 def replace_path(config: PipelineConfig, path: str, value: Any) -> PipelineConfig:
     """A new config tree with one value replaced (the stage's __post_init__ checks run again).
 
-    Keeps the shared copies consistent: ``swing.*`` also updates ``targets.swing``.
     Raises ConfigPathError for an unknown path, ValueError from a stage that rejects the value.
     """
-    tokens = _parse(path)
-    new = _set(config, tokens, value, path)
-    if isinstance(new, PipelineConfig) and new.targets.swing != new.swing:
-        new = dataclasses.replace(new, targets=dataclasses.replace(new.targets, swing=new.swing))
-    return new
+    return _set(config, _parse(path), value, path)
 
 
 def replace_paths(config: PipelineConfig, values: dict[str, Any]) -> PipelineConfig:

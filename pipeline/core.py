@@ -20,9 +20,11 @@ from pipeline.estimation.ekf import BallEstimate, BallFilter, FilterStep
 from pipeline.estimation.prediction import ExportDecision, Prediction, export_gate, rollout
 from pipeline.planning.base_motion import BasePose, BaseVelocityEstimator
 from pipeline.planning.command import NavCommand, TaskSpaceCommand
-from pipeline.planning.intercept import InterceptPlan, InterceptPlanner, ReachRegion, provisional_pursuit
-from pipeline.planning.swing import SwingEvent, SwingPhase, SwingStateMachine, SwingStatus
+from pipeline.planning.intercept import InterceptPlanner, provisional_pursuit
+from pipeline.planning.plan import NoPlan, Plan, ReachRegion, SwingPhase
+from pipeline.planning.swing import SwingEvent, SwingStateMachine, SwingStatus
 from pipeline.planning.targets import compute_task_command
+from pipeline.robot import RACKET_CENTRE_IN_WRIST_M, SONIC_RIGHT_WRIST_OFFSET_M
 from pipeline.sonic.mapping import task_command_to_planner
 from pipeline.sonic.protocol import PlannerMessage, encode_planner
 
@@ -31,13 +33,13 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class PlanCycle:
-    """One planning cycle: the estimate used, its rollout and export decision, the active plan."""
+    """One planning cycle: the estimate used, its rollout and export decision, the plan (or NoPlan)."""
 
     t_s: float
     estimate: BallEstimate | None
     prediction: Prediction | None
     export: ExportDecision | None
-    plan: InterceptPlan
+    plan: Plan
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,7 @@ class PipelineCore:
         self._prev_nav: NavCommand | None = None
         self._t_prev_cmd: float | None = None
         self._base_velocity = BaseVelocityEstimator()
+        self._v_base: tuple[float, np.ndarray | None] | None = None  # (t [s], planar base velocity (2,) [m/s])
         self.plan_invalidated_reason: str | None = None
 
     def reset(self) -> None:
@@ -91,6 +94,7 @@ class PipelineCore:
         self._prev_nav = None
         self._t_prev_cmd = None
         self._base_velocity.reset()
+        self._v_base = None
         self.plan_invalidated_reason = None
 
     def set_config(self, config: PipelineConfig) -> None:
@@ -109,6 +113,15 @@ class PipelineCore:
         """One 3D measurement taken at t_s [s]: position (3,) [m], covariance (3, 3) [m^2]."""
         return self.filter.step(t_s, p_world, R_world)
 
+    def base_velocity(self, t_s: float, pose: BasePose) -> np.ndarray | None:
+        """The base's planar velocity (2,) [m/s] at t_s from the pelvis poses seen so far (None: unknown).
+
+        The one estimate both loops use (planner feasibility and the targets): a pose at a newer time is
+        added to the estimator; at the same or an older time the latest estimate is returned."""
+        if self._v_base is None or t_s > self._v_base[0]:
+            self._v_base = (float(t_s), self._base_velocity.update(t_s, pose.p_world_xy))
+        return self._v_base[1]
+
     # --- planning loop --------------------------------------------------------------------------
     def plan(self, t_s: float, T_world_pelvis: np.ndarray, *, invalid_reason: str | None = None) -> PlanCycle:
         """Plan at t_s; ``invalid_reason`` (e.g. a stale camera) withholds the crossings from the planner."""
@@ -119,21 +132,23 @@ class PipelineCore:
         provisional: tuple = ()
         if estimate is not None:
             prediction = rollout(t_s, estimate.x, cfg.estimation.model, cfg.prediction, bounces_so_far=estimate.bounces)
-            export = export_gate(prediction, estimate.P_pos, t_s, T_world_pelvis, cfg.prediction)
+            export = export_gate(prediction, estimate.P_pos, t_s, T_world_pelvis, cfg.prediction, cfg.planner.export_window_s)
             if export.ok and invalid_reason is None:
                 crossings = prediction.crossings
             elif invalid_reason is None:
                 provisional = prediction.crossings
         phase = self.swing.phase
         pose = BasePose.from_transform(T_world_pelvis)
-        plan = self.planner.update(t_s, crossings, pose, phase)
-        if provisional and not plan.valid and plan.pursuit_base_xy is None and cfg.planner.preposition_laterally:
-            target = provisional_pursuit(provisional, pose, cfg.planner)
+        z0 = cfg.prediction.hit_height_m
+        v_base = self.base_velocity(t_s, pose)
+        plan = self.planner.update(t_s, crossings, pose, phase, hit_height_m=z0, v_world_base_xy=v_base)
+        if provisional and isinstance(plan, NoPlan) and plan.pursuit is None and cfg.planner.preposition_laterally:
+            target = provisional_pursuit(provisional, pose, cfg.planner, z0)
             if target is not None:
-                plan = dataclasses.replace(plan, pursuit_base_xy=target[0], pursuit_yaw_rad=target[1])
+                plan = dataclasses.replace(plan, pursuit=target)
         if invalid_reason is not None:
             # A stale camera invalidates the plan outright (no fallback either): the swing FSM sees none.
-            plan = InterceptPlan.invalid(t_s, (invalid_reason,), phase)
+            plan = NoPlan.because(t_s, (invalid_reason,), phase)
         self.plan_invalidated_reason = invalid_reason
         self.last_plan = PlanCycle(t_s, estimate, prediction, export, plan)
         return self.last_plan
@@ -148,10 +163,11 @@ class PipelineCore:
         estimate = self.filter.predict_to(t_s) if self.filter.initialised else None
         dt = None if self._t_prev_cmd is None else t_s - self._t_prev_cmd
         self._t_prev_cmd = t_s
-        v_base = self._base_velocity.update(t_s, pose.p_world_xy)
+        v_base = self.base_velocity(t_s, pose)
         cmd = compute_task_command(
-            plan, status, estimate, T_world_pelvis, cfg.targets, previous_nav=self._prev_nav, dt_s=dt, v_world_base_xy=v_base
-        )
+            plan, status, estimate, T_world_pelvis, cfg.targets, swing=cfg.swing, limits=cfg.planner.limits,
+            previous_nav=self._prev_nav, dt_s=dt, v_world_base_xy=v_base,
+        )  # fmt: skip
         self._prev_nav = cmd.nav
         message = task_command_to_planner(cmd, cfg.sonic.mapping)
         self.last_command = CommandCycle(t_s, status, tuple(events), cmd, message)
@@ -175,10 +191,17 @@ class PipelineCore:
         return self.last_plan is not None and bool(self.last_plan.plan.valid)
 
 
-def plan_summary(plan: InterceptPlan | None) -> dict | None:
-    """JSON-ready summary of a plan for recording and display."""
+def plan_summary(plan: Plan | None) -> dict | None:
+    """JSON-ready summary of a plan (or NoPlan) for recording and display."""
     if plan is None:
         return None
+    if isinstance(plan, NoPlan):
+        return {
+            "t_plan_s": plan.t_plan_s, "valid": False, "is_fallback": False, "mode": SwingPhase(plan.mode).name,
+            "reasons": list(plan.reasons),
+            "pursuit_base_xy": None if plan.pursuit is None else plan.pursuit.p_world_base_xy,
+            "pursuit_yaw_rad": None if plan.pursuit is None else plan.pursuit.yaw_rad,
+        }  # fmt: skip
     return {
         "t_plan_s": plan.t_plan_s, "t_hit_s": plan.t_hit_s, "valid": bool(plan.valid), "is_fallback": bool(plan.is_fallback),
         "p_world_hit": plan.p_world_hit, "v_world_hit": plan.v_world_hit, "p_world_base_des": plan.p_world_base_des,
@@ -190,9 +213,8 @@ def plan_summary(plan: InterceptPlan | None) -> dict | None:
 def racket_reach_region(kinematics) -> ReachRegion:
     """The right arm's reach region for the racket's string-bed centre (the planner's contact point)."""
     from pipeline.kinematics.reach import ReachConfig, build_reach_region
-    from pipeline.planning.intercept import RACKET_CENTRE_IN_WRIST_M
 
-    sonic_wrist_point_x_m = 0.18  # SONIC's wrist point: wrist_yaw_link + 0.18 m along the hand
-    config = ReachConfig(num_samples=20_000, racket_offset_m=RACKET_CENTRE_IN_WRIST_M[0] - sonic_wrist_point_x_m)
+    # The reach region is sampled at SONIC's wrist point; the racket centre lies this much further along the hand.
+    config = ReachConfig(num_samples=20_000, racket_offset_m=RACKET_CENTRE_IN_WRIST_M[0] - SONIC_RIGHT_WRIST_OFFSET_M[0])
     return build_reach_region(kinematics, config)
 

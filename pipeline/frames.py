@@ -70,3 +70,62 @@ def invert_transform(T: np.ndarray) -> np.ndarray:
     """Inverse of a homogeneous rigid transform (4, 4)."""
     R, t = T[:3, :3], T[:3, 3]
     return make_transform(R.T, -R.T @ t)
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """Cross-product matrix (3, 3) of a vector (3,): skew(w) @ v = w x v."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) [rad] of a rotation matrix (3, 3): axis times angle, angle in [0, pi].
+
+    Taken from the unit quaternion (w >= 0), which stays well conditioned at 0 and near pi."""
+    q = matrix_to_quat_wxyz(R)
+    v = q[1:]
+    s = float(np.linalg.norm(v))
+    if s < 1e-12:
+        return 2.0 * v  # first order: angle ~ 2 |v| about v
+    return (2.0 * float(np.arctan2(s, q[0])) / s) * v
+
+
+def so3_exp(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) of a rotation vector (3,) [rad] (Rodrigues)."""
+    w = np.asarray(w, dtype=float)
+    theta = float(np.linalg.norm(w))
+    W = skew(w)
+    if theta < 1e-8:
+        return np.eye(3) + W + 0.5 * W @ W
+    return np.eye(3) + (np.sin(theta) / theta) * W + ((1.0 - np.cos(theta)) / theta**2) * W @ W
+
+
+def _so3_left_jacobian(w: np.ndarray) -> np.ndarray:
+    """V(w) = I + (1 - cos t) / t^2 W + (t - sin t) / t^3 W^2: maps a twist's linear part to the translation."""
+    theta = float(np.linalg.norm(w))
+    W = skew(w)
+    if theta < 1e-6:
+        return np.eye(3) + 0.5 * W + W @ W / 6.0
+    return np.eye(3) + ((1.0 - np.cos(theta)) / theta**2) * W + ((theta - np.sin(theta)) / theta**3) * W @ W
+
+
+def se3_log(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Twist (v (3,) [m], w (3,) [rad]) with se3_exp(v, w) = T for a rigid transform (4, 4)."""
+    T = np.asarray(T, dtype=float)
+    w = so3_log(T[:3, :3])
+    v = np.linalg.solve(_so3_left_jacobian(w), T[:3, 3])
+    return v, w
+
+
+def se3_exp(v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Rigid transform (4, 4) of the twist (v (3,) [m], w (3,) [rad]) applied for unit time."""
+    w = np.asarray(w, dtype=float)
+    return make_transform(so3_exp(w), _so3_left_jacobian(w) @ np.asarray(v, dtype=float))
+
+
+def interpolate_pose(T_a: np.ndarray, T_b: np.ndarray, s: float) -> np.ndarray:
+    """Pose (4, 4) a fraction s (clipped to [0, 1]) along the SE(3) geodesic from T_a to T_b:
+    T_a exp(s log(T_a^-1 T_b)), a constant screw motion (rotation about and translation along one axis)."""
+    s = min(max(float(s), 0.0), 1.0)
+    T_a = np.asarray(T_a, dtype=float)
+    v, w = se3_log(invert_transform(T_a) @ np.asarray(T_b, dtype=float))
+    return T_a @ se3_exp(s * v, s * w)

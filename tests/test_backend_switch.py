@@ -8,21 +8,12 @@ from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig, ma
 from cyboracket_console.runtime.loops import Runtime, RuntimeCommandError
 from cyboracket_console.runtime.snapshot import SessionState
 from pipeline.config import PipelineConfig
-from pipeline.core import racket_reach_region
 
 
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def reach():
-    backend = SimBackend(SimBackendConfig(perception="truth"))
-    region = racket_reach_region(backend.kinematics)
-    backend.close()
-    return region
 
 
 def test_switch_sim_to_g1_and_back(reach):

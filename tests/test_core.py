@@ -24,7 +24,69 @@ def test_an_uncertain_far_track_moves_the_base_sideways_before_it_can_be_planned
         core.perceive(t, p, R)
     cycle = core.plan(0.11, np.eye(4))
     assert not cycle.export.ok  # still too uncertain to plan a contact on
-    assert not cycle.plan.valid and cycle.plan.pursuit_base_xy is not None
-    assert cycle.plan.pursuit_base_xy[0] == pytest.approx(0.0)  # range is noisy: x left alone
+    assert not cycle.plan.valid and cycle.plan.pursuit is not None
+    p_base_xy = cycle.plan.pursuit.p_world_base_xy
+    assert p_base_xy[0] == pytest.approx(0.0)  # range is noisy: x left alone
     # but it steps to the ball's side (-y), less the racket's 0.7 m reach to the right of the pelvis
-    assert -1.2 < cycle.plan.pursuit_base_xy[1] < -0.2
+    assert -1.2 < p_base_xy[1] < -0.2
+
+
+def _ballistic_track(core, p0, v0, n=30, dt=0.01):
+    """Feed the core a drag-free ballistic track (exact positions, small covariance) up to t = (n - 1) dt."""
+    R = np.diag([0.01**2] * 3)
+    for k in range(n):
+        t = dt * k
+        core.perceive(t, p0 + v0 * t + np.array([0.0, 0.0, -4.9 * t * t]), R)
+    return dt * (n - 1)
+
+
+def test_the_hit_height_z0_moves_the_plan_not_only_the_drawing(core):
+    """prediction.hit_height_m (the "hit height z0" slider) is the one preferred hitting height: raised to
+    1.15 m, the plan takes the contact on that plane of the height band, where it took 0.95 m before."""
+    from pipeline.config import PipelineConfig, replace_path
+
+    heights = {}
+    for z0 in (0.95, 1.15):
+        config = replace_path(PipelineConfig(), "prediction.hit_height_m", z0)
+        core.set_config(config)
+        core.reset()
+        # A high ball that bounces near the robot and rises above 1.25 m: every height of the band is crossed
+        # after the bounce with time to spare, so the height preference decides.
+        t = _ballistic_track(core, np.array([10.0, -0.7, 2.0]), np.array([-10.0, 0.0, 3.5]))
+        plan = core.plan(t, np.eye(4)).plan
+        assert plan.valid, plan.reasons
+        heights[z0] = float(plan.p_world_hit[2])
+    core.set_config(PipelineConfig())
+    assert heights[0.95] == pytest.approx(0.95) and heights[1.15] == pytest.approx(1.15)
+
+
+def test_a_stale_camera_gives_a_no_plan_with_the_reason(core):
+    from pipeline.planning.plan import NoPlan
+
+    core.reset()
+    t = _ballistic_track(core, np.array([9.0, -0.7, 1.6]), np.array([-7.0, 0.0, 2.0]))
+    cycle = core.plan(t, np.eye(4), invalid_reason="camera stale")
+    assert isinstance(cycle.plan, NoPlan) and cycle.plan.reasons == ("camera stale",)
+    assert not hasattr(cycle.plan, "t_hit_s")  # no NaN-filled contact fields to misread
+
+
+def test_the_swing_timing_has_one_field_that_shapes_the_stroke(core):
+    """swing.forward_swing_s is the only copy: the target generator's backswing angle follows it
+    (theta_b = V T / (2 r) grows with the forward-swing time T), there is no targets.swing to drift."""
+    from pipeline.config import PipelineConfig, replace_path
+    from pipeline.planning.stroke import SwingKeyframes
+
+    config = PipelineConfig()
+    assert not hasattr(config.targets, "swing") and not hasattr(config.targets, "limits")
+    core.reset()
+    t = _ballistic_track(core, np.array([9.0, -0.7, 1.6]), np.array([-7.0, 0.0, 2.0]))
+    plan = core.plan(t, np.eye(4)).plan
+    assert plan.valid
+    T_pelvis_world = np.eye(4)
+    short = replace_path(config, "swing.forward_swing_s", 0.1)
+    k_default = SwingKeyframes(plan, T_pelvis_world, config.targets, config.swing)
+    k_short = SwingKeyframes(plan, T_pelvis_world, short.targets, short.swing)
+    if config.targets.backswing_range_rad[0] < k_default.theta_back < config.targets.backswing_range_rad[1]:
+        assert k_short.theta_back == pytest.approx(k_default.theta_back * 0.1 / config.swing.forward_swing_s)
+    else:
+        assert k_short.theta_back <= k_default.theta_back

@@ -4,14 +4,27 @@ import sys
 
 CORE_MODULES = [
     "pipeline.frames",
+    "pipeline.robot",
     "pipeline.court",
     "pipeline.perception.geometry",
     "pipeline.estimation.dynamics",
     "pipeline.estimation.ekf",
     "pipeline.estimation.prediction",
+    # all of planning, the target generator's SE(3) interpolation included (numpy, no pinocchio)
+    "pipeline.planning.plan",
     "pipeline.planning.command",
+    "pipeline.planning.base_motion",
+    "pipeline.planning.impact",
+    "pipeline.planning.intercept",
+    "pipeline.planning.swing",
+    "pipeline.planning.easing",
+    "pipeline.planning.stroke",
+    "pipeline.planning.head",
+    "pipeline.planning.navigation",
+    "pipeline.planning.targets_config",
+    "pipeline.planning.targets",
 ]
-FORBIDDEN = ["viser", "fastapi", "mujoco", "zmq", "uvicorn", "torch", "cv2"]
+FORBIDDEN = ["viser", "fastapi", "mujoco", "zmq", "uvicorn", "torch", "cv2", "pinocchio"]
 
 
 def test_core_imports_no_io_stacks():

@@ -5,19 +5,10 @@ from cyboracket_console.runtime import commands as C
 from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 from cyboracket_console.runtime.faults import FaultError, FaultInjector
 from cyboracket_console.runtime.loops import Runtime
-from pipeline.core import racket_reach_region
 from cyboracket_console.runtime.recording import load_session
 from cyboracket_console.runtime.snapshot import SessionState
 
 P0, V0 = (18.0, -0.3, 1.0), (-12.5, 0.0, 2.5)
-
-
-@pytest.fixture(scope="module")
-def reach():
-    backend = SimBackend(SimBackendConfig(perception="truth"))
-    region = racket_reach_region(backend.kinematics)
-    backend.close()
-    return region
 
 
 @pytest.fixture

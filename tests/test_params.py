@@ -50,12 +50,6 @@ def test_apply_reports_a_stage_invariant_as_param_error():
         DEFAULT_REGISTRY.apply(PipelineConfig(), {"reaction_window_min": 0.5, "reaction_window_max": 0.4})
 
 
-def test_swing_timing_copy_in_targets_follows():
-    new = replace_path(PipelineConfig(), "swing.backswing_s", 0.4)
-    assert new.targets.swing.backswing_s == 0.4
-    assert new.targets.swing.lead_time_s == pytest.approx(0.4 + new.swing.forward_swing_s)
-
-
 def test_bad_paths_raise_config_path_error():
     with pytest.raises(ConfigPathError, match="no field"):
         replace_path(PipelineConfig(), "estimation.nope", 1.0)

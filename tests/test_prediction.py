@@ -44,27 +44,30 @@ def test_post_bounce_crossing_matches_rk4_with_bounce():
     assert pred.landing.t_s == pytest.approx(ts[kb], abs=0.002)
 
 
+WINDOW = (0.08, 1.6)  # reaction window [s] the planner can act on
+
+
 def test_export_gate_reports_each_failed_reason():
     model = BallModel()
     cfg = PredictionConfig()
     x0 = np.array([8.0, 0.0, 1.2, -12.0, 0.0, 1.0])
     pred = rollout(0.0, x0, model, cfg)
     T_world_base = make_transform(np.eye(3), np.array([0.0, 0.0, 0.79]))
-    ok = export_gate(pred, 0.01**2 * np.eye(3), 0.0, T_world_base, cfg)
+    ok = export_gate(pred, 0.01**2 * np.eye(3), 0.0, T_world_base, cfg, WINDOW)
     assert ok.ok and ok.crossing is pred.crossings[0]
-    uncertain = export_gate(pred, 1.0 * np.eye(3), 0.0, T_world_base, cfg)
+    uncertain = export_gate(pred, 1.0 * np.eye(3), 0.0, T_world_base, cfg, WINDOW)
     assert not uncertain.ok and any(r.startswith("covariance") for r in uncertain.reasons)
-    late = export_gate(pred, 0.01**2 * np.eye(3), -5.0, T_world_base, cfg)
+    late = export_gate(pred, 0.01**2 * np.eye(3), -5.0, T_world_base, cfg, WINDOW)
     assert any(r.startswith("timing") for r in late.reasons)
     far_robot = make_transform(rot_z(np.pi / 2), np.array([0.0, 20.0, 0.79]))
-    away = export_gate(pred, 0.01**2 * np.eye(3), 0.0, far_robot, cfg)
+    away = export_gate(pred, 0.01**2 * np.eye(3), 0.0, far_robot, cfg, WINDOW)
     assert any(r.startswith("workspace") for r in away.reasons)
 
 
 def test_no_crossing_is_reported():
     model = BallModel()
     pred = rollout(0.0, np.array([5.0, 0.0, 0.5, -3.0, 0.0, 0.0]), model, PredictionConfig(hit_height_m=1.5))
-    decision = export_gate(pred, 0.01 * np.eye(3), 0.0, np.eye(4), PredictionConfig(hit_height_m=1.5))
+    decision = export_gate(pred, 0.01 * np.eye(3), 0.0, np.eye(4), PredictionConfig(hit_height_m=1.5), WINDOW)
     assert not decision.ok and "no crossing" in decision.reasons[-1]
 
 

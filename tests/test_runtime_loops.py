@@ -9,19 +9,10 @@ from cyboracket_console.params import ParamError
 from cyboracket_console.runtime import commands as C
 from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 from cyboracket_console.runtime.loops import Runtime, RuntimeCommandError
-from pipeline.core import racket_reach_region
 from cyboracket_console.runtime.snapshot import SessionState
 
 # A ball from the far baseline at 13 m/s that bounces around x = 5 m, aimed at the robot's right.
 P0, V0 = (18.0, -0.3, 1.0), (-12.5, 0.0, 2.5)
-
-
-@pytest.fixture(scope="module")
-def reach():
-    backend = SimBackend(SimBackendConfig(perception="truth"))
-    region = racket_reach_region(backend.kinematics)
-    backend.close()
-    return region
 
 
 def make_runtime(reach, tmp_path=None, perception="noisy", seed=0, realtime=False):

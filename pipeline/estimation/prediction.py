@@ -20,7 +20,6 @@ class PredictionConfig:
     horizon_s: how far ahead the rollout runs [s]
     dt_s: rollout step Delta t_pred [s]
     max_pos_sigma_m: export only when sqrt(max eig(P_pos)) is below this [m]
-    reaction_window_s: (min, max) time from now to t_hit that can still be acted on [s]
     workspace_min_base / workspace_max_base: box, in the robot's heading frame centred on the
         pelvis ground point, that a contact must lie in to be exported [m]
     playable_bounces: crossings are reported only until the ball has bounced this often; later ones
@@ -32,7 +31,6 @@ class PredictionConfig:
     horizon_s: float = 1.5
     dt_s: float = 0.01
     max_pos_sigma_m: float = 0.15
-    reaction_window_s: tuple[float, float] = (0.08, 1.6)
     workspace_min_base: tuple[float, float, float] = (-2.0, -4.5, 0.3)
     workspace_max_base: tuple[float, float, float] = (4.0, 4.5, 1.8)
     playable_bounces: int = 1
@@ -42,9 +40,6 @@ class PredictionConfig:
             raise ValueError(f"dt_s and horizon_s must be positive, got {self.dt_s}, {self.horizon_s}")
         if not all(math.isfinite(h) and h > 0 for h in (self.hit_height_m, *self.extra_hit_heights_m)):
             raise ValueError(f"hit heights must be finite and positive, got {self.hit_height_m}, {self.extra_hit_heights_m}")
-        lo, hi = self.reaction_window_s
-        if not 0 <= lo < hi:
-            raise ValueError(f"reaction_window_s must satisfy 0 <= min < max, got {self.reaction_window_s}")
 
 
     @property
@@ -191,8 +186,12 @@ def export_gate(
     now_s: float,
     T_world_base: np.ndarray,
     config: PredictionConfig,
+    reaction_window_s: tuple[float, float],
 ) -> ExportDecision:
     """Export the earliest crossing that passes covariance, reaction-window and workspace checks.
+
+    reaction_window_s: (min, max) time from now to t_hit [s] that the planner can still act on (the
+    planner's own window, PlannerConfig.export_window_s, so that the gate and the planner agree).
 
     When none passes, the reasons of the earliest failing crossing are reported.
     """
@@ -205,7 +204,9 @@ def export_gate(
     R_wb, t_wb = T_world_base[:3, :3], T_world_base[:3, 3]
     yaw = math.atan2(R_wb[1, 0], R_wb[0, 0])
     cy, sy = math.cos(yaw), math.sin(yaw)
-    lo_w, hi_w = config.reaction_window_s
+    lo_w, hi_w = (float(x) for x in reaction_window_s)
+    if not 0.0 <= lo_w < hi_w:
+        raise ValueError(f"export_gate: reaction_window_s must satisfy 0 <= min < max, got {reaction_window_s!r}")
     lo_b, hi_b = np.asarray(config.workspace_min_base), np.asarray(config.workspace_max_base)
     first_reasons: list[str] | None = None
     for crossing in prediction.crossings:

@@ -15,6 +15,8 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from pipeline.robot import SONIC_HEAD_OFFSET_M, SONIC_LEFT_WRIST_OFFSET_M, SONIC_RIGHT_WRIST_OFFSET_M
+
 Side = Literal["left", "right"]
 
 G1_JOINT_NAMES: tuple[str, ...] = (
@@ -35,9 +37,9 @@ _ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wris
 # SONIC's VR 3-point targets: (parent body, offset in the body frame [m]).
 SONIC_VR_POINTS: MappingProxyType[str, tuple[str, tuple[float, float, float]]] = MappingProxyType(
     {
-        "sonic_left_wrist": ("left_wrist_yaw_link", (0.18, -0.025, 0.0)),
-        "sonic_right_wrist": ("right_wrist_yaw_link", (0.18, 0.025, 0.0)),
-        "sonic_head": ("torso_link", (0.0, 0.0, 0.35)),
+        "sonic_left_wrist": ("left_wrist_yaw_link", SONIC_LEFT_WRIST_OFFSET_M),
+        "sonic_right_wrist": ("right_wrist_yaw_link", SONIC_RIGHT_WRIST_OFFSET_M),
+        "sonic_head": ("torso_link", SONIC_HEAD_OFFSET_M),
     }
 )
 

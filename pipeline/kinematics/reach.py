@@ -1,6 +1,6 @@
 """Reachable region of the right-arm contact point in the pelvis frame, as a voxel occupancy grid.
 
-The contact point is SONIC's right VR wrist point (right_wrist_yaw_link + (0.18, 0.025, 0)), moved
+The contact point is SONIC's right VR wrist point (right_wrist_yaw_link + pipeline.robot.SONIC_RIGHT_WRIST_OFFSET_M), moved
 ``racket_offset_m`` along the hand's +x axis for a racket. The region is sampled with forward
 kinematics over the right arm's 7 joints (and the 3 waist joints) within their limits, with the legs
 at zero and the pelvis fixed. The planner uses ``contains`` / ``distance_outside`` to decide whether

@@ -238,13 +238,12 @@ def predict_pursuit(
     t_s: float,
     limits: BaseMotionLimits,
     arrive_tolerance_m: float = 0.05,
-    brake_for_latency: bool = True,
     dt_s: float = 0.01,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Planar position and velocity (2,), (2,) [m, m/s] of the base ``t_s`` seconds from now, when it pursues
-    ``p_world_to_xy`` under targets.nav_command's law: towards the target at min(v_max, sqrt(2 a (d - tol))),
+    ``p_world_to_xy`` under navigation.nav_command's law: towards the target at min(v_max, sqrt(2 a (d - tol))),
     that velocity reached under the acceleration limit and taking effect ``limits.command_latency_s`` after it
-    is commanded (the base holds v_world_xy, None: rest, through the first latency); with brake_for_latency the
+    is commanded (the base holds v_world_xy, None: rest, through the first latency); the
     braking distance is shortened by the base's speed towards the target times the latency, as nav_command does.
 
     Unlike reachable_pose this keeps what the feasibility check ignores: a base running at the target too fast
@@ -270,8 +269,7 @@ def predict_pursuit(
         d = math.hypot(dx, dy)
         if d > arrive_tolerance_m:
             d_brake = d - arrive_tolerance_m
-            if brake_for_latency:
-                d_brake -= max((vx * dx + vy * dy) / d, 0.0) * limits.command_latency_s
+            d_brake -= max((vx * dx + vy * dy) / d, 0.0) * limits.command_latency_s
             s = min(v_max, math.sqrt(2.0 * a_max * max(d_brake, 0.0))) / d
             cmd = (dx * s, dy * s)
         else:

@@ -7,6 +7,13 @@ from enum import IntEnum
 
 import numpy as np
 
+from pipeline.robot import RUN_MAX_MPS, SLOW_WALK_MAX_MPS, SLOW_WALK_MIN_MPS, WALK_MAX_MPS
+
+__all__ = [
+    "RUN_MAX_MPS", "SLOW_WALK_MAX_MPS", "SLOW_WALK_MIN_MPS", "WALK_MAX_MPS", "LocomotionMode", "NavCommand",
+    "TaskSpaceCommand", "mode_for_speed",
+]
+
 
 class LocomotionMode(IntEnum):
     """SONIC's locomotion modes used by this project (the `mode` field of the planner topic)."""
@@ -17,11 +24,7 @@ class LocomotionMode(IntEnum):
     RUN = 3
 
 
-# SONIC's speed bands [m/s]: slow walk 0.1-0.8, walk 0.8-2.5, run 2.5-7.5.
-SLOW_WALK_MIN_MPS = 0.1
-SLOW_WALK_MAX_MPS = 0.8
-WALK_MAX_MPS = 2.5
-RUN_MAX_MPS = 7.5
+# SONIC's speed bands [m/s] (slow walk 0.1-0.8, walk 0.8-2.5, run 2.5-7.5) live in pipeline.robot.
 
 
 def mode_for_speed(speed_mps: float, idle_below_mps: float = SLOW_WALK_MIN_MPS) -> LocomotionMode:
@@ -63,8 +66,8 @@ class TaskSpaceCommand:
     """u_plan = (T_head, T_wrist^L, T_wrist^R, h_base, u_nav).
 
     The three poses are SONIC's VR 3-point targets expressed in the current pelvis (root)
-    frame, as homogeneous transforms (4, 4): the "head" point is torso_link + (0, 0, 0.35)
-    and the wrist points are the wrist_yaw_link bodies + (0.18, -/+0.025, 0) (SONIC's offsets).
+    frame, as homogeneous transforms (4, 4): the "head" point is torso_link + SONIC_HEAD_OFFSET_M
+    and the wrist points are the wrist_yaw_link bodies + SONIC_LEFT/RIGHT_WRIST_OFFSET_M (pipeline.robot).
 
     T_pelvis_head: head (torso) target pose (4, 4)
     T_pelvis_left_wrist: left wrist target pose (4, 4)

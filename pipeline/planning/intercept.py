@@ -31,8 +31,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from types import MappingProxyType
-from typing import Protocol
+from typing import NamedTuple
 
 import numpy as np
 
@@ -40,46 +39,17 @@ from pipeline.court import Court
 from pipeline.frames import rot_z, wrap_angle
 from pipeline.planning.base_motion import BaseMotionLimits, BasePose, check_base_motion, reachable_pose
 from pipeline.planning.impact import ImpactConfig, ImpactModelError, plan_return_slowest, racket_orientation
-from pipeline.planning.swing import SwingPhase
+from pipeline.planning.plan import CrossingLike, InterceptPlan, NoPlan, Plan, Pursuit, ReachRegion, SwingPhase
+from pipeline.robot import CONTACT_ARM_POSTURE, CONTACT_TEMPLATE_M, NOMINAL_PELVIS_HEIGHT_M, RACKET_CENTRE_IN_WRIST_M
 
 log = logging.getLogger(__name__)
 
-# Right-arm contact posture [rad] (forehand, racket face towards +x, shaft pointing to the right).
-CONTACT_ARM_POSTURE: MappingProxyType[str, float] = MappingProxyType(
-    {
-        "right_shoulder_pitch_joint": -0.83,
-        "right_shoulder_roll_joint": -0.31,
-        "right_shoulder_yaw_joint": -0.53,
-        "right_elbow_joint": 0.67,
-        "right_wrist_roll_joint": -0.02,
-        "right_wrist_pitch_joint": 0.24,
-        "right_wrist_yaw_joint": -1.17,
-    }
-)
-# Centre of the string bed in right_wrist_yaw_link [m]: sim.racket.RacketConfig's default
-# grip_offset + handle_length + head_length / 2 (checked in tests/test_intercept.py).
-RACKET_CENTRE_IN_WRIST_M: tuple[float, float, float] = (0.44, 0.0, 0.0)
-# r_hit: racket centre in the pelvis frame at CONTACT_ARM_POSTURE (other joints at the ready
-# stance), from G1Kinematics forward kinematics of Unitree's MJCF (checked in the tests).
-CONTACT_TEMPLATE_M: tuple[float, float, float] = (0.3359, -0.6976, 0.1647)
-NOMINAL_PELVIS_HEIGHT_M = 0.793
-
-
-class ReachRegion(Protocol):
-    """Reachable region of the racket contact point, points given in the pelvis frame [m]."""
-
-    def contains(self, p_pelvis: np.ndarray) -> bool: ...
-
-    def distance_outside(self, p_pelvis: np.ndarray) -> float: ...
-
-
-class CrossingLike(Protocol):
-    """A hit-plane crossing from the rollout (pipeline.estimation.prediction.Crossing)."""
-
-    t_s: float
-    p_world: np.ndarray
-    v_world: np.ndarray
-    after_bounce: bool
+# Re-exported for the modules that imported them from here (sim.executor reads the contact posture).
+__all__ = [
+    "CONTACT_ARM_POSTURE", "CONTACT_TEMPLATE_M", "NOMINAL_PELVIS_HEIGHT_M", "RACKET_CENTRE_IN_WRIST_M", "CrossingLike",
+    "InterceptPlan", "InterceptPlanner", "NoPlan", "PlannerConfig", "ReachRegion", "base_placement",
+    "contact_template_from_kinematics", "desired_yaw", "provisional_pursuit",
+]  # fmt: skip
 
 
 def contact_template_from_kinematics(
@@ -94,35 +64,31 @@ def contact_template_from_kinematics(
 class PlannerConfig:
     """Interception planner parameters.
 
-    reaction_window_s: (t_min, t_max) for t_hit - now of a new candidate [s]
+    The preferred hitting height is the hit plane z0 (PredictionConfig.hit_height_m), handed to
+    InterceptPlanner.update; the base velocity is measured once by the core and handed in too.
+
+    reaction_window_s: (t_min, t_max) for t_hit - now of a new candidate, 0 <= t_min < t_max [s]; the export
+        gate lets a track through from keep_min_lead_s to t_max (the leads this planner can still use)
+    keep_min_lead_s: t_min for the crossing of the current plan (lets a committed swing keep refining),
+        in [0, t_min] [s]
     preposition_laterally: while the export gate still holds a far, depth-noisy track back, step the base
         sideways to where the predicted contact needs it (provisional_pursuit) [-]
-    keep_min_lead_s: t_min for the crossing of the current plan (lets a committed swing keep refining) [s]
     r_hit_m: contact template r_hit, contact point from the pelvis in the heading frame (3,) [m]
-    nominal_pelvis_height_m / min_pelvis_height_m: standing and lowest allowed pelvis height [m]
-    net_yaw_rad: heading that faces the net [rad]; yaw_band_rad: allowed deviation from it [rad]
+    nominal_pelvis_height_m / min_pelvis_height_m: standing and lowest allowed pelvis height,
+        0 < min <= nominal [m]
+    net_yaw_rad: heading that faces the net [rad]; yaw_band_rad: allowed deviation from it, >= 0 [rad]
     prefer_after_bounce: try post-bounce crossings before pre-bounce ones [-]
     allow_pre_bounce: consider pre-bounce (volley) crossings at all [-]
-    base_court_margin_m: the base target must lie in the robot's half widened by this [m]
+    base_court_margin_m: the base target must lie in the robot's half widened by this, >= 0 [m]
     replan_position_m / replan_time_s: a matched crossing replaces the plan only beyond these [m, s]
     match_time_tolerance_s: a crossing within this of the plan's t_hit is the same contact [s]
     fallback_max_age_s: how long after the last valid cycle the fallback plan may be used [s]
-    nominal_hit_height_m: the contact template's own height, preferred when several fit [m]
     margin_cap_s: base-time margin beyond which a candidate counts as "enough time" [s]
-    height_weight_s_per_m: score lost per metre away from the nominal hitting height [s/m]; 2.0: a contact 0.3 m
-        below the nominal costs more than the capped base-time margin, so a low crossing is taken only when
-        no nearer one is feasible (returns from 0.65 m were 79 % against 93-99 % from 0.95-1.25 m; 80 paired
-        noisy trials, 1.0 -> 2.0, seeds 0 / 2 / 3: hit 96.2 / 96.2 / 97.5 -> 97.5 / 96.2 / 98.8 %, return
-        85.0 / 90.0 / 87.5 -> 87.5 / 92.5 / 88.8 %)
+    height_weight_s_per_m: score lost per metre away from the hit plane z0, >= 0 [s/m]
     swing_axis_m: a point of the vertical axis the stroke turns the racket about (the waist yaw), pelvis
-        frame [m]: the racket moves along z x (r_hit - axis) at contact (pipeline.planning.targets)
-    use_base_velocity: judge base moves from the base's current velocity (given, or from successive poses),
-        not from rest [-]. On since the base keeps pursuing a contact that turned infeasible mid-approach
-        (targets.compute_task_command): judged from rest, a base already running at 2-3 m/s towards a far
-        contact was declared too slow, and the plan dropped (80 paired standard noisy trials, seeds 0 / 1:
-        hit 87.5 / 87.5 -> 88.8 / 90.0 %, return 80.0 / 70.0 -> 81.2 / 77.5 %, `late` 11 -> 0)
-    base_velocity_max_dt_s: poses further apart than this give no velocity estimate [s]
-    limits: base motion limits; impact: racket model and return target; court: court geometry
+        frame [m]: the racket moves along z x (r_hit - axis) at contact (pipeline.planning.stroke)
+    limits: base motion limits (the one copy: navigation saturates u_nav with it too); impact: racket model
+        and return target; court: court geometry
     """
 
     reaction_window_s: tuple[float, float] = (0.25, 1.6)
@@ -140,9 +106,6 @@ class PlannerConfig:
     replan_time_s: float = 0.02
     match_time_tolerance_s: float = 0.15
     fallback_max_age_s: float = 0.3
-    use_base_velocity: bool = True
-    base_velocity_max_dt_s: float = 0.25
-    nominal_hit_height_m: float = 0.95
     margin_cap_s: float = 0.25
     height_weight_s_per_m: float = 2.0
     swing_axis_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -154,67 +117,19 @@ class PlannerConfig:
         t_min, t_max = self.reaction_window_s
         if not 0.0 <= t_min < t_max:
             raise ValueError(f"PlannerConfig.reaction_window_s must satisfy 0 <= t_min < t_max, got {self.reaction_window_s!r}")
+        if not 0.0 <= self.keep_min_lead_s <= t_min:
+            raise ValueError(f"PlannerConfig.keep_min_lead_s must lie in [0, t_min = {t_min}] s, got {self.keep_min_lead_s!r}")
         if not 0.0 < self.min_pelvis_height_m <= self.nominal_pelvis_height_m:
             raise ValueError("PlannerConfig needs 0 < min_pelvis_height_m <= nominal_pelvis_height_m")
 
+    @property
+    def export_window_s(self) -> tuple[float, float]:
+        """The leads t_hit - now [s] any crossing can be planned on (the current plan's included): the export
+        gate's reaction window."""
+        return (self.keep_min_lead_s, self.reaction_window_s[1])
+
 
 _NAN3 = np.full(3, np.nan)
-
-
-@dataclass(frozen=True, kw_only=True)
-class InterceptPlan:
-    """Pi_t = (t_hit, p_hit, p_base_des, psi_des, d_swing, m_t, valid) plus what the later stages need.
-
-    t_plan_s: planning time [s]; t_hit_s: contact time [s]
-    p_world_hit, v_world_hit: ball position and velocity at contact (3,) [m, m/s]
-    p_world_base_des: base (pelvis) target on the ground, z = 0 (3,) [m]; psi_des_rad: target heading [rad]
-    base_height_m: pelvis height for the contact [m]
-    d_swing_world: unit racket-velocity direction at contact (3,)
-    n_world_racket: unit string normal at contact (3,); R_world_racket: racket frame, x = n (3, 3)
-    racket_speed_mps: racket speed at contact [m/s]; v_world_out: intended outgoing ball velocity (3,) [m/s]
-    mode: swing phase the plan was made in (m_t); valid: dynamically feasible
-    reasons: why invalid (or, for a fallback, why the fresh candidates failed)
-    crossing_index: index in the crossing list (-1 if none); after_bounce: contact after the bounce
-    required_base_speed_mps: smallest peak base speed that arrives in time [m/s]
-    t_base_required_s: time the base move needs, latency included [s]
-    is_fallback: this is the most recent valid plan re-issued while no fresh candidate is valid
-    pursuit_base_xy, pursuit_yaw_rad: on an invalid plan, the base target (2,) [m] and heading [rad] of the
-        candidate whose contact came nearest the arm's reach: the base heads there while no plan is valid,
-        so that a ball out of reach now comes within reach as the base closes in (None: no candidate)
-    """
-
-    t_plan_s: float
-    t_hit_s: float
-    p_world_hit: np.ndarray
-    v_world_hit: np.ndarray
-    p_world_base_des: np.ndarray
-    psi_des_rad: float
-    base_height_m: float
-    d_swing_world: np.ndarray
-    n_world_racket: np.ndarray
-    R_world_racket: np.ndarray
-    racket_speed_mps: float
-    v_world_out: np.ndarray
-    mode: SwingPhase
-    valid: bool
-    reasons: tuple[str, ...] = ()
-    crossing_index: int = -1
-    after_bounce: bool = False
-    required_base_speed_mps: float = math.nan
-    t_base_required_s: float = math.nan
-    is_fallback: bool = False
-    pursuit_base_xy: np.ndarray | None = None
-    pursuit_yaw_rad: float = math.nan
-
-    @classmethod
-    def invalid(cls, t_plan_s: float, reasons: Sequence[str], mode: SwingPhase = SwingPhase.READY) -> InterceptPlan:
-        """A plan that says there is nothing to intercept, with the reasons."""
-        return cls(
-            t_plan_s=t_plan_s, t_hit_s=math.nan, p_world_hit=_NAN3, v_world_hit=_NAN3, p_world_base_des=_NAN3,
-            psi_des_rad=math.nan, base_height_m=math.nan, d_swing_world=_NAN3, n_world_racket=_NAN3,
-            R_world_racket=np.full((3, 3), np.nan), racket_speed_mps=math.nan, v_world_out=_NAN3,
-            mode=mode, valid=False, reasons=tuple(reasons),
-        )  # fmt: skip
 
 
 def desired_yaw(p_world_hit: np.ndarray, v_world_hit: np.ndarray, config: PlannerConfig) -> float:
@@ -241,20 +156,31 @@ def base_placement(p_world_hit: np.ndarray, psi_des_rad: float, config: PlannerC
     return np.array([p_base[0], p_base[1], 0.0]), height
 
 
-def provisional_pursuit(crossings: Sequence[CrossingLike], pose: BasePose, config: PlannerConfig) -> tuple[np.ndarray, float] | None:
+def provisional_pursuit(
+    crossings: Sequence[CrossingLike], pose: BasePose, config: PlannerConfig, hit_height_m: float
+) -> Pursuit | None:
     """Sideways base target (2,) [m] and heading [rad] for a track too uncertain to plan on, or None.
 
     A far ball's range (depth) is noisy but its bearing is not: the lateral position of the predicted
     contact is known long before its distance and time are. The base keeps its x and takes the y that the
-    post-bounce crossing nearest the nominal hitting height needs (the earliest of those)."""
+    post-bounce crossing nearest the hit plane z0 = hit_height_m [m] needs (the earliest of those)."""
     after = [c for c in crossings if c.after_bounce and float(c.v_world[0]) < 0.0]
     if not after:
         return None
-    best = min(after, key=lambda c: (round(abs(float(c.p_world[2]) - config.nominal_hit_height_m), 3), float(c.t_s)))
+    best = min(after, key=lambda c: (round(abs(float(c.p_world[2]) - hit_height_m), 3), float(c.t_s)))
     p_hit, v_hit = np.asarray(best.p_world, dtype=float), np.asarray(best.v_world, dtype=float)
     psi = desired_yaw(p_hit, v_hit, config)
     p_base, _ = base_placement(p_hit, psi, config)
-    return np.array([pose.x_m, float(p_base[1])]), psi
+    return Pursuit(np.array([pose.x_m, float(p_base[1])]), psi)
+
+
+class _Candidate(NamedTuple):
+    """A crossing judged by InterceptPlanner._evaluate: the plan (None when infeasible), the reasons against
+    it, and, when only the arm's reach failed, the base target to pursue meanwhile."""
+
+    plan: InterceptPlan | None
+    reasons: tuple[str, ...]
+    pursuit: tuple[bool, float, Pursuit] | None = None  # (after bounce, distance outside the reach [m], target)
 
 
 class InterceptPlanner:
@@ -266,32 +192,12 @@ class InterceptPlanner:
         self.current: InterceptPlan | None = None
         self.fallback: InterceptPlan | None = None
         self._t_last_valid = -math.inf
-        self._v: np.ndarray | None = None
-        self._pursuit: list[tuple[bool, float, np.ndarray, float]] = []
-        self._last_pose: tuple[float, np.ndarray] | None = None
-        self._v_base_xy: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Forget the current and fallback plans and the base velocity estimate."""
+        """Forget the current and fallback plans."""
         self.current = None
         self.fallback = None
         self._t_last_valid = -math.inf
-        self._last_pose = None
-        self._v_base_xy = None
-
-    def _base_velocity(self, t_s: float, pose: BasePose, v_world_base_xy: np.ndarray | None) -> np.ndarray | None:
-        """The base's planar velocity (2,) [m/s]: the given one, else the finite difference of the last two
-        poses when they are at most base_velocity_max_dt_s apart (None: unknown, the base counts as at rest)."""
-        if v_world_base_xy is not None:
-            self._v_base_xy = np.asarray(v_world_base_xy, dtype=float)[:2].copy()
-        else:
-            last = self._last_pose
-            if last is not None and 0.0 < t_s - last[0] <= self.config.base_velocity_max_dt_s:
-                self._v_base_xy = (pose.p_world_xy - last[1]) / (t_s - last[0])
-            elif last is None or t_s - last[0] > self.config.base_velocity_max_dt_s:
-                self._v_base_xy = None
-        self._last_pose = (float(t_s), pose.p_world_xy)
-        return self._v_base_xy
 
     def update(
         self,
@@ -299,20 +205,23 @@ class InterceptPlanner:
         crossings: Sequence[CrossingLike],
         base_pose: BasePose,
         phase: SwingPhase = SwingPhase.READY,
+        *,
+        hit_height_m: float,
         v_world_base_xy: np.ndarray | None = None,
-    ) -> InterceptPlan:
+    ) -> Plan:
         """Plan for this cycle at time t_s [s] from the rollout's crossings and the current base pose.
 
-        v_world_base_xy: the base's planar velocity (2,) [m/s]; None = estimated from successive poses."""
+        hit_height_m: the hit plane z0 [m], the preferred contact height when several crossings fit;
+        v_world_base_xy: the base's measured planar velocity (2,) [m/s] (None: unknown, judged from rest)."""
+        v = None if v_world_base_xy is None else np.asarray(v_world_base_xy, dtype=float)[:2]
         reasons: list[str] = []
-        v = self._base_velocity(t_s, base_pose, v_world_base_xy)
-        self._v = v if self.config.use_base_velocity else None
-        self._pursuit: list[tuple[bool, float, np.ndarray, float]] = []
+        pursuits: list[tuple[bool, float, Pursuit]] = []
         cur = self.current
         if cur is not None:
             match = self._match(cur, crossings)
             if match is not None:
-                plan, why = self._evaluate(t_s, match, crossings[match], base_pose, phase, keep=True)
+                cand = self._evaluate(t_s, match, crossings[match], base_pose, phase, v, keep=True)
+                plan = cand.plan
                 if plan is not None:
                     moved = float(np.linalg.norm(plan.p_world_hit - cur.p_world_hit))
                     if moved > self.config.replan_position_m or abs(plan.t_hit_s - cur.t_hit_s) > self.config.replan_time_s:
@@ -320,18 +229,22 @@ class InterceptPlanner:
                     else:
                         cur = self._accept(t_s, dataclasses.replace(cur, mode=phase, crossing_index=match), replaced=False)
                     return cur
-                reasons.extend(why)
+                reasons.extend(cand.reasons)
+                if cand.pursuit is not None:
+                    pursuits.append(cand.pursuit)
             else:
                 reasons.append("crossing of the current plan no longer predicted")
         best, best_key = None, None
         for index in self._order(crossings):
-            plan, why = self._evaluate(t_s, index, crossings[index], base_pose, phase, keep=False)
-            if plan is None:
-                reasons.extend(why)
+            cand = self._evaluate(t_s, index, crossings[index], base_pose, phase, v, keep=False)
+            if cand.plan is None:
+                reasons.extend(cand.reasons)
+                if cand.pursuit is not None:
+                    pursuits.append(cand.pursuit)
                 continue
-            key = self._score(plan)
+            key = self._score(cand.plan, hit_height_m)
             if best_key is None or key > best_key:
-                best, best_key = plan, key
+                best, best_key = cand.plan, key
         if best is not None:
             return self._accept(t_s, self._finish(best), replaced=cur is not None)
         if not crossings:
@@ -342,12 +255,12 @@ class InterceptPlanner:
         fb = self.fallback
         if fb is not None and t_s - self._t_last_valid <= self.config.fallback_max_age_s and fb.t_hit_s > t_s:
             return dataclasses.replace(fb, mode=phase, is_fallback=True, reasons=tuple(reasons))
-        invalid = InterceptPlan.invalid(t_s, reasons, phase)
-        if self._pursuit:
+        pursuit = None
+        if pursuits:
             # Post-bounce candidates first, then the one whose contact lies nearest the reach region.
-            _, _, p_base, psi = min(self._pursuit, key=lambda c: (not c[0], c[1]))
-            invalid = dataclasses.replace(invalid, pursuit_base_xy=p_base[:2].copy(), pursuit_yaw_rad=psi)
-        return invalid
+            _, _, target = min(pursuits, key=lambda c: (not c[0], c[1]))
+            pursuit = Pursuit(target.p_world_base_xy[:2].copy(), target.yaw_rad)
+        return NoPlan.because(t_s, reasons, phase, pursuit)
 
     # --- internals -----------------------------------------------------------------------------------
     def _accept(self, t_s: float, plan: InterceptPlan, replaced: bool) -> InterceptPlan:
@@ -358,12 +271,12 @@ class InterceptPlanner:
         self._t_last_valid = t_s
         return plan
 
-    def _score(self, plan: InterceptPlan) -> tuple[bool, float]:
+    def _score(self, plan: InterceptPlan, hit_height_m: float) -> tuple[bool, float]:
         """Ranking of a feasible candidate: post-bounce first (when preferred), then the time margin the base
-        move leaves (capped: beyond it more time does not matter) less a penalty away from the nominal height."""
+        move leaves (capped: beyond it more time does not matter) less a penalty away from the hit plane z0."""
         cfg = self.config
         margin = (plan.t_hit_s - plan.t_plan_s) - plan.t_base_required_s
-        score = min(margin, cfg.margin_cap_s) - cfg.height_weight_s_per_m * abs(float(plan.p_world_hit[2]) - cfg.nominal_hit_height_m)
+        score = min(margin, cfg.margin_cap_s) - cfg.height_weight_s_per_m * abs(float(plan.p_world_hit[2]) - hit_height_m)
         return (plan.after_bounce if cfg.prefer_after_bounce else True, score)
 
     def _match(self, cur: InterceptPlan, crossings: Sequence[CrossingLike]) -> int | None:
@@ -385,43 +298,43 @@ class InterceptPlanner:
         return idx
 
     def _evaluate(
-        self, t_s: float, index: int, c: CrossingLike, pose: BasePose, phase: SwingPhase, keep: bool
-    ) -> tuple[InterceptPlan | None, list[str]]:
+        self, t_s: float, index: int, c: CrossingLike, pose: BasePose, phase: SwingPhase, v: np.ndarray | None,
+        keep: bool,
+    ) -> _Candidate:  # fmt: skip
         cfg = self.config
         tag = f"crossing {index} ({'after' if c.after_bounce else 'before'} bounce)"
         lead = float(c.t_s) - t_s
         t_min = cfg.keep_min_lead_s if keep else cfg.reaction_window_s[0]
         t_max = cfg.reaction_window_s[1]
         if not t_min <= lead <= t_max:
-            return None, [f"{tag}: t_hit - now = {lead:.3f} s outside the reaction window [{t_min:.2f}, {t_max:.2f}] s"]
+            return _Candidate(None, (f"{tag}: t_hit - now = {lead:.3f} s outside the reaction window [{t_min:.2f}, {t_max:.2f}] s",))
         p_hit = np.asarray(c.p_world, dtype=float)
         v_hit = np.asarray(c.v_world, dtype=float)
         if v_hit[0] >= 0.0:
-            return None, [f"{tag}: ball moving away from the robot (v_x = {v_hit[0]:.2f} m/s)"]
+            return _Candidate(None, (f"{tag}: ball moving away from the robot (v_x = {v_hit[0]:.2f} m/s)",))
         psi = desired_yaw(p_hit, v_hit, cfg)
         p_base, height = base_placement(p_hit, psi, cfg)
         if not cfg.court.in_robot_half(float(p_base[0]), float(p_base[1]), margin_m=cfg.base_court_margin_m):
-            return None, [f"{tag}: base target ({p_base[0]:.2f}, {p_base[1]:.2f}) m outside the robot's half + margin"]
-        motion = check_base_motion(pose, p_base[:2], psi, lead, cfg.limits, self._v)
+            return _Candidate(None, (f"{tag}: base target ({p_base[0]:.2f}, {p_base[1]:.2f}) m outside the robot's half + margin",))
+        motion = check_base_motion(pose, p_base[:2], psi, lead, cfg.limits, v)
         at = BasePose(float(p_base[0]), float(p_base[1]), psi)
         if not motion.feasible:
-            at = reachable_pose(pose, p_base[:2], psi, lead, cfg.limits, self._v)
+            at = reachable_pose(pose, p_base[:2], psi, lead, cfg.limits, v)
         p_pelvis_hit = rot_z(at.yaw_rad).T @ (p_hit - np.array([at.x_m, at.y_m, height]))
         if not self.reach.contains(p_pelvis_hit):
             outside = float(self.reach.distance_outside(p_pelvis_hit))
             why = f"{tag}: contact {outside:.2f} m outside the arm's reach from the pelvis pose reachable in time"
-            self._pursuit.append((bool(c.after_bounce), outside, p_base, psi))
             if not motion.feasible:
                 why += f" (base needs {motion.t_required_s:.2f} s for {motion.distance_m:.2f} m, {lead:.2f} s left)"
-            return None, [why]
+            return _Candidate(None, (why,), (bool(c.after_bounce), outside, Pursuit(p_base, psi)))
         plan = InterceptPlan(
             t_plan_s=t_s, t_hit_s=float(c.t_s), p_world_hit=p_hit.copy(), v_world_hit=v_hit.copy(),
             p_world_base_des=p_base, psi_des_rad=psi, base_height_m=height, d_swing_world=_NAN3,
             n_world_racket=_NAN3, R_world_racket=np.full((3, 3), np.nan), racket_speed_mps=math.nan,
-            v_world_out=_NAN3, mode=phase, valid=True, crossing_index=index, after_bounce=bool(c.after_bounce),
+            v_world_out=_NAN3, mode=phase, crossing_index=index, after_bounce=bool(c.after_bounce),
             required_base_speed_mps=motion.required_peak_speed_mps, t_base_required_s=motion.t_required_s,
         )  # fmt: skip
-        return plan, []
+        return _Candidate(plan, ())
 
     def swing_direction(self, psi_rad: float) -> np.ndarray:
         """World direction (3,) of the racket at contact for a base heading: the stroke turns the template's

@@ -22,36 +22,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
 from typing import TYPE_CHECKING, NamedTuple
 
 from pipeline.frames import wrap_angle
+from pipeline.planning.plan import SwingPhase
 
 if TYPE_CHECKING:
     from pipeline.planning.base_motion import BasePose
-    from pipeline.planning.intercept import InterceptPlan
+    from pipeline.planning.plan import InterceptPlan, Plan
 
-
-class SwingPhase(IntEnum):
-    """Execution phase; COCK, CONTACT and FOLLOW_THROUGH are the sub-phases of the paper's SWING mode."""
-
-    READY = 0
-    APPROACH = 1
-    COCK = 2
-    CONTACT = 3
-    FOLLOW_THROUGH = 4
-    RECOVER = 5
-    STOPPED = 6
-
-    @property
-    def is_swinging(self) -> bool:
-        """True in COCK, CONTACT and FOLLOW_THROUGH."""
-        return self in (SwingPhase.COCK, SwingPhase.CONTACT, SwingPhase.FOLLOW_THROUGH)
-
-    @property
-    def paper_mode(self) -> str:
-        """The paper's m_t: APPROACH, SWING or RECOVER (READY and STOPPED map to themselves)."""
-        return "SWING" if self.is_swinging else self.name
+__all__ = ["SwingConfig", "SwingEvent", "SwingPhase", "SwingStateMachine", "SwingStatus", "SwingTimeline", "make_timeline"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -70,15 +50,12 @@ class SwingConfig:
     min_ball_separation_s: a plan whose t_hit is this close to the last contact is the same ball [s]
     refine_in_contact: keep refining the contact geometry from the plan during the forward swing [-];
         off freezes it at the cock pose, so the arm stays rigid while the waist drives the stroke (a
-        refinement in the last 0.2 s re-solves a torque-saturated arm mid-stroke and turns the face: 80
-        paired noisy trials, return 71.2 -> 76.2 % on seed 0, 56.2 -> 65.0 % on seed 1)
+        refinement in the last forward_swing_s re-solves a torque-saturated arm mid-stroke and turns the face)
     last_chance_margin_s: once t_hit - now <= forward_swing_s + min_backswing_s + this, a valid plan is
         committed even with the base outside tolerance: the planner has found the contact within the
-        arm's reach from where the base gets to, and waiting longer only leaves no swing at all [s]. 0.15
-        leaves a 0.3 s backswing: a commit squeezed to the 0.15 s minimum left the arm lagging its keyframes
-        into the forward swing, the racket 0.1-0.5 m high at contact (80 paired noisy trials, seeds 0 / 1,
-        0.03 -> 0.15: hit 88.8 / 90.0 -> 92.5 / 96.2 %, return 81.2 / 77.5 -> 88.8 / 80.0 %; 0.3, a commit
-        always at the full lead: hit 93.8 / 100 %, return 83.8 / 76.2 %)
+        arm's reach from where the base gets to, and waiting longer only leaves no swing at all, >= 0 [s]
+
+    docs/BENCHMARKS.md ("Why the defaults") has the trials behind refine_in_contact and last_chance_margin_s.
     """
 
     backswing_s: float = 0.45
@@ -164,9 +141,9 @@ class SwingStateMachine:
         self.__init__(self.config)
 
     def step(
-        self, t_s: float, plan: InterceptPlan | None, base_pose: BasePose, *, estop: bool = False
+        self, t_s: float, plan: Plan | None, base_pose: BasePose, *, estop: bool = False
     ) -> tuple[SwingStatus, list[SwingEvent]]:
-        """Advance to time t_s [s] given the active plan (None or invalid when there is none)."""
+        """Advance to time t_s [s] given the active plan (None or a NoPlan when there is none)."""
         events: list[SwingEvent] = []
 
         def go(to: SwingPhase, reason: str) -> None:

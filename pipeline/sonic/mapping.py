@@ -6,13 +6,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.frames import matrix_to_quat_wxyz, rot_z
-from pipeline.planning.command import SLOW_WALK_MIN_MPS, LocomotionMode, TaskSpaceCommand
+from pipeline.planning.command import LocomotionMode, TaskSpaceCommand
 from pipeline.planning.command import mode_for_speed as command_mode_for_speed
+from pipeline.robot import RUN_MAX_MPS, SLOW_WALK_MIN_MPS
 from pipeline.sonic.protocol import PlannerMessage
 
-# SONIC's speed bands [m/s]: slow walk 0.1-0.8, walk 0.8-2.5, run 2.5-7.5 (REFERENCE_NUMBERS.md).
+# SONIC's speed bands [m/s] are pipeline.robot's (REFERENCE_NUMBERS.md); below the slow walk is IDLE.
 IDLE_BELOW_MPS = SLOW_WALK_MIN_MPS
-RUN_MAX_MPS = 7.5
+__all__ = [
+    "IDLE_BELOW_MPS", "RUN_MAX_MPS", "MappingConfig", "MappingError", "mode_for_speed", "task_command_to_planner",
+    "vr_targets_from_poses",
+]
 
 
 class MappingError(ValueError):
