@@ -1,4 +1,6 @@
 """Fault injection: each fault ends in graceful degradation or a safe stop, never a crash, and the recording stays readable."""
+import time
+
 import pytest
 
 from cyboracket_console.runtime import commands as C
@@ -99,3 +101,131 @@ def test_exception_in_planning_is_a_visible_fault_with_safe_stop(runtime):
 def test_unknown_fault_name():
     with pytest.raises(FaultError, match="camera_drop"):
         FaultInjector().set("meteor")
+
+
+# ----------------------------------------------------------------------------- the stop path on a real link
+import math  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from cyboracket_console.runtime.backends import G1Backend, G1BackendConfig  # noqa: E402
+from pipeline.config import PipelineConfig, WatchdogConfig  # noqa: E402
+from tests.fake_sonic import FakeSonicState, PlannerTap, free_port, standing_state, wait_for  # noqa: E402
+
+
+class NoFramesCamera:
+    """A camera source that delivers nothing (the stop path does not depend on frames)."""
+
+    def start(self):
+        pass
+
+    def read(self, timeout_s):
+        return None
+
+    def stop(self):
+        pass
+
+
+@pytest.fixture
+def g1_session(reach):
+    """G1Backend against a fake SONIC state stream, running in real time, with a tap on its planner port."""
+    planner, state = free_port(), free_port()
+    sonic = FakeSonicState(state)
+    backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state),
+                        camera_source=NoFramesCamera())  # fmt: skip
+    tap = PlannerTap(planner)
+    config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=0.5, camera_stale_s=0.25, grace_s=0.3))
+    rt = Runtime(backend, config, reach=reach, realtime=True)
+    try:
+        assert wait_for(lambda: backend.robot_state() is not None, 10.0), "no state from the fake SONIC"
+        rt.start_background()
+        rt.submit(C.Start())
+        assert wait_for(lambda: rt.snapshot().state == SessionState.RUNNING, 2.0)
+        # The robot stands 3.6 m from its ready spot: the pipeline walks it back (a moving mode).
+        assert wait_for(lambda: tap.moving_after(0.0), 5.0), "no moving-mode planner message before the fault"
+        yield rt, sonic, tap
+    finally:
+        rt.close()
+        tap.close()
+        sonic.close()
+
+
+@pytest.mark.parametrize(
+    "poison",
+    [{"body_q": [math.nan] * 29}, {"base_quat": [0.0, 0.0, 0.0, 0.0]}, {"base_quat": [math.nan, 0.0, 0.0, 1.0]},
+     {"body_q": [1e300] + [0.0] * 28}],
+    ids=["nan_q", "zero_quat", "nan_quat", "huge_q"],
+)  # fmt: skip
+def test_a_poisoned_state_stream_ends_in_a_safe_stop_with_nothing_moving_on_the_wire(g1_session, poison):
+    rt, sonic, tap = g1_session
+    t_poison = time.monotonic()
+    sonic.state = {**standing_state(), **poison}
+    t_fault = wait_for(lambda: rt.snapshot().state == SessionState.FAULT, 5.0)
+    assert t_fault is not None, rt.snapshot().errors
+    assert any("robot state stale" in e for e in rt.snapshot().errors)
+    time.sleep(1.0)
+    assert tap.moving_after(t_fault + 0.1) == []
+    assert tap.stops_after(t_poison), "SONIC's stop command never left the bridge"
+    assert rt.backend.state.decode_errors > 20  # every poisoned message was counted and dropped
+    assert not any("safe stop" in e for e in rt.snapshot().errors)  # the stop path completed
+
+
+def test_estop_after_a_poisoned_state_sends_only_the_stop_sequence(g1_session):
+    rt, sonic, tap = g1_session
+    sonic.state = {**standing_state(), "body_q": [math.nan] * 29}
+    t_estop = time.monotonic()
+    rt.submit(C.EStop(reason="test"))
+    assert wait_for(lambda: rt.snapshot().state == SessionState.ESTOPPED, 2.0)
+    time.sleep(1.0)
+    assert tap.moving_after(t_estop + 0.1) == []
+    assert tap.stops_after(t_estop)
+    late = [m for t, kind, m in tap.snapshot() if kind == "planner" and t > t_estop + 0.1]
+    assert all(m.mode == 0 and not np.any(m.movement) for m in late)  # only the hold, if anything
+
+
+class BrokenKinematics:
+    """Forward kinematics that fails on demand (a model bug, a NaN the decoder missed)."""
+
+    def __init__(self, kinematics):
+        self._kin = kinematics
+        self.q_lower, self.q_upper = kinematics.q_lower, kinematics.q_upper
+        self.broken = False
+
+    def T_pelvis_camera(self, q, mount):
+        if self.broken:
+            raise ValueError("injected FK failure")
+        return self._kin.T_pelvis_camera(q, mount)
+
+
+def test_the_stop_path_survives_a_failing_robot_state(reach):
+    """Even when forward kinematics raises on every state, the hold and SONIC's stop go out."""
+    from pipeline.kinematics.g1 import G1Kinematics
+    from sim.g1_model import resolve_g1_mjcf
+
+    planner, state = free_port(), free_port()
+    sonic = FakeSonicState(state)
+    kin = BrokenKinematics(G1Kinematics.from_mjcf(resolve_g1_mjcf(None).path))
+    backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state),
+                        camera_source=NoFramesCamera(), kinematics=kin)  # fmt: skip
+    tap = PlannerTap(planner)
+    rt = Runtime(backend, PipelineConfig(watchdog=WatchdogConfig(grace_s=0.3)), reach=reach, realtime=True)
+    try:
+        assert wait_for(lambda: backend.robot_state() is not None, 10.0)
+        rt.start_background()
+        rt.submit(C.Start())
+        assert wait_for(lambda: rt.snapshot().state == SessionState.RUNNING, 2.0)
+        assert wait_for(lambda: tap.moving_after(0.0), 5.0)
+        kin.broken = True
+        t_fault = wait_for(lambda: rt.snapshot().state == SessionState.FAULT, 5.0)
+        assert t_fault is not None
+        time.sleep(0.8)
+        assert tap.moving_after(t_fault + 0.1) == []
+        assert tap.stops_after(t_fault - 1.0)
+        assert backend.state_errors > 0
+        # The hold faces where the robot faced in its last good state (+x here), never a default guess.
+        hold = [m for t, kind, m in tap.snapshot() if kind == "planner" and t > t_fault + 0.1]
+        assert all(np.allclose(m.facing, [1.0, 0.0, 0.0], atol=1e-6) for m in hold)
+    finally:
+        rt.close()
+        tap.close()
+        sonic.close()

@@ -242,7 +242,7 @@ def _state_map(seed: int = 0) -> dict:
         "base_quat": (q / np.linalg.norm(q)).tolist(),
         "base_ang_vel": rng.normal(size=3).tolist(),
         "body_torso_quat": [1.0, 0.0, 0.0, 0.0],
-        "body_q": rng.normal(size=29).tolist(),
+        "body_q": rng.uniform(-1.0, 1.0, size=29).tolist(),  # within every G1 joint range
         "body_dq": rng.normal(size=29).tolist(),
         "last_action": rng.normal(size=29).tolist(),
         "delta_heading": 0.1,
@@ -270,6 +270,73 @@ def test_g1_debug_decode_errors():
     bad["body_q"] = bad["body_q"][:28]
     with pytest.raises(StateDecodeError, match="body_q"):
         robot_state_from_map(bad, 0.0)
+
+
+def _poisoned(key, value, index=0):
+    raw = _state_map(1)
+    if isinstance(value, list):
+        raw[key] = value
+    else:
+        raw[key] = list(raw[key])
+        raw[key][index] = value
+    return raw
+
+
+@pytest.mark.parametrize(
+    "key, value, match",
+    [
+        ("body_q", float("nan"), "non-finite"),
+        ("body_q", 1e300, "outside its limits"),
+        ("body_q", 3.6, "outside its limits"),  # beyond every G1 joint's range plus the 0.2 rad margin
+        ("body_dq", float("inf"), "non-finite"),
+        ("body_dq", 500.0, "beyond"),
+        ("base_ang_vel", float("-inf"), "non-finite"),
+        ("base_quat", [0.0, 0.0, 0.0, 0.0], "unit quaternion"),
+        ("base_quat", [float("nan"), 0.0, 0.0, 1.0], "non-finite"),
+        ("base_quat", [2.0, 0.0, 0.0, 0.0], "unit quaternion"),
+        ("body_q", "fast", "numeric"),
+    ],
+)
+def test_implausible_states_are_rejected(key, value, match):
+    """A state that would poison forward kinematics is malformed, like a missing key."""
+    with pytest.raises(StateDecodeError, match=match):
+        robot_state_from_map(_poisoned(key, value), 0.0)
+
+
+def test_per_joint_limits_come_from_the_model():
+    from pipeline.sonic.state import StateLimits
+
+    lower, upper = tuple([-0.1] * 29), tuple([0.1] * 29)  # a knee-like joint range everywhere
+    limits = StateLimits(q_lower_rad=lower, q_upper_rad=upper, q_margin_rad=0.05)
+    ok = _poisoned("body_q", [0.14] * 29)
+    assert robot_state_from_map(ok, 0.0, limits).body_q[0] == pytest.approx(0.14)
+    with pytest.raises(StateDecodeError, match=r"'body_q'\[3\] = 0.16"):
+        robot_state_from_map(_poisoned("body_q", [0.0, 0.0, 0.0, 0.16] + [0.0] * 25), 0.0, limits)
+
+
+def test_a_stream_of_malformed_states_is_counted_and_logged_rate_limited(caplog):
+    import logging
+
+    nan_state = _poisoned("body_q", float("nan"))
+    with StatePublisher(LOOPBACK_ANY_PORT) as pub, StateSubscriber(pub.endpoint) as sub:
+        deadline = time.monotonic() + 3.0
+        while sub.received == 0 and time.monotonic() < deadline:  # slow joiner
+            pub.publish(_state_map(2))
+            time.sleep(0.02)
+        assert sub.received > 0
+        good = sub.latest()
+        with caplog.at_level(logging.WARNING, logger="pipeline.sonic.state"):
+            for _ in range(200):
+                pub.publish(nan_state)
+                time.sleep(0.002)
+            deadline = time.monotonic() + 3.0
+            while sub.decode_errors < 150 and time.monotonic() < deadline:
+                time.sleep(0.02)
+        assert sub.decode_errors >= 150
+        assert sub.latest() is good  # nothing non-finite replaced the last good state
+        assert sub.error is None
+        drops = [r for r in caplog.records if "malformed g1_debug" in r.getMessage()]
+        assert 1 <= len(drops) <= 2 and not any(r.exc_info for r in drops)
 
 
 def test_state_pub_sub_round_trip():

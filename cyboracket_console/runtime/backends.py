@@ -23,6 +23,7 @@ from pipeline.frames import make_transform, quat_wxyz_to_matrix
 from pipeline.perception.geometry import CameraIntrinsics
 from pipeline.sonic.protocol import PlannerMessage, encode_planner
 from pipeline.sonic.safety import safe_hold_message
+from pipeline.sonic.state import RateLimitedLog
 from pipeline.sources.base import CameraSource, RgbdFrame
 
 log = logging.getLogger(__name__)
@@ -134,6 +135,7 @@ class SimBackendConfig:
     max_trial_s: a trial is cut off this long after its launch [s]
     reset_between_trials: robot back to the start pose at each launch (reproducible trials) [-]
     g1_mjcf: explicit G1 model path (None: resolve)
+    max_queued_launches: bound of the launch queue; more is refused with a reason, >= 1 [-]
     """
 
     perception: str = "noisy"
@@ -145,10 +147,13 @@ class SimBackendConfig:
     max_trial_s: float = 6.0
     reset_between_trials: bool = True
     g1_mjcf: str | None = None
+    max_queued_launches: int = 50
 
     def __post_init__(self) -> None:
         if self.perception not in PERCEPTION_MODES:
             raise BackendError(f"perception must be one of {PERCEPTION_MODES}, got {self.perception!r}")
+        if self.max_queued_launches < 1:
+            raise BackendError(f"max_queued_launches must be >= 1, got {self.max_queued_launches}")
 
 
 class SimBackend:
@@ -284,8 +289,27 @@ class SimBackend:
         return self.world.ball_state()[0]
 
     # --- ball machine and referee ---------------------------------------------------------------
+    @property
+    def queued_launches(self) -> int:
+        return len(self._launches)
+
+    @property
+    def max_queued_launches(self) -> int:
+        return self.config.max_queued_launches
+
+    def clear_launches(self) -> int:
+        """Drop every queued launch (Stop, E-STOP); returns how many were dropped."""
+        n = len(self._launches)
+        self._launches.clear()
+        return n
+
     def queue_launches(self, launches: list, *, first_at_s: float | None = None, interval_s: float = 2.5) -> None:
-        """Queue launches (sim.ball_machine.Launch) every interval_s after the previous queued one [s]."""
+        """Queue launches (sim.ball_machine.Launch) every interval_s after the previous queued one [s].
+
+        Raises BackendError when they would take the queue past ``config.max_queued_launches``."""
+        if len(self._launches) + len(launches) > self.config.max_queued_launches:
+            raise BackendError(f"launch queue full: {len(self._launches)} queued, bound "
+                               f"{self.config.max_queued_launches}")  # fmt: skip
         t = self.world.t_s if first_at_s is None else first_at_s
         if self._launches:
             t = max(t, self._launches[-1][0] + interval_s)
@@ -363,6 +387,7 @@ class ZmqRgbdSource:
         self._ctx = self._sock = None
         self._frame_id = 0
         self.decode_errors = 0
+        self._log_drop = RateLimitedLog(log)
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
@@ -395,17 +420,20 @@ class ZmqRgbdSource:
             _, header, rgb_b, depth_b = parts
             h = msgpack.unpackb(header)
             w, ht = int(h["width"]), int(h["height"])
+            t_s = float(h["t_s"])
+            if not math.isfinite(t_s):
+                raise ValueError(f"capture time t_s must be finite, got {t_s}")
             intr = CameraIntrinsics(fx=h["fx"], fy=h["fy"], cx=h["cx"], cy=h["cy"], width=w, height=ht)
             rgb = np.frombuffer(rgb_b, dtype=np.uint8).reshape(ht, w, 3)
             depth = np.frombuffer(depth_b, dtype=np.float32).reshape(ht, w)
             T = np.asarray(h.get("T_world_camera", np.eye(4).ravel()), dtype=float).reshape(4, 4)
-        except (ValueError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError, AttributeError, msgpack.UnpackException) as exc:
             self.decode_errors += 1
-            log.warning("dropped a malformed camera message: %s", exc)
+            self._log_drop("dropped a malformed camera message (%d so far): %s", self.decode_errors, exc)
             return None
         self._intrinsics = intr
         self._frame_id += 1
-        return RgbdFrame(t_s=float(h["t_s"]), rgb=rgb, depth_m=depth, intrinsics=intr, frame_id=self._frame_id,
+        return RgbdFrame(t_s=t_s, rgb=rgb, depth_m=depth, intrinsics=intr, frame_id=self._frame_id,
                          metadata={"source": "zmq", "T_world_camera_sim": T})  # fmt: skip
 
     def stop(self) -> None:
@@ -475,7 +503,7 @@ class G1Backend:
 
         from pipeline.kinematics.g1 import G1Kinematics
         from pipeline.sonic.bridge import SonicBridge
-        from pipeline.sonic.state import StateSubscriber
+        from pipeline.sonic.state import StateLimits, StateSubscriber
 
         self.config = config
         self._mount = pipeline_config.camera.mount
@@ -488,7 +516,8 @@ class G1Backend:
         self.bridge = SonicBridge(bridge_cfg)
         self._history: deque[RobotSample] = deque(maxlen=128)  # recent robot states, for frame timing
         try:
-            self.state = StateSubscriber(f"tcp://{config.sonic_host}:{config.state_port}")
+            limits = StateLimits.for_kinematics(kinematics) if hasattr(kinematics, "q_lower") else StateLimits()
+            self.state = StateSubscriber(f"tcp://{config.sonic_host}:{config.state_port}", limits=limits)
         except Exception:
             self.bridge.close()
             raise
@@ -506,6 +535,10 @@ class G1Backend:
         self._clock = ClockSync()
         self._last_publish_s = -math.inf
         self._t_created = time.monotonic()
+        self._facing_world = np.array([1.0, 0.0, 0.0])  # the last good state's pelvis x axis
+        self._last_bad_t_s: float | None = None
+        self.state_errors = 0  # states the decoder passed but forward kinematics could not use
+        self._log_state_error = RateLimitedLog(log)
 
     def now_s(self) -> float:
         return time.monotonic()
@@ -517,17 +550,35 @@ class G1Backend:
         return None
 
     def robot_state(self) -> RobotSample | None:
+        """The newest usable state; never raises. A state forward kinematics cannot use is counted
+        and skipped, so the sample (and its age) stays the last good one and the watchdog judges it."""
         st = self.state.latest()
         if st is None:
-            return None
+            return self._history[-1] if self._history else None
         if self._history and self._history[-1].t_s == st.t_s:
             return self._history[-1]
-        q = np.asarray(st.body_q, dtype=float)
-        T_wp = pelvis_pose_from_state(st.raw, st.base_quat_wxyz)
-        T_wc = T_wp @ self.kinematics.T_pelvis_camera(q, self._mount)
+        if self._last_bad_t_s == st.t_s:
+            return self._history[-1] if self._history else None
+        try:
+            q = np.asarray(st.body_q, dtype=float)
+            T_wp = pelvis_pose_from_state(st.raw, st.base_quat_wxyz)
+            T_wc = T_wp @ self.kinematics.T_pelvis_camera(q, self._mount)
+            if not (np.all(np.isfinite(T_wp)) and np.all(np.isfinite(T_wc))):
+                raise ValueError("forward kinematics gave a non-finite pose")
+        except Exception as exc:  # noqa: BLE001  (a bad state must not break the command loop or the stop path)
+            self._last_bad_t_s = st.t_s
+            self.state_errors += 1
+            self._log_state_error("robot state unusable (%d so far): %r", self.state_errors, exc)
+            return self._history[-1] if self._history else None
         sample = RobotSample(t_s=st.t_s, q_joints=q.copy(), T_world_pelvis=T_wp, T_world_camera=T_wc)
         self._history.append(sample)
+        self._facing_world = T_wp[:3, 0].copy()
         return sample
+
+    def state_age_s(self) -> float:
+        """Age of the newest usable robot state on time.monotonic() (inf before the first) [s]."""
+        robot = self.robot_state()
+        return math.inf if robot is None else time.monotonic() - robot.t_s
 
     def _state_near(self, t_s: float) -> RobotSample | None:
         """The recorded robot state closest in time to t_s (local clock): a frame's camera pose is
@@ -560,19 +611,24 @@ class G1Backend:
         self._last_publish_s = time.monotonic()
 
     def safe_stop(self) -> None:
-        from pipeline.sonic.bridge import BridgeError
-
-        robot = self.robot_state()
-        facing = robot.T_world_pelvis[:3, 0] if robot is not None else np.array([1.0, 0.0, 0.0])
+        """Hold then SONIC stop, unconditionally: neither a bad state nor a failed send skips the other."""
+        try:
+            self.robot_state()  # refreshes the facing when a good state is there
+        except Exception:  # noqa: BLE001  (robot_state does not raise; the stop path must not depend on it)
+            log.exception("robot state during safe stop")
+        facing = self._facing_world
         try:
             self.bridge.publish_now(safe_hold_message(facing))
-            self.bridge.stop()
-        except BridgeError as exc:
-            log.error("safe stop could not reach SONIC: %s", exc)
+        except Exception as exc:  # noqa: BLE001
+            log.error("safe stop: the hold could not be sent: %r", exc)
+        try:
+            self.bridge.stop(facing)
+        except Exception as exc:  # noqa: BLE001
+            log.error("safe stop: SONIC's stop command could not be sent: %r", exc)
 
     def link_status(self) -> LinkStatus:
         err = self.bridge.error or self.state.error
-        return LinkStatus(state_age_s=self.state.staleness_s(), publish_age_s=time.monotonic() - self._last_publish_s,
+        return LinkStatus(state_age_s=self.state_age_s(), publish_age_s=time.monotonic() - self._last_publish_s,
                           error=None if err is None else repr(err))  # fmt: skip
 
     def note_pipeline(self, plan_valid: bool, swing_active: bool) -> None:

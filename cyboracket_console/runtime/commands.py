@@ -112,3 +112,31 @@ BACKEND_KINDS = ("sim", "g1")
 CAMERA_KINDS = ("realsense", "zmq")
 
 Command = Start | Stop | Pause | Resume | EStop | ClearEStop | SetParams | ResetParams | Launch | SetTimeMode | SwitchBackend
+
+
+class CommandTicket:
+    """The runtime's verdict on one submitted command, resolved by the loop thread that applied it.
+
+    ``wait(timeout_s)`` blocks until then (True) or the timeout (False); afterwards ``ok`` says
+    whether it took effect and ``detail`` why not (or what it did).
+    """
+
+    def __init__(self, command: Any) -> None:
+        import threading
+
+        self.command = command
+        self.ok: bool | None = None
+        self.detail = ""
+        self._done = threading.Event()
+
+    def resolve(self, ok: bool, detail: str = "") -> None:
+        self.ok, self.detail = bool(ok), detail
+        self._done.set()
+
+    @property
+    def done(self) -> bool:
+        return self._done.is_set()
+
+    def wait(self, timeout_s: float) -> bool:
+        """True once the runtime has applied (or refused) the command, False after timeout_s [s]."""
+        return self._done.wait(timeout_s)

@@ -15,6 +15,7 @@ safe stop and a message in ``snapshot().errors``; the scheduler keeps running.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import queue
@@ -38,6 +39,7 @@ from cyboracket_console.runtime.snapshot_builder import SnapshotBuilder
 from cyboracket_console.runtime.watchdog import Watchdog
 from pipeline.config import PipelineConfig
 from pipeline.planning.swing import SwingPhase
+from pipeline.sonic.state import RateLimitedLog
 
 log = logging.getLogger(__name__)
 
@@ -82,7 +84,11 @@ class Runtime:
         self.realtime = realtime
         self._queue: queue.Queue = queue.Queue()
         self._errors: deque[str] = deque(maxlen=20)
+        # A loop that fails every tick is one fault, not 100 tracebacks a second in the log.
+        self._loop_error_log = {name: RateLimitedLog(log, level=logging.ERROR) for name in ("perception", "planning",
+                                                                                           "command")}  # fmt: skip
         self._estop_latched = False
+        self._last_fault_reason: str | None = None
         self._robot: RobotSample | None = None
         self._robot_t_s = -math.inf
         self._last_publish_s = -math.inf
@@ -101,8 +107,12 @@ class Runtime:
         self.session_event("created", f"backend {backend.name}")
 
     # ================================================================ public API (any thread)
-    def submit(self, cmd: Any) -> None:
-        """Queue a command (returns at once). Raises ParamError / RuntimeCommandError for invalid ones."""
+    def submit(self, cmd: Any) -> C.CommandTicket:
+        """Queue a command and return its ticket at once (``ticket.wait(timeout_s)`` for the verdict).
+
+        Raises ParamError / RuntimeCommandError for commands refused at once: invalid ones, Start
+        while the e-stop is latched or without a fresh robot state, a launch beyond the queue bound.
+        """
         if not isinstance(cmd, _COMMAND_TYPES):
             raise RuntimeCommandError(f"not a runtime command: {cmd!r}; commands: {', '.join(t.__name__ for t in _COMMAND_TYPES)}")
         if isinstance(cmd, C.SetParams):
@@ -111,16 +121,22 @@ class Runtime:
             raise RuntimeCommandError(f"{type(cmd).__name__} needs the simulation backend, not {self.backend.name!r}")
         elif isinstance(cmd, C.Launch):
             self._check_launch(cmd)
+            self._check_launch_room(cmd.count)
         elif isinstance(cmd, C.SwitchBackend) and self.backend_factory is None:
             raise RuntimeCommandError("this runtime was built without a backend factory: restart with --backend")
-        elif isinstance(cmd, C.Start) and self._estop_latched:
-            raise RuntimeCommandError("e-stop is latched: submit ClearEStop before Start")
+        elif isinstance(cmd, C.Start):
+            if self._estop_latched:
+                raise RuntimeCommandError("e-stop is latched: submit ClearEStop before Start")
+            if self._queue.empty():  # queued commands (a backend switch) may change the answer: then it is the verdict's
+                self._check_robot_state_fresh()
         if isinstance(cmd, C.EStop):
             self._estop_latched = True  # visible to the next submit at once
-        self._queue.put(cmd)
+        ticket = C.CommandTicket(cmd)
+        self._queue.put((cmd, ticket))
         if isinstance(cmd, C.EStop) and not self.background_running:
             with self._lock:
                 self._drain_commands()
+        return ticket
 
     def snapshot(self) -> Snapshot:
         with self._snapshot_lock:
@@ -246,7 +262,8 @@ class Runtime:
         try:
             did_work = body(t)
         except Exception as exc:  # noqa: BLE001  (a loop error is a fault, shown and recorded)
-            log.exception("%s loop failed", name)
+            if self._loop_error_log[name](f"{name} loop failed: %r", exc):
+                log.debug("%s loop traceback", name, exc_info=True)
             self.tracker.count(f"{name}_errors")
             self._fault(f"{name} loop: {exc!r}")
             return
@@ -340,6 +357,10 @@ class Runtime:
         state_age = t - self._robot_t_s
         publish_age = t - self._last_publish_s
         verdict = self.watchdog.check(t, state_age, publish_age, link.error)
+        stale_limit = self.config.watchdog.state_stale_s
+        if verdict.fault is None and not state_age <= stale_limit:
+            # The grace period covers the SONIC link coming up, never motion from an old pose.
+            verdict = dataclasses.replace(verdict, fault=f"robot state stale: {state_age:.2f} s > {stale_limit:.2f} s")
         if verdict.fault is not None:
             self._fault(verdict.fault)
             return
@@ -383,13 +404,20 @@ class Runtime:
     def _drain_commands(self) -> None:
         while True:
             try:
-                cmd = self._queue.get_nowait()
+                cmd, ticket = self._queue.get_nowait()
             except queue.Empty:
                 return
             try:
                 self._apply(cmd)
             except (ParamError, RuntimeCommandError, BackendError, ValueError) as exc:
                 self._error(f"{type(cmd).__name__} failed: {exc}")
+                ticket.resolve(False, str(exc))
+            except Exception as exc:  # noqa: BLE001  (a command must not kill the scheduler; the verdict says why)
+                log.exception("%s failed", type(cmd).__name__)
+                self._error(f"{type(cmd).__name__} failed: {exc!r}")
+                ticket.resolve(False, repr(exc))
+            else:
+                ticket.resolve(True, f"state {self.state.value}")
 
     def _apply(self, cmd) -> None:
         t = self.backend.now_s()
@@ -405,12 +433,14 @@ class Runtime:
         elif isinstance(cmd, C.Start):
             if self._estop_latched:
                 raise RuntimeCommandError("e-stop is latched: ClearEStop first")
+            self._check_robot_state_fresh()
             self.core.reset()
             self.backend.start()
             self.watchdog.arm(t)
             self._last_publish_s = t
             self._set_state(SessionState.RUNNING, "start")
         elif isinstance(cmd, C.Stop):
+            self._clear_launches()
             if s in (SessionState.RUNNING, SessionState.PAUSED):
                 self._safe_stop(SessionState.STOPPED, f"stop: {cmd.reason}")
         elif isinstance(cmd, C.Pause):
@@ -435,18 +465,54 @@ class Runtime:
             self.session_event("time_mode", "realtime" if self.realtime else "lockstep")
 
     def _switch_backend(self, cmd: C.SwitchBackend) -> None:
-        """Safe-stop, build the new backend (the old one stays if that fails), then swap and go IDLE."""
+        """Safe-stop, then swap backends and go IDLE; the outcome is a session event (and an error if it failed).
+
+        g1 -> g1 closes the old backend first: its bridge holds the planner port and its camera
+        the device, so the new one could not bind beside it. If the new one then fails, the old
+        one is reopened with its own settings (or, failing that, the simulation), and the error
+        says so. Otherwise the new one is built first and the old one stays if that fails.
+        """
         if self.state in (SessionState.RUNNING, SessionState.PAUSED):
             self._safe_stop(SessionState.STOPPED, f"switching backend to {cmd.kind}")
+        old = self.backend
+        close_first = cmd.kind == "g1" and not old.simulated
+        if close_first:
+            self._close_backend(old)
         try:
             new = self.backend_factory(cmd)
-        except Exception as exc:  # noqa: BLE001  (a bad host or a missing camera keeps the old backend)
-            raise RuntimeCommandError(f"cannot switch to {cmd.kind}: {exc}") from exc
-        old, self.backend = self.backend, new
+        except Exception as exc:  # noqa: BLE001  (a bad host or a missing camera keeps a working backend)
+            reason = f"cannot switch to {cmd.kind}: {exc}"
+            if close_first:
+                restored, how = self._reopen_after_failed_switch(old)
+                self._install_backend(restored, old.name)
+                reason += f"; {how}"
+            self.session_event("backend_switch_failed", reason)
+            raise RuntimeCommandError(reason) from exc
+        if not close_first:
+            self._close_backend(old)
+        self._install_backend(new, old.name)
+
+    def _close_backend(self, backend: RobotBackend) -> None:
         try:
-            old.close()
+            backend.close()
         except Exception as exc:  # noqa: BLE001
-            self._errors.append(f"closing the {old.name} backend: {exc!r}")
+            self._errors.append(f"closing the {backend.name} backend: {exc!r}")
+
+    def _reopen_after_failed_switch(self, old: RobotBackend) -> tuple[RobotBackend, str]:
+        """After the old g1 backend was closed for a switch that failed: reopen it, else the simulation."""
+        cfg = getattr(old, "config", None)
+        try:
+            again = C.SwitchBackend(kind="g1", sonic_host=cfg.sonic_host, planner_port=cfg.planner_port,
+                                    state_port=cfg.state_port, camera=cfg.camera)  # fmt: skip
+            return self.backend_factory(again), (f"the previous g1 backend (planner port {cfg.planner_port}, "
+                                                 f"state port {cfg.state_port}) was reopened")  # fmt: skip
+        except Exception as exc:  # noqa: BLE001
+            log.error("reopening the previous g1 backend failed: %r", exc)
+            return self.backend_factory(C.SwitchBackend(kind="sim")), f"reopening the previous g1 backend failed " \
+                                                                       f"({exc!r}): running on the simulation"
+
+    def _install_backend(self, new: RobotBackend, old_name: str) -> None:
+        self.backend = new
         t = new.now_s()
         self._due = {name: t for name in self._periods}
         self._clock0, self._wall0 = t, time.perf_counter()
@@ -458,7 +524,7 @@ class Runtime:
         self.watchdog.disarm()
         if not new.simulated:
             self.realtime = True  # a robot runs on its own clock
-        self.session_event("backend", f"{old.name} -> {new.name}")
+        self.session_event("backend", f"{old_name} -> {new.name}")
         self._set_state(SessionState.IDLE, f"backend {new.name}")
 
     def _set_config(self, config: PipelineConfig, values: dict, source: str) -> None:
@@ -466,6 +532,23 @@ class Runtime:
         self.core.set_config(config)
         self.watchdog.config = config.watchdog
         self._record("/params", self.backend.now_s(), {"values": values, "source": source})
+
+    def _check_robot_state_fresh(self) -> None:
+        """Start needs a robot state fresher than the stale limit (a real robot's link must be up)."""
+        if self.backend.simulated:
+            return
+        limit = self.config.watchdog.state_stale_s
+        age = self.backend.link_status().state_age_s
+        if not age <= limit:
+            shown = "none received" if not math.isfinite(age) else f"the newest is {age:.2f} s old"
+            raise RuntimeCommandError(f"no fresh robot state ({shown}; the limit is {limit:.2f} s): "
+                                      "check SONIC's g1_debug stream before Start")  # fmt: skip
+
+    def _check_launch_room(self, count: int) -> None:
+        queued, limit = getattr(self.backend, "queued_launches", 0), getattr(self.backend, "max_queued_launches", None)
+        if limit is not None and queued + count > limit:
+            raise RuntimeCommandError(f"launch queue full: {queued} queued, {count} more would pass the bound of "
+                                      f"{limit}; wait, or Stop to clear it")  # fmt: skip
 
     def _check_launch(self, cmd: C.Launch) -> None:
         if cmd.count < 1:
@@ -495,7 +578,20 @@ class Runtime:
             v = cmd.speed_mps * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
             origin = np.array(cmd.origin_world or (23.5, 0.0, 1.0))
             launches = [explicit_launch(origin, v) for _ in range(cmd.count)]
+        self._check_launch_room(len(launches))  # the queue may have filled since submit
         b.queue_launches(launches, interval_s=cmd.interval_s)
+
+    def _clear_launches(self) -> None:
+        clear = getattr(self.backend, "clear_launches", None)
+        if clear is None:
+            return
+        try:
+            dropped = clear()
+        except Exception as exc:  # noqa: BLE001  (a stop must not depend on the ball machine)
+            self._errors.append(f"clearing the launch queue: {exc!r}")
+            return
+        if dropped:
+            self.session_event("launches_cleared", f"{dropped} queued launch(es) dropped")
 
     def _handle_backend_events(self) -> None:
         for ev in self.backend.poll_events():
@@ -510,20 +606,32 @@ class Runtime:
                                                                         "launch", "timed_out")})  # fmt: skip
 
     def _safe_stop(self, state: SessionState, reason: str, *, estop: bool = False) -> None:
-        t = self.backend.now_s()
+        """Never raises: the backend's hold + stop is attempted whatever else fails, then the state changes."""
+        self.state = state  # first: the command loop publishes nothing more from here on
         try:
-            self.core.swing.step(t, None, self.builder.base_pose(), estop=True)
-            self.backend.safe_stop()
-        except Exception as exc:  # noqa: BLE001  (the state change below must happen regardless)
-            self._errors.append(f"safe stop incomplete: {exc!r}")
-            log.exception("safe stop incomplete")
-        self.backend.note_pipeline(False, False)
+            t = self.backend.now_s()
+        except Exception:  # noqa: BLE001
+            t = self._robot_t_s
+        for step, action in (("backend safe stop", self.backend.safe_stop),
+                             ("swing e-stop", lambda: self.core.swing.step(t, None, self.builder.base_pose(), estop=True)),
+                             ("launch queue", self._clear_launches),
+                             ("pipeline note", lambda: self.backend.note_pipeline(False, False))):  # fmt: skip
+            try:
+                action()
+            except Exception as exc:  # noqa: BLE001  (each step is independent of the others)
+                self._errors.append(f"safe stop: {step} failed: {exc!r}")
+                log.error("safe stop: %s failed: %r", step, exc)
         self.watchdog.disarm()
         self._set_state(state, reason)
 
     def _fault(self, reason: str) -> None:
-        self._error(reason)
         self.tracker.count("faults")
+        stopped = self.state not in (SessionState.RUNNING, SessionState.PAUSED)
+        if stopped and reason == self._last_fault_reason:
+            self.tracker.count("faults_repeated")  # already safe-stopped for this: count, do not flood the log
+            return
+        self._last_fault_reason = reason
+        self._error(reason)
         if self.state in (SessionState.RUNNING, SessionState.PAUSED):
             self._safe_stop(SessionState.FAULT, f"fault: {reason}")
         elif self.state != SessionState.ESTOPPED:

@@ -7,10 +7,12 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
 import zmq
 
 from pipeline.sonic.protocol import CommandMessage, PlannerMessage, encode_command, encode_planner
-from pipeline.sonic.safety import SafetyLimits, SafetyReport, clamp_planner, safe_hold_message
+from pipeline.sonic.state import RateLimitedLog
+from pipeline.sonic.safety import IDLE_MODE, SafetyLimits, SafetyReport, clamp_planner, safe_hold_message
 
 logger = logging.getLogger(__name__)
 
@@ -71,6 +73,11 @@ class BridgeStats:
     streaming: bool
 
 
+def _is_hold(msg: PlannerMessage) -> bool:
+    """An IDLE message with no movement (what a stopped bridge may still send)."""
+    return msg.mode == IDLE_MODE and not bool(np.any(np.asarray(msg.movement, dtype=float)))
+
+
 class SonicBridge:
     """Publishes SONIC's `command` and `planner` topics on one PUB socket.
 
@@ -99,6 +106,8 @@ class SonicBridge:
         self._target = self._hold
         self._encoded_target = encode_planner(self._target)
         self._start_until = 0.0
+        self._log_held = RateLimitedLog(logger)
+        self._stopped = False  # after stop(): only the hold may be streamed until start_planner()
         self._sent = self._commands_sent = self._clamped = self._held = self._errors = 0
         self._send_times: collections.deque[float] = collections.deque()
         self._last_send: float | None = None
@@ -117,26 +126,49 @@ class SonicBridge:
 
     def start_planner(self) -> None:
         """Send start=1, planner=1 and start streaming; the start is repeated for start_resend_s."""
+        with self._state_lock:
+            self._stopped = False
         self.send_command(CommandMessage(start=True, stop=False, planner=True))
         with self._state_lock:
             self._start_until = time.monotonic() + self.config.start_resend_s
         self.start_streaming()
 
-    def stop(self) -> None:
-        """Send stop=1 (SONIC stops control) and stop the stream."""
+    def stop(self, facing_world=None) -> None:
+        """The stop sequence: the target becomes the hold, the stream ends, then stop=1 is sent.
+
+        It cannot be skipped: the latch, the hold target and the stream's end happen before any
+        send, so a failed send still leaves nothing moving on the wire; until start_planner(),
+        every target set or published is replaced by the hold. ``facing_world`` (3,) is the
+        hold's facing (default: the current target's). Raises BridgeError only after all of it,
+        when the stop command itself could not be sent.
+        """
         with self._state_lock:
+            self._stopped = True
             self._start_until = 0.0
+            facing = self._target.facing if facing_world is None else facing_world
+            self._hold = safe_hold_message(facing)
+            self._target = self._hold
+            self._encoded_target = encode_planner(self._hold)
         self.stop_streaming()
         self.send_command(CommandMessage(start=False, stop=True, planner=True))
+
+    @property
+    def stopped(self) -> bool:
+        """stop() was called and start_planner() not since: only the hold goes out."""
+        with self._state_lock:
+            return self._stopped
 
     # ------------------------------------------------------------------ targets
     def _accept(self, msg: PlannerMessage) -> tuple[PlannerMessage, SafetyReport]:
         with self._state_lock:
             hold = safe_hold_message(self._target.facing)
-            safe, report = clamp_planner(msg, self.config.limits, hold)
+            if self._stopped and not _is_hold(msg):
+                safe, report = hold, SafetyReport(held=True, reasons=("bridge stopped: only the hold until start_planner()",))
+            else:
+                safe, report = clamp_planner(msg, self.config.limits, hold)
             if report.held:
                 self._held += 1
-                logger.warning("planner target replaced by hold: %s", "; ".join(report.reasons))
+                self._log_held("planner target replaced by hold: %s", "; ".join(report.reasons))
             elif report.clamped:
                 self._clamped += 1
                 logger.debug("planner target clamped: %s", "; ".join(report.reasons))

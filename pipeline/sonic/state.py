@@ -26,8 +26,63 @@ G1_DEBUG_TOPIC = b"g1_debug"
 NUM_BODY_JOINTS = 29
 
 
+# The widest G1 joint range (shoulder pitch, -3.0892 .. 2.6704 rad in Unitree's g1_29dof MJCF): a
+# default bound on every joint when the model's own limits are not given.
+G1_WIDEST_JOINT_LIMIT_RAD = 3.0892
+
+
 class StateDecodeError(ProtocolError):
-    """A g1_debug message that is not a msgpack map with the expected keys and sizes."""
+    """A g1_debug message that is not a msgpack map with the expected keys, sizes and plausible values."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class StateLimits:
+    """Plausibility bounds a decoded g1_debug state must meet, or it is dropped as malformed.
+
+    q_lower_rad, q_upper_rad: per-joint position limits (29,) in MuJoCo order, or None for
+        +/- G1_WIDEST_JOINT_LIMIT_RAD on every joint [rad]
+    q_margin_rad: tolerance beyond the limits (encoder noise, a joint pushed slightly past its
+        soft stop), >= 0 [rad]
+    max_abs_dq_radps: bound on joint velocities; the G1's fastest joints peak near 30 rad/s
+        (Unitree G1 motor specs), so 100 is a fault, not a motion [rad/s]
+    max_abs_ang_vel_radps: bound on the pelvis angular velocity [rad/s]
+    quat_norm_tolerance: |norm(base_quat) - 1| above this is a malformed IMU quaternion (SONIC
+        sends the IMU's unit quaternion in float32 precision), in (0, 1) [-]
+    """
+
+    q_lower_rad: tuple[float, ...] | None = None
+    q_upper_rad: tuple[float, ...] | None = None
+    q_margin_rad: float = 0.2
+    max_abs_dq_radps: float = 100.0
+    max_abs_ang_vel_radps: float = 50.0
+    quat_norm_tolerance: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("q_lower_rad", "q_upper_rad"):
+            v = getattr(self, name)
+            if v is not None and (len(v) != NUM_BODY_JOINTS or not all(np.isfinite(v))):
+                raise ValueError(f"StateLimits.{name} needs {NUM_BODY_JOINTS} finite values, got {v!r}")
+        if not self.q_margin_rad >= 0.0:
+            raise ValueError(f"StateLimits.q_margin_rad must be >= 0, got {self.q_margin_rad}")
+        if not (self.max_abs_dq_radps > 0.0 and self.max_abs_ang_vel_radps > 0.0):
+            raise ValueError("StateLimits velocity bounds must be > 0")
+        if not 0.0 < self.quat_norm_tolerance < 1.0:
+            raise ValueError(f"StateLimits.quat_norm_tolerance must be in (0, 1), got {self.quat_norm_tolerance}")
+
+    @classmethod
+    def for_kinematics(cls, kinematics, **kwargs) -> StateLimits:
+        """Per-joint limits from a model with ``q_lower`` / ``q_upper`` (29,) (pipeline.kinematics.g1)."""
+        return cls(q_lower_rad=tuple(map(float, kinematics.q_lower)), q_upper_rad=tuple(map(float, kinematics.q_upper)),
+                   **kwargs)  # fmt: skip
+
+    def q_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) (29,) including the margin [rad]."""
+        lo = np.full(NUM_BODY_JOINTS, -G1_WIDEST_JOINT_LIMIT_RAD) if self.q_lower_rad is None else np.array(self.q_lower_rad)
+        hi = np.full(NUM_BODY_JOINTS, G1_WIDEST_JOINT_LIMIT_RAD) if self.q_upper_rad is None else np.array(self.q_upper_rad)
+        return lo - self.q_margin_rad, hi + self.q_margin_rad
+
+
+DEFAULT_STATE_LIMITS = StateLimits()
 
 
 def _to_msgpack_native(value: Any) -> Any:
@@ -93,20 +148,69 @@ def _vector(raw: Mapping[str, Any], key: str, size: int) -> np.ndarray:
         raise StateDecodeError(f"g1_debug {key!r} is not numeric: {exc}") from None
     if arr.size != size:
         raise StateDecodeError(f"g1_debug {key!r} must have {size} values, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        bad = [int(i) for i in np.flatnonzero(~np.isfinite(arr))[:6]]
+        raise StateDecodeError(f"g1_debug {key!r} has non-finite values at {bad}")
     arr.flags.writeable = False
     return arr
 
 
-def robot_state_from_map(raw: Mapping[str, Any], t_s: float) -> RobotState:
-    """Validate a decoded g1_debug map and wrap it."""
-    return RobotState(
-        t_s=float(t_s),
-        base_quat_wxyz=_vector(raw, "base_quat", 4),
-        base_ang_vel=_vector(raw, "base_ang_vel", 3),
-        body_q=_vector(raw, "body_q", NUM_BODY_JOINTS),
-        body_dq=_vector(raw, "body_dq", NUM_BODY_JOINTS),
-        raw=dict(raw),
-    )
+def _check_bound(arr: np.ndarray, key: str, bound: float, unit: str) -> None:
+    worst = int(np.argmax(np.abs(arr)))
+    if abs(arr[worst]) > bound:
+        raise StateDecodeError(f"g1_debug {key!r}[{worst}] = {arr[worst]:.4g} {unit} is beyond +/-{bound:g} {unit}")
+
+
+def robot_state_from_map(raw: Mapping[str, Any], t_s: float, limits: StateLimits = DEFAULT_STATE_LIMITS) -> RobotState:
+    """Validate a decoded g1_debug map and wrap it.
+
+    Raises StateDecodeError for a missing or mis-sized field, a non-finite value, a joint beyond
+    its limit plus ``limits.q_margin_rad``, an implausible velocity or a non-unit base quaternion:
+    such a state would poison forward kinematics and every command computed from it.
+    """
+    t_s = float(t_s)
+    if not np.isfinite(t_s):
+        raise StateDecodeError(f"receive time must be finite, got {t_s}")
+    quat = _vector(raw, "base_quat", 4)
+    norm = float(np.linalg.norm(quat))
+    if abs(norm - 1.0) > limits.quat_norm_tolerance:
+        raise StateDecodeError(f"g1_debug 'base_quat' has norm {norm:.4g}, not a unit quaternion "
+                               f"(tolerance {limits.quat_norm_tolerance})")  # fmt: skip
+    ang_vel = _vector(raw, "base_ang_vel", 3)
+    _check_bound(ang_vel, "base_ang_vel", limits.max_abs_ang_vel_radps, "rad/s")
+    q = _vector(raw, "body_q", NUM_BODY_JOINTS)
+    lo, hi = limits.q_bounds()
+    outside = np.flatnonzero((q < lo) | (q > hi))
+    if outside.size:
+        i = int(outside[0])
+        raise StateDecodeError(f"g1_debug 'body_q'[{i}] = {q[i]:.4g} rad is outside its limits "
+                               f"[{lo[i]:.3f}, {hi[i]:.3f}] rad (margin included); {outside.size} joint(s) outside")  # fmt: skip
+    dq = _vector(raw, "body_dq", NUM_BODY_JOINTS)
+    _check_bound(dq, "body_dq", limits.max_abs_dq_radps, "rad/s")
+    return RobotState(t_s=t_s, base_quat_wxyz=quat, base_ang_vel=ang_vel, body_q=q, body_dq=dq, raw=dict(raw))
+
+
+class RateLimitedLog:
+    """Logs the first of a kind of event at once, then at most one summary per ``interval_s`` [s].
+
+    A malformed stream (30-500 messages/s) must be counted and visible, not flood the log.
+    """
+
+    def __init__(self, log: logging.Logger, interval_s: float = 5.0, level: int = logging.WARNING) -> None:
+        self._log, self._interval_s, self._level = log, interval_s, level
+        self._last_t = -float("inf")
+        self._suppressed = 0
+
+    def __call__(self, msg: str, *args: object) -> bool:
+        """Log now or count the event as suppressed; True when it was logged."""
+        now = time.monotonic()
+        if now - self._last_t < self._interval_s:
+            self._suppressed += 1
+            return False
+        more = f" ({self._suppressed} more since the last report)" if self._suppressed else ""
+        self._log.log(self._level, msg + more, *args)
+        self._last_t, self._suppressed = now, 0
+        return True
 
 
 class StateSubscriber:
@@ -119,9 +223,12 @@ class StateSubscriber:
         topic: bytes = G1_DEBUG_TOPIC,
         poll_timeout_ms: int = 50,
         context: zmq.Context | None = None,
+        limits: StateLimits = DEFAULT_STATE_LIMITS,
     ) -> None:
         self.endpoint = endpoint
         self.topic = topic
+        self.limits = limits
+        self._log_drop = RateLimitedLog(logger)
         self._own_context = context is None
         self._context = context or zmq.Context()
         self._socket = self._context.socket(zmq.SUB)
@@ -152,11 +259,12 @@ class StateSubscriber:
                 t_s = time.monotonic()
                 # SUB filtering is by prefix: a longer topic sharing it fails to decode and is counted.
                 try:
-                    state = robot_state_from_map(decode_g1_debug(data, self.topic), t_s)
+                    state = robot_state_from_map(decode_g1_debug(data, self.topic), t_s, self.limits)
                 except StateDecodeError as exc:
                     with self._lock:
                         self.decode_errors += 1
-                    logger.debug("dropped g1_debug message: %s", exc)
+                        count = self.decode_errors
+                    self._log_drop("dropped a malformed g1_debug message (%d so far): %s", count, exc)
                     continue
                 with self._new_state:
                     self._latest = state
