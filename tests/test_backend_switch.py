@@ -98,3 +98,48 @@ def test_switch_while_the_background_scheduler_runs(reach):
         snap = rt.snapshot()
         rt.stop_background()
     assert snap.backend == "sim" and snap.state == SessionState.RUNNING and snap.t_s > 0.5
+
+
+def test_switch_g1_to_g1_on_the_same_planner_port(reach):
+    """The old bridge holds the planner port: it is closed before the new backend binds it."""
+    config = PipelineConfig()
+    planner = _free_port()
+    with Runtime(SimBackend(SimBackendConfig(), config), config, reach=reach,
+                 backend_factory=make_backend_factory(config)) as rt:  # fmt: skip
+        first = rt.submit(C.SwitchBackend(kind="g1", sonic_host="127.0.0.1", planner_port=planner,
+                                          state_port=_free_port(), camera="zmq"))  # fmt: skip
+        rt.run_for(0.05)
+        assert first.ok, first.detail
+        new_state_port = _free_port()
+        second = rt.submit(C.SwitchBackend(kind="g1", sonic_host="127.0.0.1", planner_port=planner,
+                                           state_port=new_state_port, camera="zmq"))  # fmt: skip
+        rt.run_for(0.05)
+        assert second.ok, second.detail
+        assert rt.backend.config.state_port == new_state_port and rt.backend.config.planner_port == planner
+        assert not any("Address already in use" in e or "failed" in e for e in rt.snapshot().errors)
+
+
+def test_a_failed_g1_to_g1_switch_reopens_the_old_backend_and_says_so(reach):
+    config = PipelineConfig()
+    real = make_backend_factory(config)
+    planner, state = _free_port(), _free_port()
+    bad_state = _free_port()
+
+    def factory(cmd):
+        if cmd.state_port == bad_state:
+            raise OSError("camera not found")
+        return real(cmd)
+
+    with Runtime(SimBackend(SimBackendConfig(), config), config, reach=reach, backend_factory=factory) as rt:
+        rt.submit(C.SwitchBackend(kind="g1", sonic_host="127.0.0.1", planner_port=planner, state_port=state,
+                                  camera="zmq"))  # fmt: skip
+        rt.run_for(0.05)
+        ticket = rt.submit(C.SwitchBackend(kind="g1", sonic_host="127.0.0.1", planner_port=_free_port(),
+                                           state_port=bad_state, camera="zmq"))  # fmt: skip
+        rt.run_for(0.05)
+        assert ticket.done and not ticket.ok
+        assert "camera not found" in ticket.detail and "previous g1 backend" in ticket.detail
+        assert rt.backend.name == "g1" and rt.backend.config.planner_port == planner
+        assert rt.backend.config.state_port == state
+        assert any("cannot switch to g1" in e for e in rt.snapshot().errors)
+        assert rt.snapshot().state == SessionState.IDLE

@@ -229,3 +229,174 @@ def test_the_stop_path_survives_a_failing_robot_state(reach):
         rt.close()
         tap.close()
         sonic.close()
+
+
+# ----------------------------------------------------------------------------- start, stop and the launch queue
+def test_start_is_refused_without_a_fresh_robot_state(reach):
+    """A dead or stale state link: Start is refused with the reason and no start command leaves the bridge."""
+    from fastapi.testclient import TestClient
+
+    from cyboracket_console.api import ApiConfig, create_app
+    from cyboracket_console.runtime.loops import RuntimeCommandError
+
+    planner, state = free_port(), free_port()
+    backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state),
+                        camera_source=NoFramesCamera())  # fmt: skip
+    tap = PlannerTap(planner)
+    sonic = None
+    rt = Runtime(backend, reach=reach, realtime=True)
+    try:
+        rt.start_background()
+        with pytest.raises(RuntimeCommandError, match="no fresh robot state \\(none received"):
+            rt.submit(C.Start())
+        client = TestClient(create_app(rt, ApiConfig()))
+        r = client.post("/api/start")
+        assert r.status_code == 409 and "no fresh robot state" in r.json()["detail"]
+        # A link that was up and went silent: the newest state is older than the stale limit.
+        sonic = FakeSonicState(state)
+        assert wait_for(lambda: backend.robot_state() is not None, 10.0)
+        sonic.state = None
+        time.sleep(rt.config.watchdog.state_stale_s + 0.2)
+        r = client.post("/api/start")
+        assert r.status_code == 409 and "s old" in r.json()["detail"]
+        time.sleep(0.2)
+        assert rt.snapshot().state == SessionState.IDLE
+        assert not [m for _, kind, m in tap.snapshot() if kind == "command" and m.start]
+        assert tap.moving_after(0.0) == []
+    finally:
+        rt.close()
+        tap.close()
+        if sonic is not None:
+            sonic.close()
+
+
+def test_start_answers_the_runtime_verdict_not_the_queueing(reach):
+    """Start queued behind a switch to a robot with no state link: the verdict (409 + reason) is the answer."""
+    from fastapi.testclient import TestClient
+
+    from cyboracket_console.api import ApiConfig, create_app
+    from cyboracket_console.runtime.backends import make_backend_factory
+
+    config = PipelineConfig()
+    rt = Runtime(SimBackend(SimBackendConfig(), config), config, reach=reach, realtime=True,
+                 backend_factory=make_backend_factory(config))  # fmt: skip
+    try:
+        rt.start_background()
+        client = TestClient(create_app(rt, ApiConfig()))
+        r = client.post("/api/start")
+        assert r.status_code == 200 and r.json()["detail"]["verdict"] == "state running"
+        switch = rt.submit(C.SwitchBackend(kind="g1", sonic_host="127.0.0.1", planner_port=free_port(),
+                                           state_port=free_port(), camera="zmq"))  # fmt: skip
+        start = rt.submit(C.Start())  # queued behind the switch: judged when applied
+        assert switch.wait(20.0) and switch.ok, switch.detail
+        assert start.wait(5.0) and not start.ok and "no fresh robot state" in start.detail
+        assert rt.snapshot().state == SessionState.IDLE and rt.snapshot().backend == "g1"
+    finally:
+        rt.close()
+
+
+def test_estop_and_stop_clear_the_launch_queue(runtime):
+    runtime.submit(C.Launch(preset="easy", count=8, interval_s=0.5))
+    runtime.run_for(0.1)
+    assert runtime.backend.queued_launches == 8
+    runtime.submit(C.EStop(reason="test"))
+    assert runtime.backend.queued_launches == 0
+    trials = runtime.snapshot().stats.trials
+    runtime.run_for(7.0)  # the ball in flight may still be judged; nothing queued fires while e-stopped
+    assert runtime.snapshot().stats.trials <= trials + 1
+    runtime.submit(C.ClearEStop())
+    runtime.run_for(0.01)
+    runtime.submit(C.Start())
+    runtime.submit(C.Launch(preset="easy", count=3, interval_s=0.5))
+    runtime.run_for(0.05)
+    assert runtime.backend.queued_launches > 0
+    runtime.submit(C.Stop())
+    runtime.run_for(0.05)
+    assert runtime.backend.queued_launches == 0
+
+
+def test_the_launch_queue_is_bounded(runtime):
+    from cyboracket_console.runtime.loops import RuntimeCommandError
+
+    bound = runtime.backend.max_queued_launches
+    runtime.submit(C.Launch(preset="easy", count=bound, interval_s=0.5))
+    runtime.run_for(0.05)
+    with pytest.raises(RuntimeCommandError, match="launch queue full"):
+        runtime.submit(C.Launch(preset="easy", count=1))
+    assert runtime.backend.queued_launches <= bound
+
+
+# ----------------------------------------------------------------------------- malformed camera frames
+def test_camera_frames_with_a_bad_capture_time_are_dropped_and_counted():
+    import msgpack
+    import zmq
+
+    from cyboracket_console.runtime.backends import ZmqRgbdSource
+
+    port = free_port()
+    ctx = zmq.Context()
+    pub = ctx.socket(zmq.PUB)
+    pub.setsockopt(zmq.LINGER, 0)
+    pub.bind(f"tcp://127.0.0.1:{port}")
+    source = ZmqRgbdSource(f"tcp://127.0.0.1:{port}")
+    source.start()
+    w, h = 8, 6
+
+    def frame(t_s):
+        header = msgpack.packb({"t_s": t_s, "width": w, "height": h, "fx": 5.0, "fy": 5.0, "cx": 4.0, "cy": 3.0})
+        return [b"head_rgbd", header, bytes(w * h * 3), np.zeros((h, w), np.float32).tobytes()]
+
+    try:
+        got = None
+        deadline = time.monotonic() + 5.0
+        while got is None and time.monotonic() < deadline:  # slow joiner: the bad ones first, then a good one
+            for t_s in ("soon", math.nan, math.inf, None):
+                pub.send_multipart(frame(t_s))
+            pub.send_multipart(frame(1.25))
+            for _ in range(5):
+                got = source.read(0.05) or got
+        assert got is not None and got.t_s == 1.25
+        assert source.decode_errors >= 4
+    finally:
+        source.stop()
+        pub.close(0)
+        ctx.term()
+
+
+# ----------------------------------------------------------------------------- signals
+@pytest.mark.slow
+def test_sigterm_is_a_safe_stop_with_sonic_stop_and_a_finished_recording(tmp_path):
+    """`cyboracket run --backend g1` killed by SIGTERM (systemd, docker stop) stops as on Ctrl-C."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    planner, state = free_port(), free_port()
+    sonic = FakeSonicState(state)
+    tap = PlannerTap(planner)
+    record = tmp_path / "g1.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cyboracket_console", "run", "--backend", "g1", "--camera", "zmq",
+         "--camera-endpoint", f"tcp://127.0.0.1:{free_port()}", "--sonic-host", "127.0.0.1",
+         "--planner-port", str(planner), "--state-port", str(state), "--record", str(record)],
+        env={**os.environ}, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        assert wait_for(lambda: tap.moving_after(0.0), 60.0, poll_s=0.05), "the session never commanded motion"
+        t_term = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(20.0)
+        assert rc == 0, proc.stderr.read().decode()[-2000:]
+        assert tap.stops_after(t_term), "no SONIC stop command after SIGTERM"
+        time.sleep(0.3)
+        assert tap.moving_after(t_term + 0.5) == []
+        rec = load_session(record)
+        assert not rec.truncated
+        assert any(m.data["event"] == "closed" for m in rec.messages("/session"))
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        tap.close()
+        sonic.close()

@@ -25,15 +25,15 @@ RegistryDep = Annotated[Any, Depends(get_registry)]
 ConfigDep = Annotated[ApiConfig, Depends(get_config)]
 
 
-def submit(runtime: Any, command: Any) -> None:
-    """Queue a command; the runtime's refusals become 422 (bad parameter) or 409 (not possible now)."""
+def submit(runtime: Any, command: Any) -> Any:
+    """Queue a command and return the runtime's ticket; its refusals become 422 (bad parameter) or 409 (not possible now)."""
     from fastapi import HTTPException
 
     from cyboracket_console.api.schemas import UNPROCESSABLE
     from cyboracket_console.params import ParamError
 
     try:
-        runtime.submit(command)
+        return runtime.submit(command)
     except ParamError as exc:
         raise HTTPException(UNPROCESSABLE, str(exc)) from None
     except ValueError as exc:  # RuntimeCommandError: wrong backend, e-stop latched, ...

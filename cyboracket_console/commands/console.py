@@ -119,11 +119,14 @@ def run(args: argparse.Namespace) -> int:
         print("!" * 78)
     if not args.no_open:
         webbrowser.open(console.url)
+    from cyboracket_console.runtime.signals import terminate_like_interrupt
+
     try:
-        while api.alive:
-            api.thread.join(0.5)
+        with terminate_like_interrupt():  # SIGTERM (systemd, docker stop) takes the Ctrl-C path
+            while api.alive:
+                api.thread.join(0.5)
     except KeyboardInterrupt:
-        print("stopping: safe stop, closing the recording")
+        print("stopping: safe stop, closing the recording", flush=True)
     finally:
         runtime.submit(cmd.Stop(reason="console closed"))
         api.stop()

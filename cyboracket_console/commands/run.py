@@ -70,8 +70,19 @@ def run(args: argparse.Namespace) -> int:
     except ParamError as exc:
         print(f"error: {exc}")
         return 2
+    from cyboracket_console.runtime.signals import terminate_like_interrupt
+
+    with terminate_like_interrupt():  # SIGTERM takes the Ctrl-C path: safe stop, SONIC stop, recording finished
+        return _run(args, config, Runtime, RuntimeCommandError, C)
+
+
+def _run(args, config, Runtime, RuntimeCommandError, C) -> int:
     if args.backend == "sim":
-        return _run_sim(args, config, Runtime, C)
+        try:
+            return _run_sim(args, config, Runtime, C)
+        except KeyboardInterrupt:
+            print("interrupted: the session was safe-stopped and its recording closed")
+            return 130
     from cyboracket_console.runtime.backends import BackendError, G1Backend, G1BackendConfig
 
     try:
@@ -83,7 +94,11 @@ def run(args: argparse.Namespace) -> int:
         return 1
     frontend = _frontend(config)
     runtime = Runtime(backend, config, realtime=True, record_path=args.record, frontend=frontend)
+    status = 0
     try:
+        t_wait = time.monotonic() + 5.0  # Start needs a fresh robot state: give SONIC's stream a moment
+        while backend.robot_state() is None and time.monotonic() < t_wait:
+            time.sleep(0.05)
         runtime.submit(C.Start())
         runtime.start_background()
         t_end = None if args.duration is None else time.monotonic() + args.duration
@@ -95,10 +110,11 @@ def run(args: argparse.Namespace) -> int:
         pass
     except RuntimeCommandError as exc:
         print(f"error: {exc}")
+        status = 1
     finally:
         runtime.close()
         print()
-    return 0
+    return status
 
 
 def _frontend(config):
@@ -111,7 +127,8 @@ def _run_sim(args, config, Runtime, C) -> int:
     from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 
     backend = SimBackend(SimBackendConfig(perception=args.perception, seed=args.seed, preset=args.preset,
-                                          g1_mjcf=args.g1_model), config)  # fmt: skip
+                                          g1_mjcf=args.g1_model, max_queued_launches=max(50, args.launches)),
+                         config)  # fmt: skip
     frontend = _frontend(config) if args.perception == "rendered" else None
     wall0 = time.perf_counter()
     with Runtime(backend, config, realtime=args.realtime, record_path=args.record, frontend=frontend) as runtime:

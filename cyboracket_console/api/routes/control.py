@@ -4,6 +4,7 @@ from __future__ import annotations
 import logging
 
 from fastapi import APIRouter, HTTPException, Request, status
+from fastapi.responses import JSONResponse
 
 from cyboracket_console.api.deps import RuntimeDep, submit
 from cyboracket_console.api.schemas import UNPROCESSABLE, Accepted, BackendRequest, LaunchRequest, StopRequest, TimeModeRequest
@@ -13,11 +14,35 @@ from cyboracket_console.runtime import commands as cmd
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/api", tags=["control"])
 
+VERDICT_TIMEOUT_S = 2.0  # how long a route waits for the runtime's verdict before answering 202
 
-@router.post("/start", response_model=Accepted)
-def start(runtime: RuntimeDep, _: Authorized) -> Accepted:
-    submit(runtime, cmd.Start())
-    return Accepted(command="start")
+
+def _answer(runtime, command, name: str, detail: dict | None = None):
+    """Queue ``command`` and answer the runtime's verdict, not just the queueing.
+
+    200 when the runtime applied it, 409 with its reason when it refused it (e-stop latched, no
+    fresh robot state, launch queue full, a failed backend switch), 202 when no verdict came
+    within VERDICT_TIMEOUT_S (the outcome then shows in /api/state: state and errors).
+    """
+    ticket = submit(runtime, command)
+    detail = dict(detail or {})
+    if ticket is None or not hasattr(ticket, "wait"):  # a runtime without verdicts (test fakes)
+        return Accepted(command=name, detail=detail)
+    if not ticket.wait(VERDICT_TIMEOUT_S):
+        return JSONResponse(status_code=status.HTTP_202_ACCEPTED, content=Accepted(
+            command=name, detail={**detail, "pending": True, "outcome": "see /api/state (state, errors)"}).model_dump())
+    if not ticket.ok:
+        raise HTTPException(status_code=status.HTTP_409_CONFLICT, detail=f"{name} refused: {ticket.detail}")
+    return Accepted(command=name, detail={**detail, "verdict": ticket.detail})
+
+
+_VERDICT_RESPONSES = {202: {"description": "queued; no verdict within the timeout (see /api/state)"},
+                      409: {"description": "refused by the runtime, with the reason"}}  # fmt: skip
+
+
+@router.post("/start", response_model=Accepted, responses=_VERDICT_RESPONSES)
+def start(runtime: RuntimeDep, _: Authorized):
+    return _answer(runtime, cmd.Start(), "start")
 
 
 @router.post("/stop", response_model=Accepted)
@@ -53,11 +78,10 @@ def resume(runtime: RuntimeDep, _: Authorized) -> Accepted:
     return Accepted(command="resume")
 
 
-@router.post("/backend", response_model=Accepted)
-def switch_backend(body: BackendRequest, runtime: RuntimeDep, _: Authorized) -> Accepted:
+@router.post("/backend", response_model=Accepted, responses=_VERDICT_RESPONSES)
+def switch_backend(body: BackendRequest, runtime: RuntimeDep, _: Authorized):
     """Safe-stop the session and switch to the simulation or a real G1 (the new backend starts idle)."""
-    submit(runtime, cmd.SwitchBackend(**body.model_dump()))
-    return Accepted(command="backend", detail=body.model_dump())
+    return _answer(runtime, cmd.SwitchBackend(**body.model_dump()), "backend", body.model_dump())
 
 
 @router.post("/time_mode", response_model=Accepted)
@@ -66,8 +90,8 @@ def time_mode(body: TimeModeRequest, runtime: RuntimeDep, _: Authorized) -> Acce
     return Accepted(command="time_mode", detail={"realtime": body.realtime})
 
 
-@router.post("/launch", response_model=Accepted)
-def launch(body: LaunchRequest, request: Request, runtime: RuntimeDep, _: Authorized) -> Accepted:
+@router.post("/launch", response_model=Accepted, responses=_VERDICT_RESPONSES)
+def launch(body: LaunchRequest, request: Request, runtime: RuntimeDep, _: Authorized):
     problem = body.check_complete()
     if problem:
         raise HTTPException(status_code=UNPROCESSABLE, detail=problem)
@@ -76,6 +100,4 @@ def launch(body: LaunchRequest, request: Request, runtime: RuntimeDep, _: Author
         raise HTTPException(status_code=status.HTTP_429_TOO_MANY_REQUESTS,
                             detail=f"launch rate limit reached; retry in {retry_s:.1f} s",
                             headers={"Retry-After": str(max(1, round(retry_s)))})  # fmt: skip
-    command = cmd.Launch(**body.model_dump())
-    submit(runtime, command)
-    return Accepted(command="launch", detail=body.model_dump(exclude_none=True))
+    return _answer(runtime, cmd.Launch(**body.model_dump()), "launch", body.model_dump(exclude_none=True))
