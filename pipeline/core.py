@@ -1,6 +1,8 @@
 """The paper's chain sequenced once, split by its three loops (V-B); pure of threads and IO.
 
-``perceive`` (perception loop, per camera frame): 3D measurement -> BallFilter.
+``perceive_frame`` (perception loop, per RGB-D frame): the perception front end (detector, task
+filter, 2D tracker, depth, back-projection) -> 3D measurement -> BallFilter. ``perceive`` (per
+camera frame when the source measures in 3D itself): 3D measurement -> BallFilter.
 ``plan`` (planning loop): estimate at now -> rollout over the band of hitting heights ->
 export gate -> interception planner (current + fallback plan). ``command`` (command loop):
 swing state machine -> task-space targets -> SONIC PlannerMessage. ``step`` runs all three for
@@ -52,6 +54,26 @@ class CommandCycle:
 
 
 @dataclass(frozen=True)
+class FrameStep:
+    """One RGB-D frame through the front end and, when it measured the ball, the filter.
+
+    perception: the front end's PerceptionResult; measurement: (p_world (3,) [m], R_world (3, 3)
+    [m^2]) or None; filter_step: the filter's step, None without a usable measurement; dropped:
+    why a measurement did not reach the filter (non-finite), else None.
+    """
+
+    t_s: float
+    perception: object
+    measurement: tuple[np.ndarray, np.ndarray] | None
+    filter_step: FilterStep | None
+    dropped: str | None = None
+
+
+class CoreInputError(ValueError):
+    """Input the core cannot use (a frame without a valid camera pose, ...)."""
+
+
+@dataclass(frozen=True)
 class StepOutput:
     """sim.evaluation.PipelineOutput's fields (structural match) for the single-rate ``step``."""
 
@@ -64,13 +86,16 @@ class PipelineCore:
     """Owns filter, planner and swing machine; one thread (the runtime's loop) calls it."""
 
     @classmethod
-    def for_kinematics(cls, kinematics, config: PipelineConfig | None = None) -> "PipelineCore":
+    def for_kinematics(cls, kinematics, config: PipelineConfig | None = None, *, frontend=None) -> "PipelineCore":
         """A core whose reach region is the racket contact point's, sampled from the G1 kinematics."""
-        return cls(config or PipelineConfig(), racket_reach_region(kinematics))
+        return cls(config or PipelineConfig(), racket_reach_region(kinematics), frontend=frontend)
 
-    def __init__(self, config: PipelineConfig, reach: ReachRegion) -> None:
+    def __init__(self, config: PipelineConfig, reach: ReachRegion, *, frontend=None) -> None:
+        """frontend: the perception front end of RGB-D frames (pipeline.perception.frontend); None
+        builds one from ``config.perception`` on the first frame (loading the detector's weights)."""
         self.config = config
         self.reach = reach
+        self._frontend = frontend
         self.filter = BallFilter(config.estimation)
         self.planner = InterceptPlanner(reach, config.planner)
         self.swing = SwingStateMachine(config.swing)
@@ -86,6 +111,8 @@ class PipelineCore:
         self.filter.reset()
         self.planner.reset()
         self.swing.reset()
+        if self._frontend is not None:
+            self._frontend.reset()
         self.last_plan = None
         self.last_command = None
         self._prev_nav = None
@@ -103,11 +130,42 @@ class PipelineCore:
         self.filter.set_config(config.estimation)
         self.planner.config = config.planner
         self.swing.config = config.swing
+        if self._frontend is not None and hasattr(self._frontend, "set_config"):
+            self._frontend.set_config(config.perception)
+
+    @property
+    def frontend(self):
+        """The perception front end (built from ``config.perception`` on first use)."""
+        if self._frontend is None:
+            from pipeline.perception.frontend import PerceptionFrontend
+
+            self._frontend = PerceptionFrontend(self.config.perception)
+        return self._frontend
 
     # --- perception loop ------------------------------------------------------------------------
     def perceive(self, t_s: float, p_world: np.ndarray, R_world: np.ndarray | None) -> FilterStep:
         """One 3D measurement taken at t_s [s]: position (3,) [m], covariance (3, 3) [m^2]."""
         return self.filter.step(t_s, p_world, R_world)
+
+    def perceive_frame(self, t_s: float, frame, T_world_camera: np.ndarray) -> FrameStep:
+        """One RGB-D frame captured at t_s [s] on the pipeline's clock, seen from T_world_camera (4, 4).
+
+        The front end keeps its own 2D track on the frame's clock (``frame.t_s``); the filter gets
+        the measurement at ``t_s``. Raises CoreInputError for a missing or non-finite camera pose:
+        a pose is never invented (a measurement from a guessed pose is a wrong ball position).
+        """
+        T = None if T_world_camera is None else np.asarray(T_world_camera, dtype=float)
+        if T is None or T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise CoreInputError(f"frame {getattr(frame, 'frame_id', '?')} needs a finite (4, 4) T_world_camera, "
+                                 f"got {None if T is None else T.shape}")  # fmt: skip
+        result = self.frontend.process(frame, T)
+        m = result.measurement
+        if m is None:
+            return FrameStep(t_s, result, None, None)
+        p, R = np.asarray(m.p_world, dtype=float), np.asarray(m.R_world, dtype=float)
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+            return FrameStep(t_s, result, (p, R), None, dropped="non-finite")
+        return FrameStep(t_s, result, (p, R), self.perceive(t_s, p, R))
 
     # --- planning loop --------------------------------------------------------------------------
     def plan(self, t_s: float, T_world_pelvis: np.ndarray, *, invalid_reason: str | None = None) -> PlanCycle:

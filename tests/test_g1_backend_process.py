@@ -19,6 +19,7 @@ from cyboracket_console.runtime.backends import G1Backend, G1BackendConfig
 from cyboracket_console.runtime.loops import Runtime
 from cyboracket_console.runtime.snapshot import SessionState
 from pipeline.config import PipelineConfig, WatchdogConfig
+from pipeline.core import PipelineCore
 
 pytestmark = pytest.mark.slow
 
@@ -34,6 +35,9 @@ class NoBallFrontend:
 
     def __init__(self):
         self.frames = []
+
+    def reset(self):
+        pass
 
     def process(self, frame, T_world_camera):
         self.frames.append((frame, np.array(T_world_camera)))
@@ -64,7 +68,8 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
         frontend = NoBallFrontend()
         # The simulator renders its camera in software on a shared CI core: allow it pauses of a second or so.
         config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=2.0, bridge_stale_s=2.0, camera_stale_s=2.0))
-        runtime = Runtime(backend, config, realtime=True, frontend=frontend, record_path=tmp_path / "g1.mcap")
+        core = PipelineCore.for_kinematics(backend.kinematics, config, frontend=frontend)
+        runtime = Runtime(backend, config, realtime=True, core=core, record_path=tmp_path / "g1.mcap")
         assert _wait(lambda: backend.robot_state() is not None, 30.0), "no g1_debug state from the simulator process"
         runtime.submit(C.Start())
         runtime.start_background()
@@ -101,6 +106,65 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
         proc.wait(10)
         assert _wait(lambda: runtime.snapshot().state == SessionState.FAULT, 8.0)
         assert any("robot state stale" in e for e in runtime.snapshot().errors)
+    finally:
+        if runtime is not None:
+            runtime.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
+def test_the_console_runtime_plans_from_the_g1_cameras_rendered_frames(tmp_path):
+    """The console as commands/console.py builds it (--backend g1 --camera zmq), against the simulator
+    process with its camera on: Start through the API, a ball from the process's machine, and a plan
+    in /api/state made from rendered frames through the core's perception front end."""
+    from fastapi.testclient import TestClient
+
+    from cyboracket_console.api import ApiConfig, create_app
+    from cyboracket_console.cli import build_parser
+    from cyboracket_console.commands.console import _build_runtime
+
+    planner, state, camera = _free_port(), _free_port(), _free_port()
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim.executor_process", "--zmq-host", "127.0.0.1", "--zmq-port", str(planner),
+         "--state-port", str(state), "--camera-port", str(camera), "--launch-period", "2.5", "--duration", "90"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    args = build_parser().parse_args(
+        ["console", "--backend", "g1", "--camera", "zmq", "--sonic-host", "127.0.0.1", "--planner-port", str(planner),
+         "--state-port", str(state), "--camera-port", str(camera), "--no-record", "--no-open"])  # fmt: skip
+    runtime = None
+    try:
+        # The simulator renders its camera in software and the detector runs beside it on shared CI cores
+        # (load averages of 15 on 2 cores were seen): allow pauses of seconds, this test is about the data path.
+        config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=5.0, bridge_stale_s=5.0, camera_stale_s=2.0))
+        runtime = _build_runtime(args, config)
+        runtime.start_background()
+        client = TestClient(create_app(runtime, ApiConfig(sessions_dir=tmp_path)))
+        assert _wait(lambda: runtime.backend.robot_state() is not None, 30.0), "no g1_debug state from the simulator"
+        r = client.post("/api/start")
+        assert r.status_code == 200, r.text
+
+        seen = {}
+
+        def planned() -> bool:
+            # A ball estimate (its only source here is the frames), its prediction and the plan made on it.
+            s = client.get("/api/state").json()
+            if s["state"] == "fault":  # the simulator starved of CPU for seconds: start again, as an operator would
+                client.post("/api/start")
+                return False
+            if s["state"] == "running" and s["ball"] is not None and s["prediction"] is not None and s["plan"]:
+                seen.update(s)
+                return True
+            return False
+
+        assert _wait(planned, 60.0), (runtime.snapshot().errors, runtime.metrics().counters)
+        assert seen["plan"]["t_plan_s"] > 0 and len(seen["prediction"]["trajectory_world"]) > 1
+        assert 0.0 < seen["ball"]["p_world"][0] < 30.0  # a ball in front of the robot, on the court
+        c = runtime.metrics().counters
+        assert c.get("ekf_initialised", 0) >= 1 and c["frames"] > c.get("frames_without_measurement", 0)
+        assert not any("front end" in e for e in runtime.snapshot().errors)
     finally:
         if runtime is not None:
             runtime.close()

@@ -175,3 +175,81 @@ def test_background_scheduler_with_a_slow_snapshot_reader(reach):
         assert s.metrics.rates_hz["command"] == pytest.approx(100.0, rel=0.02)  # sim-time rate unaffected
     finally:
         rt.close()
+
+
+# ----------------------------------------------------------------------------- the perception front end under the core
+from pipeline.config import PipelineConfig  # noqa: E402
+from pipeline.core import PipelineCore  # noqa: E402
+from pipeline.perception.frontend import PerceptionFrontend  # noqa: E402
+from tests.fake_frames import BoxDetector, FrameBackend  # noqa: E402
+
+
+def _frames_runtime(reach, *, confidence=0.55, present=lambda k: True, with_pose=True):
+    backend = FrameBackend(with_pose=with_pose)
+    config = PipelineConfig()
+    frontend = PerceptionFrontend(config.perception, detector=BoxDetector(backend.ball_box, confidence, present))
+    return Runtime(backend, config, core=PipelineCore(config, reach, frontend=frontend)), frontend
+
+
+def _measured(rt) -> int:
+    """Frames whose 3D measurement reached the ball filter (any filter verdict)."""
+    return sum(v for k, v in rt.metrics().counters.items() if k.startswith("ekf_"))
+
+
+def test_frames_are_measured_by_the_cores_front_end_where_the_ball_is(reach):
+    rt, _ = _frames_runtime(reach)
+    with rt:
+        rt.submit(C.Start())
+        rt.run_for(0.5)
+        assert _measured(rt) >= 25  # 60 Hz frames, each with the ball
+        est = rt.core.filter.predict_to(rt.backend.now_s())
+        np.testing.assert_allclose(est.x[:3], rt.backend.p_world_ball(), atol=0.05)
+
+
+@pytest.mark.parametrize(
+    "values, stage",
+    [({"acquisition_confidence": 0.6}, "task filter: no track starts from a 0.55 detection"),
+     ({"detector_confidence": 0.6}, "task filter: tracked crops at 0.55 are rejected"),
+     ({"hue_min": 80.0}, "task filter: the 71 deg ball is outside the hue range"),
+     ({"value_min": 0.99}, "task filter: the ball is darker than the value floor")],
+)  # fmt: skip
+def test_a_perception_slider_changes_what_its_stage_does(reach, values, stage):
+    baseline, _ = _frames_runtime(reach)
+    tuned, frontend = _frames_runtime(reach)
+    with baseline, tuned:
+        tuned.submit(C.SetParams(values=values))  # after the front end exists: it must reach it live
+        for rt in (baseline, tuned):
+            rt.submit(C.Start())
+            rt.run_for(0.5)
+        assert _measured(baseline) >= 25
+        assert _measured(tuned) <= 0.35 * _measured(baseline), stage
+        assert frontend.task_filter.config is tuned.config.perception.task_filter
+
+
+def test_the_tracker_extrapolation_slider_reaches_the_tracker(reach):
+    """One detection in four is missing: bridged by extrapolation the track keeps its id; with 0 frames it restarts."""
+    def track_ids(values):
+        rt, frontend = _frames_runtime(reach, present=lambda k: k % 4 != 3)
+        with rt:
+            rt.submit(C.SetParams(values=values))
+            rt.submit(C.Start())
+            ids = set()
+            for _ in range(40):
+                rt.run_for(1 / 60)
+                if frontend.tracker.track_id is not None:
+                    ids.add(frontend.tracker.track_id)
+        return ids
+
+    assert len(track_ids({"tracker_extrapolation_frames": 5})) == 1
+    assert len(track_ids({"tracker_extrapolation_frames": 0})) >= 5
+
+
+def test_frames_without_a_camera_pose_are_dropped_and_counted(reach):
+    rt, frontend = _frames_runtime(reach, with_pose=False)
+    with rt:
+        rt.submit(C.Start())
+        rt.run_for(0.5)
+        c = rt.metrics().counters
+        assert c["frames_dropped_no_camera_pose"] == c["frames"] >= 25
+        assert frontend.detector.calls == 0  # no pose was invented for the front end
+        assert _measured(rt) == 0 and rt.snapshot().state == SessionState.RUNNING

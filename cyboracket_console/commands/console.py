@@ -28,6 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--g1-model", default=None, metavar="PATH", help="G1 MJCF (default: $CYBORACKET_G1_MJCF, mjlab, embedded)")
     p.add_argument("--sonic-host", default="localhost", metavar="HOST", help="host of SONIC's deploy (g1 backend)")
     p.add_argument("--camera", choices=("realsense", "zmq"), default="realsense", help="g1 backend: head camera source")
+    p.add_argument("--planner-port", type=int, default=5556, help="g1 backend: port our SONIC bridge binds (planner)")
+    p.add_argument("--state-port", type=int, default=5557, help="g1 backend: SONIC's g1_debug port")
+    p.add_argument("--camera-port", type=int, default=5558, help="g1 backend with --camera zmq: the simulator's camera port")
     p.add_argument("--perception", choices=("truth", "noisy", "rendered"), default="noisy",
                    help="sim backend: how the ball is measured")  # fmt: skip
     p.add_argument("--sessions-dir", type=Path, default=Path("sessions"), help="where sessions are recorded (MCAP)")
@@ -45,11 +48,14 @@ def console_bind_host(host: str, expose: bool) -> str:
     return host if (is_loopback(host) or expose) else "127.0.0.1"
 
 
-def _build_runtime(args):
+def _build_runtime(args, config=None):
+    """The console's runtime: the backend, the recording and the one PipelineCore (it owns the perception
+    front end, so RGB-D frames from the G1's camera or the rendered simulation are perceived)."""
     from cyboracket_console.runtime.loops import Runtime
     from pipeline.config import PipelineConfig
 
-    config = PipelineConfig()
+    config = config or PipelineConfig()
+    camera_port = getattr(args, "camera_port", 5558)
     if args.backend == "sim":
         from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 
@@ -57,14 +63,17 @@ def _build_runtime(args):
     else:
         from cyboracket_console.runtime.backends import G1Backend, G1BackendConfig
 
-        backend = G1Backend(G1BackendConfig(sonic_host=args.sonic_host, camera=args.camera, g1_mjcf=args.g1_model), config)
+        backend = G1Backend(G1BackendConfig(sonic_host=args.sonic_host, camera=args.camera, g1_mjcf=args.g1_model,
+                                            planner_port=getattr(args, "planner_port", 5556),
+                                            state_port=getattr(args, "state_port", 5557),
+                                            camera_endpoint=f"tcp://{args.sonic_host}:{camera_port}"), config)  # fmt: skip
     record = None
     if not args.no_record:
         args.sessions_dir.mkdir(parents=True, exist_ok=True)
         record = args.sessions_dir / time.strftime(f"session_%Y%m%d_%H%M%S_{args.backend}.mcap")
     from cyboracket_console.runtime.backends import make_backend_factory
 
-    factory = make_backend_factory(config, g1_mjcf=args.g1_model, perception=args.perception)
+    factory = make_backend_factory(config, g1_mjcf=args.g1_model, perception=args.perception, camera_port=camera_port)
     return Runtime(backend, config, realtime=not args.lockstep, record_path=record, backend_factory=factory)
 
 

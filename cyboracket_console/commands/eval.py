@@ -53,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     if args.perception == "rendered":
         from sim.rendered_perception import RenderedPerception
 
-        source = RenderedPerception(world, seed=args.seed)
+        # The core's own front end: what is evaluated is what the console runs on frames.
+        source = RenderedPerception(world, frontend=pipeline.frontend, seed=args.seed)
     try:
         results, summary = run_evaluation(world, executor, pipeline, config, progress=True, source=source)
     finally:

@@ -92,8 +92,7 @@ def _run(args, config, Runtime, RuntimeCommandError, C) -> int:
     except (BackendError, OSError, RuntimeError) as exc:
         print(f"error: cannot open the G1 backend: {exc}")
         return 1
-    frontend = _frontend(config)
-    runtime = Runtime(backend, config, realtime=True, record_path=args.record, frontend=frontend)
+    runtime = Runtime(backend, config, realtime=True, record_path=args.record)  # its core owns the front end
     status = 0
     try:
         t_wait = time.monotonic() + 5.0  # Start needs a fresh robot state: give SONIC's stream a moment
@@ -117,21 +116,14 @@ def _run(args, config, Runtime, RuntimeCommandError, C) -> int:
     return status
 
 
-def _frontend(config):
-    from pipeline.perception.frontend import PerceptionFrontend
-
-    return PerceptionFrontend(config.perception)
-
-
 def _run_sim(args, config, Runtime, C) -> int:
     from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 
     backend = SimBackend(SimBackendConfig(perception=args.perception, seed=args.seed, preset=args.preset,
                                           g1_mjcf=args.g1_model, max_queued_launches=max(50, args.launches)),
                          config)  # fmt: skip
-    frontend = _frontend(config) if args.perception == "rendered" else None
     wall0 = time.perf_counter()
-    with Runtime(backend, config, realtime=args.realtime, record_path=args.record, frontend=frontend) as runtime:
+    with Runtime(backend, config, realtime=args.realtime, record_path=args.record) as runtime:
         runtime.submit(C.Start())
         runtime.submit(C.Launch(preset=args.preset, count=args.launches, interval_s=args.interval))
         budget_s = args.launches * (backend.config.max_trial_s + args.interval) + 5.0

@@ -261,6 +261,11 @@ class SimBackend:
         return RobotSample(t_s=w.t_s, q_joints=w.joint_q(), T_world_pelvis=w.base_pose(),
                            T_world_camera=w.head_camera_pose(), T_world_racket=racket)  # fmt: skip
 
+    @property
+    def delivers_frames(self) -> bool:
+        """RGB-D frames for the core's perception front end (rendered perception), not 3D measurements."""
+        return self._camera is not None
+
     def poll_camera(self) -> list[CameraSample]:
         out, self._ready = self._ready, []
         return out
@@ -496,6 +501,7 @@ class G1Backend:
 
     name = "g1"
     simulated = False
+    delivers_frames = True  # the head camera's RGB-D frames go through the core's perception front end
 
     def __init__(self, config: G1BackendConfig = G1BackendConfig(), pipeline_config: PipelineConfig = PipelineConfig(),
                  *, camera_source: CameraSource | None = None, kinematics=None) -> None:  # fmt: skip

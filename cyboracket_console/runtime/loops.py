@@ -56,21 +56,26 @@ class Runtime:
 
     def __init__(self, backend: RobotBackend, config: PipelineConfig | None = None, *, reach=None,
                  registry: ParamRegistry = DEFAULT_REGISTRY, realtime: bool = False, record_path: str | Path | None = None,
-                 faults: FaultInjector | None = None, frontend=None, image_record_hz: float = 5.0,
-                 robot_record_hz: float = 50.0, backend_factory=None) -> None:  # fmt: skip
+                 faults: FaultInjector | None = None, image_record_hz: float = 5.0,
+                 robot_record_hz: float = 50.0, backend_factory=None, core: PipelineCore | None = None) -> None:  # fmt: skip
         self.backend = backend
         # backend_factory(SwitchBackend) -> RobotBackend builds a replacement; without one the
         # backend is fixed for the runtime's life and SwitchBackend is refused.
         self.backend_factory = backend_factory
-        self.config = config or PipelineConfig()
+        self.config = config or (core.config if core is not None else PipelineConfig())
         self.registry = registry
         self.faults = faults or FaultInjector()
-        self.frontend = frontend
-        if reach is None:
-            from pipeline.core import racket_reach_region
+        if core is None:
+            # The one core every entry point builds; it owns the perception front end of RGB-D frames.
+            if reach is None:
+                from pipeline.core import racket_reach_region
 
-            reach = racket_reach_region(backend.kinematics)
-        self.core = PipelineCore(self.config, reach)
+                reach = racket_reach_region(backend.kinematics)
+            core = PipelineCore(self.config, reach)
+        elif core.config is not self.config:
+            core.set_config(self.config)
+        self.core = core
+        self._prepare_frontend(backend)
         self.watchdog = Watchdog(self.config.watchdog)
         loops = self.config.loops
         self._periods = {"planning": 1.0 / loops.planning_hz, "command": 1.0 / loops.command_hz,
@@ -281,23 +286,28 @@ class Runtime:
         for s in samples:
             self.watchdog.frame_arrived(s.t_arrival_s)
             self.tracker.count("frames")
-            meas, result = s.measurement, None
             if s.frame is not None:
-                if self.frontend is None:
-                    raise BackendError("the backend delivers RGB-D frames but the runtime has no perception front end")
-                T_wc = s.T_world_camera if s.T_world_camera is not None else np.eye(4)
-                result = self.frontend.process(s.frame, T_wc)
-                meas = None if result.measurement is None else (result.measurement.p_world, result.measurement.R_world)
-            self.builder.note_camera(s, result)
+                if s.T_world_camera is None or not np.all(np.isfinite(s.T_world_camera)):
+                    # No robot state yet (or an unusable one): the camera's pose is unknown, never guessed.
+                    self.tracker.count("frames_dropped_no_camera_pose")
+                    self.builder.note_camera(s, None)
+                    continue
+                frame_step = self.core.perceive_frame(s.t_s, s.frame, s.T_world_camera)
+                self.builder.note_camera(s, frame_step.perception)
+                meas, step = frame_step.measurement, frame_step.filter_step
+            else:
+                self.builder.note_camera(s, None)
+                meas, step = s.measurement, None
+                if meas is not None and np.all(np.isfinite(meas[0])) and np.all(np.isfinite(meas[1])):
+                    step = self.core.perceive(s.t_s, *meas)
             if meas is None:
                 self.tracker.count("frames_without_measurement")
                 continue
             p, R = meas
-            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+            if step is None:  # a non-finite measurement: the filter never saw it
                 self.tracker.count("measurements_dropped_nonfinite")
                 self._record("/perception/detection", t, {"frame_id": s.frame_id, "status": "dropped: non-finite"})
                 continue
-            step = self.core.perceive(s.t_s, p, R)
             self.tracker.count(f"ekf_{step.reason}")
             self.builder.note_measurement(p, step)
             self._pending_latency.append((s.t_arrival_s, t_poll))
@@ -511,7 +521,14 @@ class Runtime:
             return self.backend_factory(C.SwitchBackend(kind="sim")), f"reopening the previous g1 backend failed " \
                                                                        f"({exc!r}): running on the simulation"
 
+    def _prepare_frontend(self, backend: RobotBackend) -> None:
+        """Build the core's front end (detector weights) now when the backend delivers RGB-D frames: loading
+        it inside the perception loop would stall the command loop for seconds on the first frame."""
+        if getattr(backend, "delivers_frames", False):
+            _ = self.core.frontend
+
     def _install_backend(self, new: RobotBackend, old_name: str) -> None:
+        self._prepare_frontend(new)
         self.backend = new
         t = new.now_s()
         self._due = {name: t for name in self._periods}

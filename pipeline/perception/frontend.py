@@ -112,6 +112,20 @@ class PerceptionFrontend:
         self.tracker.reset()
         self._R_world_camera_prev = None
 
+    def set_config(self, config: PerceptionConfig) -> None:
+        """Live tuning: every stage reads its new config from the next frame on; the track is kept.
+
+        The task filter (confidence gates, HSV bounds), the tracker (extrapolation, reset gap) and
+        the detector (when it has a config) all read ``self.config`` per call, so replacing it is enough.
+        """
+        if not isinstance(config, PerceptionConfig):
+            raise TypeError(f"PerceptionFrontend.set_config needs a PerceptionConfig, got {type(config).__name__}")
+        self.config = config
+        self.task_filter.config = config.task_filter
+        self.tracker.config = config.tracker
+        if hasattr(self.detector, "config"):
+            self.detector.config = config.detector
+
     def _compensate_camera_motion(self, frame: RgbdFrame, T_world_camera: np.ndarray) -> None:
         """Warp the track by the camera's rotation since the previous frame (infinite homography K R K^-1)."""
         R_now = np.asarray(T_world_camera, dtype=float)[:3, :3]
