@@ -400,3 +400,46 @@ def test_sigterm_is_a_safe_stop_with_sonic_stop_and_a_finished_recording(tmp_pat
             proc.wait(10)
         tap.close()
         sonic.close()
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_console_like_ctrl_c(tmp_path):
+    """`cyboracket console` under systemd or docker: SIGTERM ends it with exit 0 and a finished recording."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+
+    api_port, port = free_port(), free_port()
+    sessions = tmp_path / "sessions"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cyboracket_console", "console", "--no-open", "--port", str(port), "--api-port",
+         str(api_port), "--sessions-dir", str(sessions), "--params-dir", str(tmp_path / "params")],
+        env={**os.environ}, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
+    )  # fmt: skip
+
+    def running() -> bool:
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{api_port}/api/state", timeout=2) as r:
+                return b'"running"' in r.read()
+        except OSError:
+            return False
+
+    try:
+        assert wait_for(running, 90.0, poll_s=0.5), "the console never came up"
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err.decode()[-2000:]
+        assert b"safe stop" in out
+        (record,) = sessions.glob("*.mcap")
+        rec = load_session(record)
+        assert not rec.truncated
+        events = [m.data for m in rec.messages("/session")]
+        assert any(e["event"] == "closed" for e in events)
+        assert any(e["event"] == "state" and e["state"] == "stopped" for e in events)  # the safe stop ran
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)

@@ -78,7 +78,12 @@ class LinkStatus:
 
 @runtime_checkable
 class RobotBackend(Protocol):
-    """What the runtime needs from a robot (simulated or real)."""
+    """What the runtime needs from a robot (simulated or real).
+
+    Optional: ``delivers_frames`` (True when poll_camera gives RGB-D frames for the core's front end,
+    which the runtime then builds before its loops run); a simulation's launch queue
+    (``queued_launches``, ``max_queued_launches``, ``clear_launches()``).
+    """
 
     name: str
     simulated: bool

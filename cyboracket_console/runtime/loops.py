@@ -52,7 +52,12 @@ class RuntimeCommandError(ValueError):
 
 
 class Runtime:
-    """Owns backend, pipeline, recorder and watchdog; see the module docstring for the threading model."""
+    """Owns backend, pipeline, recorder and watchdog; see the module docstring for the threading model.
+
+    core: the PipelineCore to run (tests inject one with a scripted front end); None builds the one
+    every entry point builds, ``PipelineCore(config, reach)``, whose front end perceives RGB-D frames.
+    ``submit`` returns a CommandTicket with the runtime's verdict on the command.
+    """
 
     def __init__(self, backend: RobotBackend, config: PipelineConfig | None = None, *, reach=None,
                  registry: ParamRegistry = DEFAULT_REGISTRY, realtime: bool = False, record_path: str | Path | None = None,
