@@ -70,8 +70,19 @@ def run(args: argparse.Namespace) -> int:
     except ParamError as exc:
         print(f"error: {exc}")
         return 2
+    from cyboracket_console.runtime.signals import terminate_like_interrupt
+
+    with terminate_like_interrupt():  # SIGTERM takes the Ctrl-C path: safe stop, SONIC stop, recording finished
+        return _run(args, config, Runtime, RuntimeCommandError, C)
+
+
+def _run(args, config, Runtime, RuntimeCommandError, C) -> int:
     if args.backend == "sim":
-        return _run_sim(args, config, Runtime, C)
+        try:
+            return _run_sim(args, config, Runtime, C)
+        except KeyboardInterrupt:
+            print("interrupted: the session was safe-stopped and its recording closed")
+            return 130
     from cyboracket_console.runtime.backends import BackendError, G1Backend, G1BackendConfig
 
     try:
@@ -81,9 +92,12 @@ def run(args: argparse.Namespace) -> int:
     except (BackendError, OSError, RuntimeError) as exc:
         print(f"error: cannot open the G1 backend: {exc}")
         return 1
-    frontend = _frontend(config)
-    runtime = Runtime(backend, config, realtime=True, record_path=args.record, frontend=frontend)
+    runtime = Runtime(backend, config, realtime=True, record_path=args.record)  # its core owns the front end
+    status = 0
     try:
+        t_wait = time.monotonic() + 5.0  # Start needs a fresh robot state: give SONIC's stream a moment
+        while backend.robot_state() is None and time.monotonic() < t_wait:
+            time.sleep(0.05)
         runtime.submit(C.Start())
         runtime.start_background()
         t_end = None if args.duration is None else time.monotonic() + args.duration
@@ -95,26 +109,21 @@ def run(args: argparse.Namespace) -> int:
         pass
     except RuntimeCommandError as exc:
         print(f"error: {exc}")
+        status = 1
     finally:
         runtime.close()
         print()
-    return 0
-
-
-def _frontend(config):
-    from pipeline.perception.frontend import PerceptionFrontend
-
-    return PerceptionFrontend(config.perception)
+    return status
 
 
 def _run_sim(args, config, Runtime, C) -> int:
     from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 
     backend = SimBackend(SimBackendConfig(perception=args.perception, seed=args.seed, preset=args.preset,
-                                          g1_mjcf=args.g1_model), config)  # fmt: skip
-    frontend = _frontend(config) if args.perception == "rendered" else None
+                                          g1_mjcf=args.g1_model, max_queued_launches=max(50, args.launches)),
+                         config)  # fmt: skip
     wall0 = time.perf_counter()
-    with Runtime(backend, config, realtime=args.realtime, record_path=args.record, frontend=frontend) as runtime:
+    with Runtime(backend, config, realtime=args.realtime, record_path=args.record) as runtime:
         runtime.submit(C.Start())
         runtime.submit(C.Launch(preset=args.preset, count=args.launches, interval_s=args.interval))
         budget_s = args.launches * (backend.config.max_trial_s + args.interval) + 5.0
