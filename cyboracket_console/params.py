@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,27 @@ from typing import Any
 from pipeline.config import PipelineConfig, get_path, replace_path
 
 PARAM_SET_FORMAT = "cyboracket.params/1"
+PARAM_FILE_MODE = 0o600  # parameter sets are the operator's tuning: not world-readable
+_QUOTE_CHARS = 40  # refusals quote at most this much of a bad name or value
+
+
+def _quote(value: Any) -> str:
+    """repr() of a refused input, cut to a short prefix: an error message never echoes a whole request."""
+    text = repr(value)
+    return text if len(text) <= _QUOTE_CHARS else f"{text[:_QUOTE_CHARS]}... ({len(text)} chars)"
+
+
+@dataclass(frozen=True, kw_only=True)
+class RangePair:
+    """Two parameters that bound one interval: the value of `low` must stay strictly below `high`.
+
+    The reaction window is refused by the planner's own invariant; the hue band has none in the
+    task filter (an inverted band silently empties the colour mask), so the registry checks every
+    pair itself, the same way, at every boundary (API, console, CLI, saved sets).
+    """
+
+    low: str
+    high: str
 
 
 class ParamError(ValueError):
@@ -84,14 +106,30 @@ def _default_specs() -> tuple[ParamSpec, ...]:
     )  # fmt: skip
 
 
-class ParamRegistry:
-    """The registry: look up specs, validate values, apply them to a config, save and load sets."""
+def _default_pairs() -> tuple[RangePair, ...]:
+    return (
+        RangePair(low="reaction_window_min", high="reaction_window_max"),
+        RangePair(low="hue_min", high="hue_max"),
+    )
 
-    def __init__(self, specs: tuple[ParamSpec, ...] | None = None) -> None:
+
+class ParamRegistry:
+    """The registry: look up specs, validate values, apply them to a config, save and load sets.
+
+    pairs: interval bounds checked together (None: the default pairs whose names all exist in specs)
+    """
+
+    def __init__(self, specs: tuple[ParamSpec, ...] | None = None, pairs: tuple[RangePair, ...] | None = None) -> None:
         specs = _default_specs() if specs is None else specs
         self._specs = {s.name: s for s in specs}
         if len(self._specs) != len(specs):
             raise ValueError("parameter names must be unique")
+        if pairs is None:
+            pairs = tuple(p for p in _default_pairs() if p.low in self._specs and p.high in self._specs)
+        for pair in pairs:
+            if pair.low not in self._specs or pair.high not in self._specs:
+                raise ValueError(f"range pair {pair.low}/{pair.high} names a parameter the registry lacks")
+        self.pairs = pairs
 
     @property
     def specs(self) -> tuple[ParamSpec, ...]:
@@ -105,19 +143,27 @@ class ParamRegistry:
         try:
             return self._specs[name]
         except (KeyError, TypeError):
-            raise ParamError(f"unknown parameter {name!r}; valid: {', '.join(sorted(self._specs))}") from None
+            raise ParamError(f"unknown parameter {_quote(name)}; valid: {', '.join(sorted(self._specs))}") from None
 
-    def validate(self, name: str, value: Any) -> float | int:
-        """The value as stored (float, or int for counts); ParamError on unknown name, bad or out-of-range value."""
+    def validate(self, name: str, value: Any, *, allow_text: bool = True) -> float | int:
+        """The value as stored (float, or int for counts); ParamError on unknown name, bad or out-of-range value.
+
+        allow_text: accept a numeric string ("1.0"), as the command line's --param NAME=VALUE gives;
+            False at JSON boundaries (API, saved sets), where a number must be a JSON number
+        """
         spec = self.spec(name)
         if isinstance(value, bool):
             raise ParamError(f"{name}: expected a number, got a boolean {value!r}")
+        if isinstance(value, str) and not allow_text:
+            raise ParamError(f"{name}: expected a number, got the string {_quote(value)}")
+        if not isinstance(value, (int, float, str)):
+            raise ParamError(f"{name}: expected a number, got {type(value).__name__} {_quote(value)}")
         try:
             number = float(value)
-        except (TypeError, ValueError):
-            raise ParamError(f"{name}: expected a number, got {value!r}") from None
+        except (TypeError, ValueError, OverflowError):
+            raise ParamError(f"{name}: expected a number, got {_quote(value)}") from None
         if not math.isfinite(number):
-            raise ParamError(f"{name}: value must be finite, got {value!r}")
+            raise ParamError(f"{name}: value must be finite, got {_quote(value)}")
         if not spec.min <= number <= spec.max:
             unit = f" {spec.unit}" if spec.unit else ""
             raise ParamError(f"{name}: {number:g}{unit} outside [{spec.min:g}, {spec.max:g}]{unit}")
@@ -127,15 +173,27 @@ class ParamRegistry:
             return int(round(number))
         return number
 
-    def validate_many(self, values: dict[str, Any]) -> dict[str, float | int]:
-        """Validate every value (all or nothing)."""
+    def validate_many(self, values: dict[str, Any], *, allow_text: bool = True) -> dict[str, float | int]:
+        """Validate every value (all or nothing); pairs given together must be ordered (see check_pairs)."""
         if not isinstance(values, dict):
             raise ParamError(f"parameter values must be a mapping of name -> number, got {type(values).__name__}")
-        return {name: self.validate(name, value) for name, value in values.items()}
+        checked = {name: self.validate(name, value, allow_text=allow_text) for name, value in values.items()}
+        self.check_pairs(checked)
+        return checked
 
-    def apply(self, config: PipelineConfig, values: dict[str, Any]) -> PipelineConfig:
+    def check_pairs(self, values: dict[str, float | int]) -> None:
+        """ParamError when a range pair present in `values` (validated numbers) has low >= high."""
+        for pair in self.pairs:
+            if pair.low in values and pair.high in values and not values[pair.low] < values[pair.high]:
+                spec = self._specs[pair.low]
+                unit = f" {spec.unit}" if spec.unit else ""
+                raise ParamError(f"{pair.low} = {values[pair.low]:g}{unit} must stay below {pair.high} = "
+                                 f"{values[pair.high]:g}{unit} (an empty or inverted range)")  # fmt: skip
+
+    def apply(self, config: PipelineConfig, values: dict[str, Any], *, allow_text: bool = True) -> PipelineConfig:
         """A new config with the values set; ParamError if one is invalid or a stage rejects the combination."""
-        checked = self.validate_many(values)
+        checked = self.validate_many(values, allow_text=allow_text)
+        self.check_pairs({**self.values(config), **checked})
         new = config
         for name, value in checked.items():
             try:
@@ -166,10 +224,10 @@ class ParamRegistry:
         fmt = data.get("format", PARAM_SET_FORMAT)
         if fmt != PARAM_SET_FORMAT:
             raise ParamError(f"unsupported parameter-set format {fmt!r}; expected {PARAM_SET_FORMAT!r}")
-        return self.apply(base or PipelineConfig(), data["values"])
+        return self.apply(base or PipelineConfig(), data["values"], allow_text=False)
 
     def save(self, config: PipelineConfig, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(config), indent=2, sort_keys=True) + "\n")
+        write_param_file(path, self.to_dict(config))
 
     def load(self, path: str | Path, base: PipelineConfig | None = None) -> PipelineConfig:
         try:
@@ -177,6 +235,24 @@ class ParamRegistry:
         except (OSError, json.JSONDecodeError) as exc:
             raise ParamError(f"cannot read parameter set {path}: {exc}") from exc
         return self.from_dict(data, base)
+
+
+def write_param_file(path: str | Path, data: dict[str, Any]) -> None:
+    """Write a parameter set as JSON, readable by its owner only (PARAM_FILE_MODE), whatever the umask.
+
+    An existing file keeps its content until the new one is complete (written beside it, then renamed).
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, PARAM_FILE_MODE)
+    try:
+        os.fchmod(fd, PARAM_FILE_MODE)  # an older tmp file or a loose umask would leave other bits
+        with os.fdopen(fd, "w") as f:
+            f.write(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, path)
 
 
 DEFAULT_REGISTRY = ParamRegistry()

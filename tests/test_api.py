@@ -24,10 +24,16 @@ def runtime():
     rt.close()
 
 
+# What a same-origin client sends: a loopback Host (the guard refuses other names, against DNS
+# rebinding) and a JSON content type on body-less control posts (a cross-site form cannot send one).
+LOOPBACK_BASE = "http://127.0.0.1:8000"
+JSON_HEADERS = {"Content-Type": "application/json"}
+
+
 @pytest.fixture
 def client(runtime, tmp_path):
     app = create_app(runtime, ApiConfig(sessions_dir=tmp_path, launch_rate_per_s=0.5, launch_burst=3))
-    with TestClient(app) as c:
+    with TestClient(app, base_url=LOOPBACK_BASE, headers=JSON_HEADERS) as c:
         yield c
 
 
@@ -188,7 +194,7 @@ def test_openapi_and_dashboard(client):
 
 
 def test_telemetry_websocket_pushes_frames(client, runtime):
-    with client.websocket_connect("/api/telemetry") as ws:
+    with client.websocket_connect("ws://127.0.0.1:8000/api/telemetry") as ws:
         frames = [ws.receive_json() for _ in range(3)]
     seqs = [f["seq"] for f in frames]
     assert seqs == sorted(seqs) and len(set(seqs)) == 3

@@ -78,3 +78,37 @@ def test_duplicate_names_rejected():
     spec = DEFAULT_REGISTRY.spec("k1")
     with pytest.raises(ValueError):
         ParamRegistry((spec, spec))
+
+
+def test_every_range_pair_is_refused_inverted_like_the_reaction_window():
+    # The task filter's hue band has no invariant of its own: inverted, it silently empties the colour mask.
+    for values in ({"hue_min": 300.0, "hue_max": 10.0}, {"hue_min": 80.0, "hue_max": 80.0}, {"hue_min": 120.0},
+                   {"reaction_window_min": 0.5, "reaction_window_max": 0.4}):  # fmt: skip
+        with pytest.raises(ParamError, match="below"):
+            DEFAULT_REGISTRY.apply(PipelineConfig(), values)
+    with pytest.raises(ParamError, match="hue_min"):
+        DEFAULT_REGISTRY.validate_many({"hue_min": 300.0, "hue_max": 10.0})
+    ok = DEFAULT_REGISTRY.apply(PipelineConfig(), {"hue_min": 20.0, "hue_max": 140.0})
+    assert ok.perception.task_filter.hue_range_deg == (20.0, 140.0)
+    names = {(p.low, p.high) for p in DEFAULT_REGISTRY.pairs}
+    assert names == {("reaction_window_min", "reaction_window_max"), ("hue_min", "hue_max")}
+
+
+def test_json_boundaries_take_numbers_only_while_the_command_line_may_give_text():
+    assert DEFAULT_REGISTRY.validate("hit_height", "1.0") == 1.0  # --param hit_height=1.0
+    for bad in ("1.0", None, [1.0], {"v": 1}):
+        with pytest.raises(ParamError, match="expected a number"):
+            DEFAULT_REGISTRY.validate("hit_height", bad, allow_text=False)
+    with pytest.raises(ParamError, match="string"):
+        from_dict({"format": "cyboracket.params/1", "values": {"hit_height": "1.0"}})  # a saved set is JSON
+    with pytest.raises(ParamError, match="expected a number"):
+        DEFAULT_REGISTRY.validate("hit_height", 10**400)  # beyond float range: a refusal, not OverflowError
+
+
+def test_refusals_quote_a_short_prefix_of_the_input():
+    with pytest.raises(ParamError) as err:
+        DEFAULT_REGISTRY.validate("hit_height", "x" * 100_000)
+    assert len(str(err.value)) < 200 and "100002 chars" in str(err.value)
+    with pytest.raises(ParamError) as err:
+        DEFAULT_REGISTRY.validate("n" * 100_000, 1.0)
+    assert len(str(err.value)) < 1000

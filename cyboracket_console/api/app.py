@@ -1,6 +1,7 @@
 """The FastAPI app factory: `create_app(runtime, config)` wires the routers, the dashboard and the security rules."""
 from __future__ import annotations
 
+import json
 import logging
 import os
 from pathlib import Path
@@ -8,17 +9,30 @@ from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
-from fastapi.responses import HTMLResponse, RedirectResponse
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from cyboracket_console.api.config import ApiConfig, is_loopback
+from cyboracket_console.api.guard import RequestGuard
 from cyboracket_console.api.routes import control, params, sessions, state, telemetry
 from cyboracket_console.api.schemas import UNPROCESSABLE
 from cyboracket_console.api.security import TokenBucket
 from cyboracket_console.api.serialize import to_jsonable
 
 log = logging.getLogger(__name__)
+INPUT_QUOTE_CHARS = 64  # a validation error quotes at most this much of the offending input
+
+
+def quote_input(value: Any) -> Any:
+    """The input a validation error names, as is when short, else a prefix of its JSON text."""
+    value = to_jsonable(value)
+    try:
+        text = json.dumps(value, allow_nan=False)
+    except (TypeError, ValueError):
+        text = repr(value)
+    if len(text) <= INPUT_QUOTE_CHARS:
+        return value
+    return f"{text[:INPUT_QUOTE_CHARS]}... ({len(text)} chars)"
 
 
 def web_dir() -> Path:
@@ -50,20 +64,25 @@ def create_app(runtime: Any, config: ApiConfig | None = None, registry: Any | No
     app.state.telemetry_clients = 0
     @app.exception_handler(RequestValidationError)
     async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-        # The default handler echoes the input, which fails to encode when it holds NaN or inf.
-        errors = [{"loc": list(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type", ""),
-                   "input": to_jsonable(e.get("input"))} for e in exc.errors()]  # fmt: skip
+        # The default handler echoes the whole input (NaN fails to encode; 64 KiB in would be 64 KiB out):
+        # quote a short prefix, and at most a few errors.
+        errors = [{"loc": [str(p)[:INPUT_QUOTE_CHARS] for p in e.get("loc", ())], "msg": str(e.get("msg", ""))[:200],
+                   "type": e.get("type", ""), "input": quote_input(e.get("input"))} for e in exc.errors()[:10]]  # fmt: skip
         message = "; ".join(f"{'.'.join(str(p) for p in e['loc'][1:]) or 'body'}: {e['msg']}" for e in errors)
         return JSONResponse(status_code=UNPROCESSABLE, content={"detail": errors, "message": message})
 
     for module in (control, params, state, sessions, telemetry):
         app.include_router(module.router)
+    # Outermost: judges Host, origin, token and size before routing and before the body is read.
+    app.add_middleware(RequestGuard, config=config)
     if not is_loopback(config.host):
         log.warning("API bound to %s (not loopback): every control route and the telemetry WebSocket require the token",
                     config.host)  # fmt: skip
 
     static = web_dir()
     app.mount("/static", StaticFiles(directory=static), name="static")
+    # The console link is shown to anyone who can open the dashboard: never with a token in it.
+    console_url = config.console_url.split("?")[0].split("#")[0]
     page = (static / "index.html").read_text()
 
     @app.get("/", include_in_schema=False)
@@ -73,6 +92,6 @@ def create_app(runtime: Any, config: ApiConfig | None = None, registry: Any | No
 
     @app.get("/dashboard", response_class=HTMLResponse, include_in_schema=False)
     def dashboard() -> HTMLResponse:
-        return HTMLResponse(page.replace("{{CONSOLE_URL}}", config.console_url))
+        return HTMLResponse(page.replace("{{CONSOLE_URL}}", console_url))
 
     return app

@@ -14,6 +14,7 @@ TOKEN_ENV_VAR = "CYBORACKET_TOKEN"
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_API_PORT = 8000
 DEFAULT_VISER_PORT = 8080
+DEFAULT_MAX_BODY_BYTES = 64 * 1024  # the largest legitimate body (a full parameter set) is under 2 KiB
 
 
 def is_loopback(host: str) -> bool:
@@ -48,7 +49,13 @@ class ApiConfig:
     sessions_dir: folder of recorded sessions (*.mcap) listed and served by /api/sessions
     telemetry_hz: WebSocket push rate [Hz]
     launch_rate_per_s / launch_burst: token-bucket limit on POST /api/launch [1/s, launches]
-    console_url: link to the 3D console shown on the dashboard
+    console_url: link to the 3D console shown on the dashboard (any query, e.g. ?token=, is dropped)
+    max_body_bytes: request body cap [bytes, 1 KiB .. 16 MiB], enforced on Content-Length and on
+        the streamed body before routing (413 beyond it)
+    trusted_hosts: Host names answered besides the loopback names when bound to loopback (the
+        check against DNS rebinding); off loopback every name is answered and the token guards
+    allowed_origins: browser origins ("http://name:port") allowed to send control requests besides
+        this server's own (the dashboard is served by the API itself and needs none)
     """
 
     host: str = DEFAULT_HOST
@@ -59,6 +66,9 @@ class ApiConfig:
     launch_rate_per_s: float = 2.0
     launch_burst: int = 5
     console_url: str = f"http://{DEFAULT_HOST}:{DEFAULT_VISER_PORT}"
+    max_body_bytes: int = DEFAULT_MAX_BODY_BYTES
+    trusted_hosts: tuple[str, ...] = ()
+    allowed_origins: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not is_loopback(self.host) and not self.token:
@@ -70,6 +80,10 @@ class ApiConfig:
             raise ValueError(f"telemetry_hz must lie in [1, 60] Hz, got {self.telemetry_hz}")
         if self.launch_rate_per_s <= 0 or self.launch_burst < 1:
             raise ValueError("launch_rate_per_s must be > 0 and launch_burst >= 1")
+        if not 1024 <= self.max_body_bytes <= 16 * 1024 * 1024:
+            raise ValueError(f"max_body_bytes must lie in [1 KiB, 16 MiB], got {self.max_body_bytes}")
+        if isinstance(self.trusted_hosts, str) or isinstance(self.allowed_origins, str):
+            raise ValueError("trusted_hosts and allowed_origins are tuples of strings, not one string")
 
     @property
     def requires_token(self) -> bool:

@@ -7,6 +7,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 UNPROCESSABLE = 422  # request well-formed but refused (Starlette renamed the constant across versions)
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+# A JSON number and nothing else: no true/false, no "1.0" (lax mode would turn both into 1.0).
+StrictNumber = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
 LAUNCH_PRESETS = ("easy", "standard", "hard")  # sim.ball_machine.PRESETS (checked in tests/test_api.py)
 
@@ -72,8 +74,8 @@ class LaunchRequest(_Strict):
 class ParamsUpdate(_Strict):
     """New values by parameter name; a saved set ({"format": ..., "values": ...}) is accepted as is."""
 
-    values: dict[str, FiniteFloat]
-    format: str | None = None
+    values: dict[Annotated[str, Field(max_length=64)], StrictNumber] = Field(max_length=64)
+    format: Annotated[str, Field(max_length=64)] | None = None
 
 
 class ParamsResponse(BaseModel):

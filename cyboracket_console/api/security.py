@@ -1,32 +1,30 @@
 """Token check for control routes and the telemetry WebSocket, and the launch rate limiter."""
 from __future__ import annotations
 
-import secrets
 import threading
 import time
 from typing import Annotated
+from urllib.parse import urlencode
 
 from fastapi import Depends, HTTPException, Request, WebSocket, status
 
-TOKEN_HEADER = "X-CyboRacket-Token"
+from cyboracket_console.api.origins import TOKEN_HEADER, token_ok
+from cyboracket_console.api.origins import presented_token as _presented
+
+__all__ = ["TOKEN_HEADER", "Authorized", "TokenBucket", "require_token", "token_ok", "websocket_token_ok"]
 
 
 def _presented_token(headers, query_params) -> str | None:
-    auth = headers.get("authorization", "")
-    if auth.lower().startswith("bearer "):
-        return auth[7:].strip()
-    return headers.get(TOKEN_HEADER) or query_params.get("token")
-
-
-def token_ok(expected: str | None, presented: str | None) -> bool:
-    """Constant-time comparison; every request passes when no token is configured (loopback)."""
-    if expected is None:
-        return True
-    return presented is not None and secrets.compare_digest(presented.encode(), expected.encode())
+    lowered = {k.lower(): v for k, v in headers.items()}
+    return _presented(lowered, urlencode({"token": query_params["token"]}) if "token" in query_params else "")
 
 
 def require_token(request: Request) -> None:
-    """Dependency of every control route: 401 without the right token when one is configured."""
+    """Dependency of every control route: 401 without the right token when one is configured.
+
+    The request guard (api/guard.py) already refused such a request before its body was read; this
+    stays as a second lock on the routes that change something.
+    """
     expected = request.app.state.config.token
     if not token_ok(expected, _presented_token(request.headers, request.query_params)):
         raise HTTPException(

@@ -20,6 +20,7 @@ import bisect
 import json
 import logging
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
+RECORDING_FILE_MODE = 0o600  # sessions are readable by the operator's account only
 _NUM = {"type": "number"}
 _VEC = {"type": "array", "items": {"type": ["number", "null"]}}
 _OBJ = {"type": "object"}
@@ -124,7 +126,10 @@ class SessionRecorder:
         self.flush_interval_s = flush_interval_s
         self.start_wall_time_s = time.time() if start_wall_time_s is None else start_wall_time_s
         self._lock = threading.Lock()
-        self._file = open(self.path, "wb")
+        # Owner-only (RECORDING_FILE_MODE) whatever the umask: a session holds camera frames and the robot's state.
+        fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, RECORDING_FILE_MODE)
+        os.fchmod(fd, RECORDING_FILE_MODE)  # O_CREAT's mode does not apply to a file that already existed
+        self._file = os.fdopen(fd, "wb")
         self._writer = Writer(self._file, compression=_compression(), chunk_size=256 * 1024)
         self._writer.start(profile="", library="cyboracket")
         self._channel_ids: dict[str, int] = {}

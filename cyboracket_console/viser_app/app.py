@@ -13,11 +13,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import parse_qsl, quote, urlencode, urlsplit, urlunsplit
 
 from cyboracket_console.api.config import DEFAULT_HOST, DEFAULT_VISER_PORT, is_loopback
 from cyboracket_console.viser_app.panels import (
     BackendPanel, LaunchPanel, ParamsPanel, SceneTogglesPanel, SessionPanel, StatsPanel,
 )  # fmt: skip
+from cyboracket_console.viser_app.handshake import HandshakeRules, guarded_viser_server
 from cyboracket_console.viser_app.review import ReviewPanel
 from cyboracket_console.viser_app.scene import ConsoleScene
 
@@ -33,7 +35,10 @@ class ConsoleConfig:
     backend: "sim" or "g1" (shown in the backend panel); sonic_host, sonic_command_port, sonic_state_port: the SONIC link
     g1_model: explicit G1 MJCF path shown in the panel (None: resolved)
     params_dir: where parameter sets are saved; sessions_dir: recorded sessions for review
-    token: the control token when not bound to loopback (shown in the console as a reminder)
+    token: the control token (required off loopback); when set, the console's WebSocket refuses every
+        client that does not present it (see viser_app/handshake.py), and `url` carries it
+    dashboard_url: link to the dashboard shown in the console; a ?token= in it is shown only when the
+        console itself requires that token (every client that sees the link then presented it)
     """
 
     host: str = DEFAULT_HOST
@@ -57,21 +62,32 @@ class ConsoleConfig:
             raise ValueError(f"panel_hz must lie in [0.5, scene_hz] Hz, got {self.panel_hz}")
         if self.backend not in ("sim", "g1"):
             raise ValueError(f"backend must be 'sim' or 'g1', got {self.backend!r}")
+        if not is_loopback(self.host) and not self.token:
+            raise ValueError(f"a 3D console bound to {self.host} (not loopback) needs a token: it has no other login")
+
+    def shown_dashboard_url(self) -> str | None:
+        """The dashboard link for the console's clients: without any token unless this console requires it."""
+        if self.dashboard_url is None or self.token is not None:
+            return self.dashboard_url
+        parts = urlsplit(self.dashboard_url)
+        query = urlencode([(k, v) for k, v in parse_qsl(parts.query) if k != "token"])
+        return urlunsplit(parts._replace(query=query))
 
 
 class ConsoleApp:
     """The 3D operator console over a runtime (submit / snapshot)."""
 
     def __init__(self, runtime: Any, config: ConsoleConfig | None = None, *, mj_model: Any = None, registry: Any = None) -> None:
-        import viser
-
         from cyboracket_console.params import DEFAULT_REGISTRY
 
         self.runtime = runtime
         self.config = c = config or ConsoleConfig()
         if not is_loopback(c.host):
-            log.warning("3D console bound to %s: anyone on that network can open it; the API still needs the token", c.host)
-        self.server = viser.ViserServer(host=c.host, port=c.port, label="CyboRacket console", verbose=False)
+            log.warning("3D console bound to %s: reachable from that network; its WebSocket needs the token", c.host)
+        # Viser checks neither Origin nor a login: the guarded server refuses foreign pages and, with a
+        # token configured, every client without it, during the handshake (before any GUI state is sent).
+        self.server = guarded_viser_server(HandshakeRules(bind_host=c.host, token=c.token),
+                                           host=c.host, port=c.port, label="CyboRacket console", verbose=False)  # fmt: skip
         self.server.gui.configure_theme(control_width="large", dark_mode=True)
         self.server.scene.set_up_direction("+z")
         # Brighter than viser's default studio lighting: a court under daylight reads better.
@@ -82,8 +98,9 @@ class ConsoleApp:
         self.scene = ConsoleScene(self.server, mj_model)
         gui = self.server.gui
         submit = self.submit
-        if c.dashboard_url:
-            gui.add_markdown(f"**CyboRacket** &middot; [dashboard and API]({c.dashboard_url})")
+        dashboard_url = c.shown_dashboard_url()
+        if dashboard_url:
+            gui.add_markdown(f"**CyboRacket** &middot; [dashboard and API]({dashboard_url})")
         self.session_panel = SessionPanel(gui, submit)
         self.launch_panel = LaunchPanel(gui, submit)
         self.stats_panel = StatsPanel(gui)
@@ -103,8 +120,10 @@ class ConsoleApp:
 
     @property
     def url(self) -> str:
+        """Where to open the console; with ?token= when it requires one (the page then sets the token cookie)."""
         host = "127.0.0.1" if self.config.host in ("0.0.0.0", "::") else self.config.host
-        return f"http://{host}:{self.server.get_port()}"
+        base = f"http://{host}:{self.server.get_port()}"
+        return base + (f"/?token={quote(self.config.token, safe='')}" if self.config.token else "")
 
     def submit(self, command: Any) -> None:
         """Every GUI action goes through here onto the runtime's queue."""

@@ -175,7 +175,9 @@ class ParamsPanel:
         safe = "".join(c for c in name if c.isalnum() or c in "-_") or "params"
         self.params_dir.mkdir(parents=True, exist_ok=True)
         path = self.params_dir / f"{safe}.json"
-        path.write_text(json.dumps({"format": self._format, "values": self._values}, indent=2, sort_keys=True) + "\n")
+        from cyboracket_console.params import write_param_file  # owner-only file mode
+
+        write_param_file(path, {"format": self._format, "values": self._values})
         return path
 
     def load_set(self, name: str) -> dict[str, float]:

@@ -27,7 +27,10 @@ def put_params(body: ParamsUpdate, runtime: RuntimeDep, registry: RegistryDep, _
     if not body.values:
         raise HTTPException(UNPROCESSABLE, "no parameter values given")
     try:
-        checked = registry.validate_many(body.values)
+        checked = registry.validate_many(body.values, allow_text=False)
+        current = dict(registry.defaults())
+        current.update(runtime.snapshot().params or {})
+        registry.check_pairs({**current, **checked})  # e.g. hue_min above the live hue_max
     except ParamError as exc:
         raise HTTPException(UNPROCESSABLE, str(exc)) from None
     submit(runtime, cmd.SetParams(values=checked))
