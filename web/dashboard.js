@@ -130,5 +130,9 @@ document.getElementById("estop").addEventListener("click", async () => {
   if (!r.ok) alert(`e-stop refused: ${r.status}`);
 });
 
+// The page names the 3D console without any token; the console wants the same one as this page.
+const consoleLink = document.getElementById("console-link");
+if (token && consoleLink) consoleLink.href = `${consoleLink.href.split("?")[0]}?token=${encodeURIComponent(token)}`;
+
 connect();
 requestAnimationFrame(drawAll);
