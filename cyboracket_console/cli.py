@@ -21,6 +21,20 @@ COMMAND_MODULES = (
 )
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Appends "(default: X)" to an option's help unless it says its default already or has none."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        no_value = action.nargs == 0  # flags (store_true / store_false / count): the help says what they do
+        if "default" in text or no_value or default is None or default is argparse.SUPPRESS or not action.option_strings:
+            return text
+        if isinstance(default, (list, tuple)) and not default:
+            return text
+        return text + " (default: %(default)s)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cyboracket",

@@ -75,3 +75,49 @@ def test_train_detector_runs_a_couple_of_steps(tmp_path):
     assert "val_recall" in side["metrics"]
     rc = main(["detect", "--rgb", str(tmp_path / "none.png"), "--weights", str(out)])
     assert rc == 2
+
+
+def _digest(path):
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+
+
+def test_train_detector_by_default_writes_a_new_file_in_the_working_directory(tmp_path, monkeypatch, capsys):
+    """The issue's command, run from another directory: the shipped weights stay as they were."""
+    shipped = DEFAULT_WEIGHTS, DEFAULT_WEIGHTS.with_suffix(".json")
+    before = [_digest(p) for p in shipped]
+    monkeypatch.chdir(tmp_path)
+    rc = main(["train-detector", "--frames", "8", "--epochs", "1", "--max-steps", "2"])
+    assert rc == 0
+    assert [_digest(p) for p in shipped] == before
+    written = sorted(tmp_path.glob("ball_detector_*.pt"))
+    assert len(written) == 1 and written[0].with_suffix(".json").is_file()
+    assert str(written[0]) in capsys.readouterr().out  # it says where it wrote
+
+
+def test_default_destination_never_names_an_existing_file(tmp_path, monkeypatch):
+    from cyboracket_console.commands.train_detector import weights_destination
+
+    monkeypatch.chdir(tmp_path)
+    first = weights_destination(None, False, now=1.8e9)
+    assert first.parent == tmp_path and not first.exists()
+    first.write_bytes(b"trained earlier in the same second")
+    second = weights_destination(None, False, now=1.8e9)
+    assert second != first and not second.exists() and second.suffix == ".pt"
+
+
+def test_train_detector_refuses_the_shipped_path_without_the_flag(tmp_path, capsys):
+    for target in (DEFAULT_WEIGHTS, DEFAULT_WEIGHTS.with_suffix(".json")):
+        before = _digest(DEFAULT_WEIGHTS)
+        assert main(["train-detector", "--frames", "8", "--epochs", "1", "--max-steps", "2", "--out", str(target)]) == 2
+        assert "--replace-shipped" in capsys.readouterr().err
+        assert _digest(DEFAULT_WEIGHTS) == before
+
+
+def test_replace_shipped_names_the_shipped_weights():
+    from cyboracket_console.commands.train_detector import weights_destination
+
+    assert weights_destination(None, True) == DEFAULT_WEIGHTS.resolve()
+    with pytest.raises(ValueError, match="drop --out"):
+        weights_destination(DEFAULT_WEIGHTS.parent / "other.pt", True)

@@ -16,14 +16,28 @@ log = logging.getLogger(__name__)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("detect", help="detect tennis balls in an RGB(-D) image")
+    from cyboracket_console.cli import DefaultsHelpFormatter
+
+    p = subparsers.add_parser(
+        "detect",
+        help="detect tennis balls in an RGB(-D) image",
+        description=(
+            "Run the ball detector (the shipped BallDetectorNet weights unless --weights or --onnx) and the task "
+            "filter (colour, size, and with depth the geometry checks) on one image, as the front end does without a "
+            "track: native-resolution windows over the tennis-coloured pixels (--letterbox: the whole image "
+            "letterboxed to 424x240). Prints each accepted box in the original image's pixels with its confidence; "
+            "with --depth and --intrinsics also the 3D point in the camera frame [m] and its covariance R [m^2]. "
+            "Exit status 2 on unreadable input."
+        ),
+        formatter_class=DefaultsHelpFormatter,
+    )
     p.add_argument("--rgb", type=Path, required=True, help="colour image (PNG/JPEG)")
     p.add_argument("--depth", type=Path, help="aligned depth map, .npy (H, W) in metres, 0/NaN invalid")
     p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"), help="colour intrinsics [px]")
-    p.add_argument("--weights", type=Path, help="BallDetectorNet weights (.pt); default: the shipped ones")
+    p.add_argument("--weights", type=Path, help="BallDetectorNet weights (.pt) (default: the shipped pipeline/perception/weights/ball_detector.pt)")
     p.add_argument("--onnx", type=Path, help="use an Ultralytics YOLO ONNX model instead")
     p.add_argument("--class-id", type=int, default=32, help="ball class of the ONNX model (COCO sports ball = 32)")
-    p.add_argument("--letterbox", action="store_true", help="search the whole image letterboxed to 424x240 instead")
+    p.add_argument("--letterbox", action="store_true", help="search the whole image letterboxed to 424x240 instead of colour windows")
     p.add_argument("--json", action="store_true", help="print a JSON list (default: one line per detection)")
     p.set_defaults(func=run)
 

@@ -4,20 +4,41 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import sys
 import time
 from pathlib import Path
 
 log = logging.getLogger(__name__)
 
-DEFAULT_OUT = Path(__file__).resolve().parents[2] / "pipeline" / "perception" / "weights" / "ball_detector.pt"
+# The weights `cyboracket console` and `detect` load by default (pipeline/perception/detector.py's
+# DEFAULT_WEIGHTS; not imported here, which would pull torch into `--help`).
+SHIPPED_WEIGHTS = Path(__file__).resolve().parents[2] / "pipeline" / "perception" / "weights" / "ball_detector.pt"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("train-detector", help="train the YOLO-style ball detector on rendered frames")
+    from cyboracket_console.cli import DefaultsHelpFormatter
+
+    p = subparsers.add_parser(
+        "train-detector",
+        help="train the YOLO-style ball detector on rendered frames",
+        description=(
+            "Render a domain-randomised data set of head-camera frames in MuJoCo, cut training crops around the "
+            "balls (and hard negatives), train BallDetectorNet (CenterNet-style, stride 4) with AdamW and a one-cycle "
+            "schedule, and report crop-level precision and recall on a held-out tenth. Writes the weights (.pt) and a "
+            ".json sidecar describing the data and the training to a new file in the working directory "
+            "(ball_detector_<date>-<time>.pt) unless --out says where; the shipped weights are replaced only with "
+            "--replace-shipped."
+        ),
+        formatter_class=DefaultsHelpFormatter,
+    )
     p.add_argument("--frames", type=int, default=3500, help="rendered frames in the training set")
     p.add_argument("--epochs", type=int, default=15, help="passes over the crops")
     p.add_argument("--seed", type=int, default=1, help="data-set and initialisation seed")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="weights file (.pt); a .json sidecar is written next to it")
+    p.add_argument("--out", type=Path, default=None,
+                   help="weights file (.pt); a .json sidecar is written next to it "
+                        "(default: a new ball_detector_<date>-<time>.pt in the working directory)")
+    p.add_argument("--replace-shipped", action="store_true",
+                   help=f"write over the shipped weights ({SHIPPED_WEIGHTS}) that console and detect load by default")
     p.add_argument("--cache", type=Path, help="reuse/save the rendered crops here (.npz), to skip re-rendering")
     p.add_argument("--crop", type=int, default=64, help="training crop size [px], multiple of 8")
     p.add_argument("--batch", type=int, default=64, help="batch size")
@@ -29,16 +50,49 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=848, help="render width [px] of the training frames (the head camera's)")
     p.add_argument("--height", type=int, default=480, help="render height [px] of the training frames")
     p.add_argument("--init", type=Path, help="start from these weights (.pt) instead of a random initialisation")
-    p.add_argument("--range-m", type=float, nargs=2, metavar=("NEAR", "FAR"), help="ball range [m] of the rendered frames")
-    p.add_argument("--p-occlusion", type=float, help="chance of a pole partly in front of the ball")
-    p.add_argument("--p-motion-blur", type=float, help="chance of a motion-blurred ball")
-    p.add_argument("--p-distractor", type=float, help="chance of each distractor ball being in view")
+    p.add_argument("--range-m", type=float, nargs=2, metavar=("NEAR", "FAR"),
+                   help="ball range [m] of the rendered frames (default: sim.detector_dataset.DatasetConfig's)")
+    p.add_argument("--p-occlusion", type=float, help="chance of a pole partly in front of the ball (default: DatasetConfig's)")
+    p.add_argument("--p-motion-blur", type=float, help="chance of a motion-blurred ball (default: DatasetConfig's)")
+    p.add_argument("--p-distractor", type=float, help="chance of each distractor ball being in view (default: DatasetConfig's)")
     p.add_argument("--extra-cache", type=Path, action="append", default=[],
                    help="crops (.npz written by --cache) of another rendering to train on as well (repeatable)")
     p.set_defaults(func=run)
 
 
+def weights_destination(out: Path | None, replace_shipped: bool, *, now: float | None = None) -> Path:
+    """Where the trained weights go; raises ValueError when that would clobber the shipped ones unasked.
+
+    No --out: a new, not yet existing ``ball_detector_<date>-<time>[-n].pt`` in the working directory.
+    """
+    shipped = SHIPPED_WEIGHTS.resolve()
+    if replace_shipped:
+        if out is not None and out.resolve() != shipped:
+            raise ValueError("--replace-shipped writes the shipped weights; drop --out")
+        return shipped
+    if out is not None:
+        if out.resolve().with_suffix(".pt") == shipped:  # the .pt itself or its .json sidecar
+            raise ValueError(f"--out {out} is the shipped weights; pass --replace-shipped to write over them")
+        if out.suffix != ".pt":
+            raise ValueError(f"--out must name a .pt file, got {out}")
+        return out
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(now))
+    candidate = Path.cwd() / f"ball_detector_{stamp}.pt"
+    n = 1
+    while candidate.exists() or candidate.with_suffix(".json").exists():
+        n += 1
+        candidate = Path.cwd() / f"ball_detector_{stamp}-{n}.pt"
+    return candidate
+
+
 def run(args: argparse.Namespace) -> int:
+    try:  # before minutes of rendering and training
+        out_path = weights_destination(args.out, args.replace_shipped)
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+    except (ValueError, OSError) as exc:
+        print(f"cyboracket train-detector: error: {exc}", file=sys.stderr)
+        return 2
+    args.out = out_path
     import numpy as np
     import torch
     from tqdm import tqdm
@@ -142,7 +196,6 @@ def run(args: argparse.Namespace) -> int:
     train_s = time.perf_counter() - t1
     metrics = _evaluate(net, x_all[val_idx], heat_all[val_idx])
     metrics.update(final_train_loss=float(np.mean(losses[-50:])), render_s=round(render_s, 1), train_s=round(train_s, 1))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     torch.save({"state_dict": net.state_dict(), "net_config": vars(net_config)}, args.out)
     sidecar = {
         "weights": args.out.name,
@@ -163,6 +216,9 @@ def run(args: argparse.Namespace) -> int:
     args.out.with_suffix(".json").write_text(json.dumps(sidecar, indent=2))
     log.info("wrote %s (%s)", args.out, metrics)
     print(json.dumps(metrics))
+    print(f"wrote weights {args.out} and sidecar {args.out.with_suffix('.json')}"
+          + (" (the shipped weights, used by default)" if args.replace_shipped else
+             f"; use them with --weights {args.out}, or train with --replace-shipped to make them the default"))
     return 0
 
 
