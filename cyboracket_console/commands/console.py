@@ -78,7 +78,17 @@ def _display_model(g1_model: str | None):
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
     import webbrowser
+
+    from cyboracket_console.net import PortCheckError, check_ports_free
+
+    try:  # before the runtime, a recording or a server exists: a second console fails at once
+        check_ports_free({"--port (3D console)": (console_bind_host(args.host, args.expose_console), args.port),
+                          "--api-port (API)": (args.host, args.api_port)})  # fmt: skip
+    except PortCheckError as exc:
+        print(f"cyboracket console: error: {exc.strerror}", file=sys.stderr)
+        return 2
 
     from cyboracket_console.api import ApiConfig, create_app
     from cyboracket_console.api.server import ApiServer
