@@ -1,0 +1,138 @@
+"""Console load benchmark: wall-clock telemetry and scene rates per client with several clients attached.
+
+Runs the real runtime on the MuJoCo simulation in real time, the 3D console (its own scene
+thread) and the HTTP API on free loopback ports, attaches telemetry WebSocket clients and viser
+clients, and prints over the measuring window: telemetry frames/s per client (the push rate is
+ApiConfig.telemetry_hz), viser messages/s per client, the console's scene draws/s against
+ConsoleConfig.scene_hz, the runtime's loop rates (simulated time) and real-time factor, and this
+process's CPU use. These are the figures tests/test_console_load.py does not assert (they depend
+on the machine). ``python benchmarks/console_load.py --seconds 10``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import platform
+import socket
+import statistics
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _telemetry_client(url: str, stop: threading.Event, arrivals: list, errors: list) -> None:
+    from websockets.sync.client import connect
+
+    try:
+        with connect(url, open_timeout=10) as ws:
+            while not stop.is_set():
+                try:
+                    json.loads(ws.recv(timeout=0.5))
+                except TimeoutError:
+                    continue
+                arrivals.append(time.perf_counter())
+    except Exception as exc:  # reported below
+        errors.append(repr(exc))
+
+
+def _console_client(url: str, stop: threading.Event, arrivals: list, errors: list) -> None:
+    import viser
+    from websockets.sync.client import connect
+
+    try:
+        with connect(url, open_timeout=10, max_size=None, subprotocols=[f"viser-v{viser.__version__}"]) as ws:
+            while not stop.is_set():
+                try:
+                    ws.recv(timeout=0.5)
+                except TimeoutError:
+                    continue
+                arrivals.append(time.perf_counter())
+    except Exception as exc:
+        errors.append(repr(exc))
+
+
+def _rate(arrivals: list, t0: float, t1: float) -> float:
+    return sum(1 for t in arrivals if t0 <= t < t1) / (t1 - t0)
+
+
+def main(*, seconds: float = 10.0, telemetry_clients: int = 5, console_clients: int = 2, warmup_s: float = 2.0) -> None:
+    from cyboracket_console.api import ApiConfig, create_app
+    from cyboracket_console.api.server import ApiServer
+    from cyboracket_console.runtime import commands as cmd
+    from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
+    from cyboracket_console.runtime.loops import Runtime
+    from cyboracket_console.viser_app.app import ConsoleApp, ConsoleConfig
+    from pipeline.config import PipelineConfig
+    from sim.scene import SceneConfig, build_scene
+
+    logging.basicConfig(level=logging.WARNING)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    print(f"console load benchmark on {platform.processor() or platform.machine()} ({cores} core(s) usable), "
+          f"python {platform.python_version()}: {telemetry_clients} telemetry + {console_clients} console clients, "
+          f"{seconds:.0f} s measured after {warmup_s:.0f} s")  # fmt: skip
+    tmp = Path(tempfile.mkdtemp(prefix="console_load_"))
+    config = PipelineConfig()
+    runtime = Runtime(SimBackend(SimBackendConfig(perception="noisy"), config), config, realtime=True)
+    console_config = ConsoleConfig(port=_free_port(), params_dir=tmp / "params", sessions_dir=tmp / "sessions")
+    console = ConsoleApp(runtime, console_config, mj_model=build_scene(SceneConfig())[0])
+    api_config = ApiConfig(sessions_dir=tmp / "sessions", console_url=console.url)
+    port = _free_port()
+    api = ApiServer(create_app(runtime, api_config), "127.0.0.1", port).start()
+    runtime.start_background()
+    runtime.submit(cmd.Start())
+    runtime.submit(cmd.Launch(preset="standard", count=max(1, int((seconds + warmup_s) / 2.5)), interval_s=2.5))
+    console.start()
+    stop = threading.Event()
+    errors: list = []
+    tele = [[] for _ in range(telemetry_clients)]
+    view = [[] for _ in range(console_clients)]
+    threads = [threading.Thread(target=_telemetry_client, args=(f"ws://127.0.0.1:{port}/api/telemetry", stop, a, errors))
+               for a in tele]  # fmt: skip
+    threads += [threading.Thread(target=_console_client, args=(console.url.replace("http://", "ws://"), stop, a, errors))
+                for a in view]  # fmt: skip
+    try:
+        for t in threads:
+            t.start()
+        time.sleep(warmup_s)
+        t0, sim0, frames0, cpu0 = time.perf_counter(), runtime.snapshot().t_s, console.frames_drawn, time.process_time()
+        time.sleep(seconds)
+        t1, sim1, frames1, cpu1 = time.perf_counter(), runtime.snapshot().t_s, console.frames_drawn, time.process_time()
+        metrics, last_draw_ms, draw_errors = runtime.metrics(), console.last_draw_ms, console.draw_errors
+    finally:
+        stop.set()
+        for t in threads:
+            t.join(timeout=5)
+        api.stop()
+        console.stop()
+        runtime.close()
+    wall = t1 - t0
+    tele_hz = [_rate(a, t0, t1) for a in tele]
+    view_hz = [_rate(a, t0, t1) for a in view]
+    print(f"telemetry per client: min {min(tele_hz):.1f} / median {statistics.median(tele_hz):.1f} / max {max(tele_hz):.1f} "
+          f"frames/s (push rate {api_config.telemetry_hz:.0f} Hz)")  # fmt: skip
+    print("viser messages per client: " + ", ".join(f"{r:.1f}/s" for r in view_hz))
+    print(f"scene draws: {(frames1 - frames0) / wall:.1f} /s wall (target {console_config.scene_hz:.0f} Hz), "
+          f"draw errors {draw_errors}, last draw {last_draw_ms:.1f} ms")  # fmt: skip
+    print(f"runtime: real-time factor {(sim1 - sim0) / wall:.2f}; loop rates (simulated time) "
+          + ", ".join(f"{k} {metrics.rates_hz.get(k, float('nan')):.1f}/{v:.0f} Hz" for k, v in metrics.targets_hz.items()))
+    print(f"process CPU: {100 * (cpu1 - cpu0) / wall:.0f} % of one core (runtime, console, API and the clients)")
+    if errors:
+        print(f"client errors: {errors}")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="measuring window [s]")
+    ap.add_argument("--telemetry-clients", type=int, default=5, help="telemetry WebSocket clients")
+    ap.add_argument("--console-clients", type=int, default=2, help="viser (3D console) clients")
+    a = ap.parse_args()
+    main(seconds=a.seconds, telemetry_clients=a.telemetry_clients, console_clients=a.console_clients)
