@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -225,6 +226,30 @@ def _add_head_camera(spec: mujoco.MjSpec, mount: CameraMount, intrinsics: Camera
     )
 
 
+EMPTY_PREFIX_WARNING = "Attaching a spec with an empty prefix"
+
+
+@contextmanager
+def _mujoco_warnings_logged():
+    """Route MuJoCo's C-level warnings to this module's logger while the block runs.
+
+    The empty attach prefix is deliberate, and its warning is about saving the spec as XML, which
+    we never do. MuJoCo's default handler prints it and appends it to MUJOCO_LOG.TXT in the working
+    directory, on every scene build (twice per console start); with a handler of ours it is a debug
+    line, and any other warning raised here still reaches the log as a warning.
+    """
+    previous = mujoco.get_mju_user_warning()
+
+    def handler(message: str) -> None:
+        (log.debug if EMPTY_PREFIX_WARNING in message else log.warning)("MuJoCo: %s", message.strip())
+
+    mujoco.set_mju_user_warning(handler)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
 def build_scene_spec(config: SceneConfig) -> tuple[mujoco.MjSpec, SceneInfo]:
     """The world MjSpec (not compiled) and what it contains."""
     from sim.g1_model import resolve_g1_mjcf
@@ -246,7 +271,8 @@ def build_scene_spec(config: SceneConfig) -> tuple[mujoco.MjSpec, SceneInfo]:
     spec.stat.extent = 6.0
     net_geoms = _add_court(spec, config.court, config.floor_half_size_m)
     frame = spec.worldbody.add_frame()
-    spec.attach(robot, prefix="", frame=frame)  # the robot keeps its names: SONIC and Pinocchio use them
+    with _mujoco_warnings_logged():
+        spec.attach(robot, prefix="", frame=frame)  # the robot keeps its names: SONIC and Pinocchio use them
     _add_head_camera(spec, config.camera_mount, config.camera_intrinsics)
     _add_ball(spec, config.ball)
     _add_ball_pairs(spec, config, racket_geoms, net_geoms)
@@ -265,7 +291,7 @@ def build_scene(config: SceneConfig) -> tuple[mujoco.MjModel, SceneInfo]:
     spec, info = build_scene_spec(config)
     with warnings.catch_warnings():
         # The empty attach prefix is deliberate (see build_scene_spec); MuJoCo warns on every compile.
-        warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
+        warnings.filterwarnings("ignore", message=EMPTY_PREFIX_WARNING)
         model = spec.compile()
     log.info("scene compiled: nq=%d nv=%d nu=%d ngeom=%d npair=%d (G1 %s)", model.nq, model.nv, model.nu,
              model.ngeom, model.npair, info.g1_kind)  # fmt: skip
