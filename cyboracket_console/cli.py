@@ -21,6 +21,16 @@ COMMAND_MODULES = (
 )
 
 
+def package_version() -> str:
+    """The installed distribution's version (pyproject.toml's), or "unknown" when run from a bare checkout."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("cyboracket-console")
+    except PackageNotFoundError:
+        return "unknown (not installed: pip install -e .)"
+
+
 class DefaultsHelpFormatter(argparse.HelpFormatter):
     """Appends "(default: X)" to an option's help unless it says its default already or has none."""
 
@@ -40,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="cyboracket",
         description="CyboRacket: perception-to-action stack and operator console for humanoid tennis.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv for debug)")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:

@@ -13,9 +13,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="run N simulated trials and report hit/return rates with 95%% Wilson intervals",
         description=(
             "Each trial launches a ball from the ball machine; the pipeline sees only its perception "
-            "(truth or noisy D455-like measurements), streams SONIC planner bytes to the simulated "
-            "whole-body executor, and the referee decides hit / return / miss reason. DIR receives "
-            "trials.jsonl, summary.json and outcomes.png."
+            "(--perception truth: the true ball; noisy: D455-like measurements of it; rendered: head-camera "
+            "frames rendered in MuJoCo through the detector and the depth pipeline), streams SONIC planner bytes "
+            "to the simulated whole-body executor, and the referee decides hit / return / miss reason. "
+            "The rates go to stderr; with --out DIR, DIR receives trials.jsonl, summary.json and outcomes.png."
         ),
     )
     p.add_argument("--trials", type=int, default=20, help="number of trials (default 20)")
@@ -23,7 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", default="standard", help="ball-machine preset: easy, standard, hard")
     p.add_argument("--perception", default="noisy", choices=("truth", "noisy", "rendered"),
                    help="what the pipeline sees: the true ball, a D455-like measurement of it, or rendered frames through the detector")  # fmt: skip
-    p.add_argument("--out", type=Path, default=None, help="output directory")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="write trials.jsonl, summary.json and outcomes.png here (default: nothing written)")
     p.add_argument("--g1-model", default=None, help="G1 MJCF path (default: resolve env var / mjlab / embedded)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     p.set_defaults(func=run)

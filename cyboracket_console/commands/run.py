@@ -12,20 +12,24 @@ log = logging.getLogger(__name__)
 def register(subparsers) -> None:
     p = subparsers.add_parser("run", help="headless session: sim launches or a real G1 over SONIC",
                               description=__doc__)  # fmt: skip
-    p.add_argument("--backend", choices=("sim", "g1"), default="sim")
+    p.add_argument("--backend", choices=("sim", "g1"), default="sim",
+                   help="sim: the MuJoCo simulation with the ball machine; g1: a real G1 through SONIC (default sim)")
     p.add_argument("--launches", type=int, default=5, help="balls to launch (sim)")
     p.add_argument("--preset", default="standard", help="ball-machine preset (sim): easy, standard, hard")
     p.add_argument("--interval", type=float, default=1.0, help="seconds between a trial's end and the next launch (sim)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--perception", choices=("truth", "noisy", "rendered"), default="noisy")
+    p.add_argument("--seed", type=int, default=0, help="sim: seed of the ball machine and the perception noise (default 0)")
+    p.add_argument("--perception", choices=("truth", "noisy", "rendered"), default="noisy",
+                   help="sim: what the pipeline sees: the true ball, a D455-like measurement of it, or rendered "
+                        "head-camera frames through the detector (default noisy)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to wall time (default: lockstep, as fast as possible)")
     p.add_argument("--record", type=Path, default=None, help="MCAP file to record the session to")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="set a tunable parameter")
     p.add_argument("--params-file", type=Path, default=None, help="JSON parameter set to start from")
     p.add_argument("--duration", type=float, default=None, help="g1: stop after this many seconds (default: Ctrl-C)")
     p.add_argument("--sonic-host", default="localhost", help="g1: host of SONIC's deploy (g1_debug PUB)")
-    p.add_argument("--state-port", type=int, default=5557)
-    p.add_argument("--planner-port", type=int, default=5556)
+    p.add_argument("--state-port", type=int, default=5557, help="g1: port of SONIC's g1_debug state PUB (default 5557)")
+    p.add_argument("--planner-port", type=int, default=5556,
+                   help="g1: port the bridge binds for SONIC's planner messages (PUB, default 5556)")
     p.add_argument("--camera", choices=("realsense", "zmq"), default="realsense", help="g1: camera source")
     p.add_argument("--camera-endpoint", default="tcp://localhost:5558", help="g1 with --camera zmq")
     p.add_argument("--g1-model", default=None, help="G1 MJCF path (default: resolve)")
@@ -118,14 +122,18 @@ def _run_sim(args, config, Runtime, C) -> int:
         runtime.submit(C.Start())
         runtime.submit(C.Launch(preset=args.preset, count=args.launches, interval_s=args.interval))
         budget_s = args.launches * (backend.config.max_trial_s + args.interval) + 5.0
+        progress = _TrialProgress(runtime, args.launches)
+        print(f"launching {args.launches} ball(s), preset {args.preset}, {'real time' if args.realtime else 'lockstep'}", flush=True)
         if args.realtime:
             runtime.start_background()
             t_end = time.monotonic() + budget_s
             while runtime.snapshot().stats.trials < args.launches and time.monotonic() < t_end:
+                progress()
                 time.sleep(0.2)
             runtime.stop_background()
         else:
-            runtime.run_until(lambda r: r.snapshot().stats.trials >= args.launches, budget_s)
+            runtime.run_until(lambda r: progress() or r.snapshot().stats.trials >= args.launches, budget_s)
+        progress()
         snap = runtime.snapshot()
         errors = snap.errors
         rows = list(runtime.builder.outcomes)
@@ -141,6 +149,20 @@ def _run_sim(args, config, Runtime, C) -> int:
     for e in errors:
         print(f"error: {e}")
     return 0 if snap.stats.trials >= args.launches else 1
+
+
+class _TrialProgress:
+    """Prints each trial as it finishes (the run takes 20-70 s); the full table follows at the end."""
+
+    def __init__(self, runtime, total: int) -> None:
+        self.runtime, self.total, self.shown = runtime, total, 0
+
+    def __call__(self) -> None:
+        rows = self.runtime.builder.outcomes
+        while self.shown < len(rows):
+            row = rows[self.shown]
+            self.shown += 1
+            print(f"ball {self.shown}/{self.total}: {row['outcome']} (sim {row['t_s']:.1f} s)", flush=True)
 
 
 def _stats_line(snap) -> str:
