@@ -106,7 +106,7 @@ def main(*, seconds: float = 10.0, telemetry_clients: int = 5, console_clients: 
         t0, sim0, frames0, cpu0 = time.perf_counter(), runtime.snapshot().t_s, console.frames_drawn, time.process_time()
         time.sleep(seconds)
         t1, sim1, frames1, cpu1 = time.perf_counter(), runtime.snapshot().t_s, console.frames_drawn, time.process_time()
-        metrics, last_draw_ms, draw_errors = runtime.metrics(), console.last_draw_ms, console.draw_errors
+        metrics, draw_errors = runtime.metrics(), console.draw_errors
     finally:
         stop.set()
         for t in threads:
@@ -121,7 +121,7 @@ def main(*, seconds: float = 10.0, telemetry_clients: int = 5, console_clients: 
           f"frames/s (push rate {api_config.telemetry_hz:.0f} Hz)")  # fmt: skip
     print("viser messages per client: " + ", ".join(f"{r:.1f}/s" for r in view_hz))
     print(f"scene draws: {(frames1 - frames0) / wall:.1f} /s wall (target {console_config.scene_hz:.0f} Hz), "
-          f"draw errors {draw_errors}, last draw {last_draw_ms:.1f} ms")  # fmt: skip
+          f"draw errors {draw_errors}")  # fmt: skip
     print(f"runtime: real-time factor {(sim1 - sim0) / wall:.2f}; loop rates (simulated time) "
           + ", ".join(f"{k} {metrics.rates_hz.get(k, float('nan')):.1f}/{v:.0f} Hz" for k, v in metrics.targets_hz.items()))
     print(f"process CPU: {100 * (cpu1 - cpu0) / wall:.0f} % of one core (runtime, console, API and the clients)")
