@@ -3,7 +3,6 @@
 The stubs record every call instead of installing anything; the real installs (Debian's
 /usr/bin/python3 on a fresh copy, and inside an active venv) were checked by hand (see the report).
 """
-import os
 import shutil
 import subprocess
 from pathlib import Path
