@@ -8,18 +8,19 @@ import time
 
 from pipeline.core import PipelineCore
 from sim.evaluation import EvalConfig, PerceptionConfig, run_evaluation, write_outputs
-from sim.executor import WholeBodyExecutor
+from sim.executor_params import DEFAULT_EXECUTOR, EXECUTOR_KINDS, make_executor
 from sim.world import SimWorld
 
 
-def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None) -> dict:
+def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None,
+         executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None) -> dict:  # fmt: skip
     t0 = time.perf_counter()
     world = SimWorld()
-    executor = WholeBodyExecutor(world)
-    pipeline = PipelineCore.for_kinematics(executor.kin)
+    ex = make_executor(executor, world, executor_params)
+    pipeline = PipelineCore.for_kinematics(ex.kin)
     setup_s = time.perf_counter() - t0
-    config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception))
-    results, summary = run_evaluation(world, executor, pipeline, config, progress=True)
+    config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception), executor=executor)
+    results, summary = run_evaluation(world, ex, pipeline, config, progress=True)
     if out:
         from pathlib import Path
 
@@ -27,7 +28,7 @@ def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", percepti
     lo, hi = summary["hit_rate_ci95"]
     rlo, rhi = summary["return_rate_ci95"]
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, G1 {world.info.g1_kind}")
-    print(f"setup {setup_s:.1f} s; {trials} trials, preset {preset}, perception {perception}, seed {seed}")
+    print(f"setup {setup_s:.1f} s; {trials} trials, preset {preset}, perception {perception}, seed {seed}, executor {summary['executor']}")
     print(f"hit rate    {summary['hit_rate']:.1%} (95% Wilson {lo:.1%}-{hi:.1%})")
     print(f"return rate {summary['return_rate']:.1%} (95% Wilson {rlo:.1%}-{rhi:.1%})")
     print(f"miss reasons {summary['miss_reasons']}")
@@ -43,5 +44,9 @@ if __name__ == "__main__":
     parser.add_argument("--preset", default="standard")
     parser.add_argument("--perception", default="noisy", choices=("truth", "noisy"))
     parser.add_argument("--out", default=None)
+    parser.add_argument("--executor", default=DEFAULT_EXECUTOR, choices=EXECUTOR_KINDS,
+                        help="sonic (SONIC-faithful, default) or ideal (the planner's own model, an upper bound)")
+    parser.add_argument("--executor-params", default=None, help="sonic executor parameter file (calibrate-executor)")
     a = parser.parse_args()
-    main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out)
+    main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, executor=a.executor,
+         executor_params=a.executor_params)

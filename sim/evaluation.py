@@ -24,6 +24,7 @@ import numpy as np
 from pipeline.perception.geometry import CameraIntrinsics, camera_point_to_measurement, d455_depth_sigma_m, measurement_to_world
 from pipeline.frames import invert_transform
 from sim.ball_machine import BallMachine, Launch
+from sim.executor_params import EXECUTOR_KINDS
 from sim.referee import MISS_REASONS, OnlineReferee, Verdict
 
 log = logging.getLogger(__name__)
@@ -109,7 +110,8 @@ def measure_ball(p_world_ball: np.ndarray, T_world_camera: np.ndarray, config: P
 
 @dataclass(frozen=True, kw_only=True)
 class EvalConfig:
-    """trials, seed, preset; perception; control_rate_hz: pipeline/command rate [Hz]; max_trial_s: cut-off [s]"""
+    """trials, seed, preset; perception; control_rate_hz: pipeline/command rate [Hz]; max_trial_s: cut-off [s];
+    executor: which executor ran ("sonic" or "ideal", sim.executor_params), reported in the summary"""
 
     trials: int = 20
     seed: int = 0
@@ -117,12 +119,15 @@ class EvalConfig:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     control_rate_hz: float = 100.0
     max_trial_s: float = 6.0
+    executor: str = "sonic"
 
     def __post_init__(self) -> None:
         if self.trials < 1:
             raise EvaluationError(f"trials must be >= 1, got {self.trials}")
         if self.perception.mode not in PERCEPTION_MODES:
             raise EvaluationError(f"perception must be one of {PERCEPTION_MODES}, got {self.perception.mode!r}")
+        if self.executor not in EXECUTOR_KINDS:
+            raise EvaluationError(f"executor must be one of {EXECUTOR_KINDS}, got {self.executor!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -261,7 +266,9 @@ def run_evaluation(world, executor, pipeline: PipelineStep, config: EvalConfig, 
         results.append(run_trial(world, executor, pipeline, launch, config, trial_rng(config.seed, i), index=i, source=source))
         s = summarize(results)
         bar.set_postfix(hit=f"{s['hit_rate']:.2f}", ret=f"{s['return_rate']:.2f}")
-    return results, summarize(results, time.perf_counter() - wall0)
+    summary = summarize(results, time.perf_counter() - wall0)
+    summary["executor"] = getattr(executor, "kind", config.executor)  # what actually ran
+    return results, summary
 
 
 def write_outputs(out_dir: Path, results: list[TrialResult], summary: dict, config: EvalConfig) -> None:
@@ -270,7 +277,8 @@ def write_outputs(out_dir: Path, results: list[TrialResult], summary: dict, conf
     with open(out_dir / "trials.jsonl", "w") as f:
         for r in results:
             f.write(json.dumps(r.to_dict()) + "\n")
-    meta = {"preset": config.preset, "seed": config.seed, "perception": config.perception.mode}
+    meta = {"preset": config.preset, "seed": config.seed, "perception": config.perception.mode,
+            "executor": summary.get("executor", config.executor)}
     (out_dir / "summary.json").write_text(json.dumps({**summary, "config": meta}, indent=2))
     import matplotlib
 
@@ -293,7 +301,7 @@ def write_outputs(out_dir: Path, results: list[TrialResult], summary: dict, conf
                    c=color, marker=marker)  # fmt: skip
     ax.set_xlabel("launch speed [m/s]")
     ax.set_ylabel("lateral offset at the robot's line [m]")
-    ax.set_title(f"{config.preset}, {config.perception.mode}: hit {summary['hit_rate']:.0%}, return {summary['return_rate']:.0%}")
+    ax.set_title(f"{config.preset}, {config.perception.mode}, {summary.get('executor', config.executor)} executor: hit {summary['hit_rate']:.0%}, return {summary['return_rate']:.0%}")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out_dir / "outcomes.png", dpi=100)

@@ -1,4 +1,7 @@
-"""Whole-body executor: a STAND-IN for SONIC that realises its `planner` messages in MuJoCo.
+"""Whole-body executor: the IDEAL stand-in for SONIC (``--executor ideal``, an upper bound) that realises `planner` messages in MuJoCo.
+
+The SONIC-faithful executor (the default, ``--executor sonic``) is sim.sonic_executor.SonicExecutor,
+which reuses this class's upper-body IK and servo-target code.
 
 This is not SONIC. SONIC is a learned whole-body tracking policy whose weights cannot be used
 here; this executor consumes exactly the PlannerMessage SONIC's deploy consumes (decoded from
@@ -124,7 +127,14 @@ def planar_velocity_command(msg: PlannerMessage) -> np.ndarray:
 
 
 class WholeBodyExecutor:
-    """Realises decoded SONIC planner messages on a SimWorld; use ``pre_step`` as the world's controller."""
+    """Realises decoded SONIC planner messages on a SimWorld; use ``pre_step`` as the world's controller.
+
+    This is the ``ideal`` executor: it realises the planner's own model (speed bands up to 7.5 m/s, 5 m/s^2,
+    40 ms, stiff arm servos), an upper bound of what the pipeline can do; ``sonic`` (sim.sonic_executor) is
+    the default.
+    """
+
+    kind = "ideal"
 
     def __init__(self, world, config: ExecutorConfig | None = None, kinematics: G1Kinematics | None = None) -> None:
         self.config = config or ExecutorConfig()

@@ -11,6 +11,7 @@ Sockets (the deploy's layout, so the real-robot path can be tested against it):
   major, OpenCV optical frame). Rendering needs an OpenGL backend (MUJOCO_GL=egl); with
   ``--no-camera`` the socket is not opened.
 The ball machine launches a ball every ``--launch-period`` seconds (0 disables).
+The executor is SONIC-faithful by default (``--executor ideal``: the planner's own model, an upper bound).
 Run: ``python -m sim.executor_process --preset standard``; stop with Ctrl-C.
 """
 from __future__ import annotations
@@ -26,7 +27,7 @@ import zmq
 from pipeline.sonic.protocol import COMMAND_TOPIC, PLANNER_TOPIC, ProtocolError, decode_command
 from pipeline.sonic.state import StatePublisher
 from sim.ball_machine import BallMachine
-from sim.executor import WholeBodyExecutor
+from sim.executor_params import DEFAULT_EXECUTOR, EXECUTOR_KINDS, make_executor
 from sim.scene import SceneConfig
 from sim.world import SimWorld
 
@@ -40,9 +41,10 @@ class ExecutorProcess:
 
     def __init__(self, *, zmq_host: str = "localhost", zmq_port: int = 5556, state_port: int = 5557,
                  camera_port: int | None = 5558, control_rate_hz: float = 50.0, camera_rate_hz: float = 30.0,
-                 preset: str = "standard", seed: int = 0, launch_period_s: float = 4.0, g1_mjcf: str | None = None) -> None:  # fmt: skip
+                 preset: str = "standard", seed: int = 0, launch_period_s: float = 4.0, g1_mjcf: str | None = None,
+                 executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None) -> None:  # fmt: skip
         self.world = SimWorld(SceneConfig(g1_mjcf=g1_mjcf))
-        self.executor = WholeBodyExecutor(self.world)
+        self.executor = make_executor(executor, self.world, executor_params)
         self._ctx = zmq.Context()
         self._sub = self._ctx.socket(zmq.SUB)
         self._sub.setsockopt(zmq.LINGER, 0)
@@ -157,11 +159,15 @@ def main() -> None:
     parser.add_argument("--launch-period", type=float, default=4.0, help="seconds between balls (0: none)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this much sim time [s]")
     parser.add_argument("--g1-model", default=None)
+    parser.add_argument("--executor", default=DEFAULT_EXECUTOR, choices=EXECUTOR_KINDS,
+                        help="sonic (SONIC-faithful, default) or ideal (the planner's own model, an upper bound)")
+    parser.add_argument("--executor-params", default=None, help="sonic executor parameter file (calibrate-executor)")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     proc = ExecutorProcess(zmq_host=args.zmq_host, zmq_port=args.zmq_port, state_port=args.state_port,
                            camera_port=None if args.no_camera else args.camera_port, preset=args.preset,
-                           seed=args.seed, launch_period_s=args.launch_period, g1_mjcf=args.g1_model)  # fmt: skip
+                           seed=args.seed, launch_period_s=args.launch_period, g1_mjcf=args.g1_model,
+                           executor=args.executor, executor_params=args.executor_params)  # fmt: skip
     try:
         proc.run(args.duration)
     except KeyboardInterrupt:

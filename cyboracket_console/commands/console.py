@@ -33,6 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--sessions-dir", type=Path, default=Path("sessions"), help="where sessions are recorded (MCAP)")
     p.add_argument("--params-dir", type=Path, default=Path("params"), help="where parameter sets are saved")
     p.add_argument("--no-record", action="store_true", help="do not record the session")
+    p.add_argument("--executor", choices=("sonic", "ideal"), default="sonic",
+                   help="sim backend: SONIC-faithful executor (default) or the ideal one (the planner's own model, an upper bound)")
+    p.add_argument("--executor-params", default=None, metavar="FILE", help="sim backend: sonic executor parameters (calibrate-executor)")
     p.add_argument("--lockstep", action="store_true", help="sim: run as fast as possible instead of real time")
     p.set_defaults(func=run)
 
@@ -53,7 +56,8 @@ def _build_runtime(args):
     if args.backend == "sim":
         from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 
-        backend = SimBackend(SimBackendConfig(perception=args.perception, g1_mjcf=args.g1_model), config)
+        backend = SimBackend(SimBackendConfig(perception=args.perception, g1_mjcf=args.g1_model, executor=args.executor,
+                                              executor_params=args.executor_params), config)  # fmt: skip
     else:
         from cyboracket_console.runtime.backends import G1Backend, G1BackendConfig
 
@@ -64,7 +68,8 @@ def _build_runtime(args):
         record = args.sessions_dir / time.strftime(f"session_%Y%m%d_%H%M%S_{args.backend}.mcap")
     from cyboracket_console.runtime.backends import make_backend_factory
 
-    factory = make_backend_factory(config, g1_mjcf=args.g1_model, perception=args.perception)
+    factory = make_backend_factory(config, g1_mjcf=args.g1_model, perception=args.perception, executor=args.executor,
+                                   executor_params=args.executor_params)  # fmt: skip
     return Runtime(backend, config, realtime=not args.lockstep, record_path=record, backend_factory=factory)
 
 

@@ -25,6 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="what the pipeline sees: the true ball, a D455-like measurement of it, or rendered frames through the detector")  # fmt: skip
     p.add_argument("--out", type=Path, default=None, help="output directory")
     p.add_argument("--g1-model", default=None, help="G1 MJCF path (default: resolve env var / mjlab / embedded)")
+    p.add_argument("--executor", choices=("sonic", "ideal"), default="sonic",
+                   help="SONIC-faithful executor (default) or the ideal one (the planner's own model, an upper bound)")
+    p.add_argument("--executor-params", default=None, metavar="FILE", help="sonic executor parameters (calibrate-executor)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     p.set_defaults(func=run)
 
@@ -33,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from sim.ball_machine import PRESETS
     from pipeline.core import PipelineCore
     from sim.evaluation import EvalConfig, EvaluationError, PerceptionConfig, run_evaluation, write_outputs
-    from sim.executor import WholeBodyExecutor
+    from sim.executor_params import ExecutorParamsError, make_executor
     from sim.scene import SceneConfig
     from sim.world import SimWorld
 
@@ -42,12 +45,12 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         config = EvalConfig(trials=args.trials, seed=args.seed, preset=args.preset,
-                            perception=PerceptionConfig(mode=args.perception))  # fmt: skip
-    except EvaluationError as exc:
+                            perception=PerceptionConfig(mode=args.perception), executor=args.executor)  # fmt: skip
+        world = SimWorld(SceneConfig(g1_mjcf=args.g1_model))
+        executor = make_executor(args.executor, world, args.executor_params)
+    except (EvaluationError, ExecutorParamsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    world = SimWorld(SceneConfig(g1_mjcf=args.g1_model))
-    executor = WholeBodyExecutor(world)
     pipeline = PipelineCore.for_kinematics(executor.kin)
     source = None
     if args.perception == "rendered":
@@ -63,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
         write_outputs(args.out, results, summary, config)
     lo, hi = summary["hit_rate_ci95"]
     rlo, rhi = summary["return_rate_ci95"]
+    print(f"executor    {summary['executor']}", file=sys.stderr)
     print(f"hit rate    {summary['hit_rate']:.1%}  (95% CI {lo:.1%}-{hi:.1%})  {summary['hits']}/{summary['trials']}", file=sys.stderr)
     print(f"return rate {summary['return_rate']:.1%}  (95% CI {rlo:.1%}-{rhi:.1%})  {summary['returns']}/{summary['trials']}", file=sys.stderr)
     print(f"misses      {summary['miss_reasons']}", file=sys.stderr)

@@ -29,6 +29,9 @@ def register(subparsers) -> None:
     p.add_argument("--camera", choices=("realsense", "zmq"), default="realsense", help="g1: camera source")
     p.add_argument("--camera-endpoint", default="tcp://localhost:5558", help="g1 with --camera zmq")
     p.add_argument("--g1-model", default=None, help="G1 MJCF path (default: resolve)")
+    p.add_argument("--executor", choices=("sonic", "ideal"), default="sonic",
+                   help="sim: SONIC-faithful executor (default) or the ideal one (the planner's own model, an upper bound)")
+    p.add_argument("--executor-params", default=None, metavar="FILE", help="sim: sonic executor parameters (calibrate-executor)")
     p.set_defaults(func=run)
 
 
@@ -111,7 +114,8 @@ def _run_sim(args, config, Runtime, C) -> int:
     from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 
     backend = SimBackend(SimBackendConfig(perception=args.perception, seed=args.seed, preset=args.preset,
-                                          g1_mjcf=args.g1_model), config)  # fmt: skip
+                                          g1_mjcf=args.g1_model, executor=args.executor,
+                                          executor_params=args.executor_params), config)  # fmt: skip
     frontend = _frontend(config) if args.perception == "rendered" else None
     wall0 = time.perf_counter()
     with Runtime(backend, config, realtime=args.realtime, record_path=args.record, frontend=frontend) as runtime:

@@ -134,6 +134,8 @@ class SimBackendConfig:
     max_trial_s: a trial is cut off this long after its launch [s]
     reset_between_trials: robot back to the start pose at each launch (reproducible trials) [-]
     g1_mjcf: explicit G1 model path (None: resolve)
+    executor: "sonic" (SONIC-faithful, default) or "ideal" (the planner's own model, an upper bound); sim.executor_params
+    executor_params: parameter file of the sonic executor (cyboracket calibrate-executor), None: defaults
     """
 
     perception: str = "noisy"
@@ -145,6 +147,8 @@ class SimBackendConfig:
     max_trial_s: float = 6.0
     reset_between_trials: bool = True
     g1_mjcf: str | None = None
+    executor: str = "sonic"
+    executor_params: str | None = None
 
     def __post_init__(self) -> None:
         if self.perception not in PERCEPTION_MODES:
@@ -160,7 +164,7 @@ class SimBackend:
     def __init__(self, config: SimBackendConfig = SimBackendConfig(), pipeline_config: PipelineConfig = PipelineConfig(),
                  *, world=None, executor=None) -> None:  # fmt: skip
         from sim.evaluation import PerceptionConfig as SimMeasurementConfig
-        from sim.executor import WholeBodyExecutor
+        from sim.executor_params import make_executor
         from sim.scene import SceneConfig
         from sim.world import SimWorld
 
@@ -168,7 +172,7 @@ class SimBackend:
         cam = pipeline_config.camera
         self.world = world or SimWorld(SceneConfig(g1_mjcf=config.g1_mjcf, camera_mount=cam.mount,
                                                    camera_intrinsics=cam.intrinsics))  # fmt: skip
-        self.executor = executor or WholeBodyExecutor(self.world)
+        self.executor = executor or make_executor(config.executor, self.world, config.executor_params)
         self.kinematics = self.executor.kin
         self._meas_config = SimMeasurementConfig(
             mode="truth" if config.perception == "truth" else "noisy", rate_hz=cam.rate_hz,
@@ -591,7 +595,7 @@ class G1Backend:
 
 
 def make_backend_factory(pipeline_config: PipelineConfig, *, g1_mjcf: str | None = None, perception: str = "noisy",
-                         camera_port: int = 5558):  # fmt: skip
+                         camera_port: int = 5558, executor: str = "sonic", executor_params: str | None = None):  # fmt: skip
     """A factory for Runtime(backend_factory=...): SwitchBackend -> a new SimBackend or G1Backend.
 
     The G1 model and the simulated perception mode stay what the console was started with;
@@ -600,7 +604,8 @@ def make_backend_factory(pipeline_config: PipelineConfig, *, g1_mjcf: str | None
 
     def build(cmd) -> RobotBackend:
         if cmd.kind == "sim":
-            return SimBackend(SimBackendConfig(perception=perception, g1_mjcf=g1_mjcf), pipeline_config)
+            return SimBackend(SimBackendConfig(perception=perception, g1_mjcf=g1_mjcf, executor=executor,
+                                               executor_params=executor_params), pipeline_config)  # fmt: skip
         return G1Backend(
             G1BackendConfig(sonic_host=cmd.sonic_host, planner_port=cmd.planner_port, state_port=cmd.state_port,
                             camera=cmd.camera, camera_endpoint=f"tcp://{cmd.sonic_host}:{camera_port}", g1_mjcf=g1_mjcf),
