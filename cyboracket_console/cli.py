@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "train_detector",
     "sonic",
     "replay",
+    "calibrate",
 )
 
 

@@ -73,6 +73,8 @@ class SonicBaseConfig:
         heading-spring time constant
     pickup_jitter_s: a new plan reaches the control loop uniformly 0-this late [s], 0.02: the control thread
         picks the planner's output up on its next 50 Hz tick (planner_onnx.md, Threading Model step 4)
+    pickup_delay_s: a fixed extra delay of every plan [s], 0: none in SONIC's deploy; a calibration against a real G1
+        may find one (a network hop, inference time)
     height_halflife_s: halflife of the pelvis-height spring in squat/kneel modes [s], 0.8 (the root spring's)
     command_timeout_s: no message for this long -> IDLE [s], 1.0 (the deploy's timeout, docs/SONIC_INTERFACE.md)
     planner_phase_s: first planner tick after a reset [s] in [0, planner_period_s); None: drawn from the seed
@@ -98,6 +100,7 @@ class SonicBaseConfig:
     max_yaw_rate_radps: float = 2.0
     max_yaw_accel_radps2: float = 16.3
     pickup_jitter_s: float = 0.02
+    pickup_delay_s: float = 0.0
     height_halflife_s: float = 0.8
     command_timeout_s: float = 1.0
     planner_phase_s: float | None = None
@@ -113,8 +116,8 @@ class SonicBaseConfig:
                 raise SonicBaseError(f"{name} must be finite and > 0, got {value!r}")
         if self.planner_phase_s is not None and not 0 <= self.planner_phase_s < self.planner_period_s:
             raise SonicBaseError(f"planner_phase_s must be in [0, {self.planner_period_s}), got {self.planner_phase_s!r}")
-        if self.look_ahead_frames < 0 or self.blend_frames < 1 or not self.pickup_jitter_s >= 0:
-            raise SonicBaseError("look_ahead_frames must be >= 0, blend_frames >= 1 and pickup_jitter_s >= 0")
+        if self.look_ahead_frames < 0 or self.blend_frames < 1 or not self.pickup_jitter_s >= 0 or not self.pickup_delay_s >= 0:
+            raise SonicBaseError("look_ahead_frames must be >= 0, blend_frames >= 1, pickup_jitter_s and pickup_delay_s >= 0")
         for name in ("slow_walk_band_mps", "walk_band_mps", "run_band_mps"):
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
@@ -163,17 +166,18 @@ class Plan:
     """One planner output from t0_s: root velocity and heading springs from (v0, yaw0, yaw_rate0)."""
 
     t0_s: float
-    v0: np.ndarray  # (2,) [m/s]
-    v_cmd: np.ndarray  # (2,) [m/s]
+    v0: tuple[float, float]  # [m/s]
+    v_cmd: tuple[float, float]  # [m/s]
     yaw0_rad: float
     yaw_rate0_radps: float
     yaw_target_rad: float
     y_pos: float
     y_yaw: float
 
-    def velocity(self, t_s: float) -> np.ndarray:
+    def velocity(self, t_s: float) -> tuple[float, float]:
         s = max(t_s - self.t0_s, 0.0)
-        return self.v_cmd + (self.v0 - self.v_cmd) * (1.0 - self.y_pos * s) * math.exp(-self.y_pos * s)
+        k = (1.0 - self.y_pos * s) * math.exp(-self.y_pos * s)
+        return (self.v_cmd[0] + (self.v0[0] - self.v_cmd[0]) * k, self.v_cmd[1] + (self.v0[1] - self.v_cmd[1]) * k)
 
     def yaw_rate(self, t_s: float) -> float:
         s = max(t_s - self.t0_s, 0.0)
@@ -193,9 +197,10 @@ class Blend:
     def weight(self, t_s: float) -> float:
         return min(max((t_s - self.t0_s) / self.duration_s, 0.0), 1.0)
 
-    def velocity(self, t_s: float) -> np.ndarray:
+    def velocity(self, t_s: float) -> tuple[float, float]:
         w = self.weight(t_s)
-        return (1.0 - w) * self.old.velocity(t_s) + w * self.new.velocity(t_s)
+        (ox, oy), (nx, ny) = self.old.velocity(t_s), self.new.velocity(t_s)
+        return ((1.0 - w) * ox + w * nx, (1.0 - w) * oy + w * ny)
 
     def yaw_rate(self, t_s: float) -> float:
         w = self.weight(t_s)
@@ -250,8 +255,8 @@ class SonicBase:
 
     def _plan(self, t0: float, v0: np.ndarray, v_cmd: np.ndarray, yaw0: float, rate0: float, yaw_target: float) -> Plan:
         yaw_target = yaw0 + wrap_angle(yaw_target - yaw0)  # the short way round, as the planner does
-        return Plan(t0, np.asarray(v0, float).copy(), np.asarray(v_cmd, float).copy(), yaw0, rate0, yaw_target,
-                    self._y_pos, self._y_yaw)  # fmt: skip
+        return Plan(t0, (float(v0[0]), float(v0[1])), (float(v_cmd[0]), float(v_cmd[1])), float(yaw0), float(rate0),
+                    float(yaw_target), self._y_pos, self._y_yaw)  # fmt: skip
 
     def _needs_replan(self, msg: PlannerMessage | None) -> bool:
         """SONIC's replan decision at a planner tick (g1_deploy_onnx_ref.cpp, Planner(): exact comparisons)."""
@@ -282,7 +287,7 @@ class SonicBase:
             return
         self._planned = msg
         self._timer_s = 0.0
-        t_pick = t_tick + float(self._rng.uniform(0.0, cfg.pickup_jitter_s))
+        t_pick = t_tick + cfg.pickup_delay_s + float(self._rng.uniform(0.0, cfg.pickup_jitter_s))
         t_gen = t_pick + cfg.look_ahead_frames * cfg.control_period_s
         m = self.motion
         # The new plan's context is the playing motion at the generation frame (not the robot state).
@@ -302,11 +307,12 @@ class SonicBase:
         while self._pending and self._pending[0][0] <= t_s + 1e-12:
             _, plan = self._pending.pop(0)
             self.motion = Blend(self._collapse(self.motion, t_s), plan, plan.t0_s, cfg.blend_frames * cfg.control_period_s)
-        self.motion = self._collapse(self.motion, t_s)
+        if isinstance(self.motion, Blend):
+            self.motion = self._collapse(self.motion, t_s)
         t1 = t_s + dt_s
         v_ref = self.motion.velocity(t1)
         rate_ref = self.motion.yaw_rate(t1)
-        self.p_ref_xy = self.p_ref_xy + v_ref * dt_s
+        self.p_ref_xy = self.p_ref_xy + np.array(v_ref) * dt_s
         self.yaw_ref_rad = self.yaw_ref_rad + rate_ref * dt_s
         self._advance_realised(v_ref, rate_ref, dt_s)
         # Pelvis height: a critically damped spring towards the mode's height.
@@ -320,23 +326,25 @@ class SonicBase:
         if isinstance(m, Blend):
             if m.weight(t_s) >= 1.0:
                 return m.new
-            return Blend(SonicBase._collapse(m.old, t_s), m.new, m.t0_s, m.duration_s)
+            old = SonicBase._collapse(m.old, t_s)
+            return m if old is m.old else Blend(old, m.new, m.t0_s, m.duration_s)
         return m
 
-    def _advance_realised(self, v_ref: np.ndarray, rate_ref: float, dt: float) -> None:
+    def _advance_realised(self, v_ref: tuple[float, float], rate_ref: float, dt: float) -> None:
         """The G1 follows the reference inside its envelope (acceleration in the pelvis frame, speed, yaw)."""
         cfg = self.config
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        dv = v_ref - self.v_xy
-        a_fwd, a_lat = (c * dv[0] + s * dv[1]) / dt, (-s * dv[0] + c * dv[1]) / dt
+        vx, vy = float(self.v_xy[0]), float(self.v_xy[1])
+        dvx, dvy = v_ref[0] - vx, v_ref[1] - vy
+        a_fwd, a_lat = (c * dvx + s * dvy) / dt, (-s * dvx + c * dvy) / dt
         a_fwd = min(max(a_fwd, -cfg.max_accel_backward_mps2), cfg.max_accel_forward_mps2)
         a_lat = min(max(a_lat, -cfg.max_accel_lateral_mps2), cfg.max_accel_lateral_mps2)
-        v_new = self.v_xy + dt * np.array([c * a_fwd - s * a_lat, s * a_fwd + c * a_lat])
-        speed = float(np.linalg.norm(v_new))
+        nx, ny = vx + dt * (c * a_fwd - s * a_lat), vy + dt * (s * a_fwd + c * a_lat)
+        speed = math.hypot(nx, ny)
         if speed > cfg.max_speed_mps:
-            v_new *= cfg.max_speed_mps / speed
-        self.p_xy = self.p_xy + 0.5 * (self.v_xy + v_new) * dt
-        self.v_xy = v_new
+            nx, ny = nx * cfg.max_speed_mps / speed, ny * cfg.max_speed_mps / speed
+        self.p_xy = np.array([self.p_xy[0] + 0.5 * (vx + nx) * dt, self.p_xy[1] + 0.5 * (vy + ny) * dt])
+        self.v_xy = np.array([nx, ny])
         alpha = min(max((rate_ref - self.yaw_rate_radps) / dt, -cfg.max_yaw_accel_radps2), cfg.max_yaw_accel_radps2)
         rate = min(max(self.yaw_rate_radps + alpha * dt, -cfg.max_yaw_rate_radps), cfg.max_yaw_rate_radps)
         self.yaw_rad = wrap_angle(self.yaw_rad + 0.5 * (self.yaw_rate_radps + rate) * dt)

@@ -63,6 +63,9 @@ CHANNELS: dict[str, tuple[str, dict]] = {
     "/sonic/planner": ("cyboracket.PlannerMessage", _schema(
         "cyboracket.PlannerMessage", mode={"type": "integer"}, movement=_VEC, facing=_VEC, speed=_NUM, height=_NUM,
         vr_position=_VEC, vr_orientation=_VEC, frame_t_s=_NUM, latency_ms=_NUM)),
+    "/sonic/g1_debug": ("cyboracket.G1Debug", _schema(
+        "cyboracket.G1Debug", base_trans_target=_VEC, base_quat_target=_VEC, base_quat=_VEC, body_q=_VEC,
+        body_q_target=_VEC, base_pos_world=_VEC)),
     "/robot/state": ("cyboracket.RobotState", _schema(
         "cyboracket.RobotState", q_joints=_VEC, T_world_pelvis=_VEC, T_world_camera=_VEC)),
     "/metrics": ("cyboracket.LoopMetrics", _schema(
