@@ -46,9 +46,9 @@ def step_response(direction: tuple[float, float], speed: float, seed: int, durat
             "overshoot": float(v.max() / target - 1.0), "peak_speed_mps": float(v.max()), "peak_accel_mps2": float(a.max())}  # fmt: skip
 
 
-def arm_lag(kind: str, duration_s: float = 3.0) -> tuple[float | None, float]:
-    """Tracking lag [s] and RMS error [rad] of the right arm's joints against the 50 Hz targets during a sweep of the
-    right wrist target (1.2 Hz, +/-12 cm forward, +/-8 cm up, standing)."""
+def arm_lag(kind: str, freq_hz: float = 1.2, duration_s: float = 3.0) -> tuple[float | None, float]:
+    """Tracking lag [s] (negative: the joints lead their 50 Hz targets) and RMS error [rad] of the right arm's joints
+    during a sweep of the right wrist target (freq_hz, +/-12 cm forward, +/-8 cm up, standing)."""
     from sim.executor_params import make_executor
     from sim.world import SimWorld
 
@@ -58,7 +58,7 @@ def arm_lag(kind: str, duration_s: float = 3.0) -> tuple[float | None, float]:
     ts, qs, qts = [], [], []
     while world.t_s < duration_s - 1e-9:
         t = world.t_s
-        wrist = [0.3 + 0.12 * math.sin(2 * math.pi * 1.2 * t), -0.25, 0.1 + 0.08 * math.cos(2 * math.pi * 1.2 * t)]
+        wrist = [0.3 + 0.12 * math.sin(2 * math.pi * freq_hz * t), -0.25, 0.1 + 0.08 * math.cos(2 * math.pi * freq_hz * t)]
         msg = PlannerMessage(mode=0, movement=np.zeros(3), facing=np.array([1.0, 0.0, 0.0]),
                              vr_position=np.array([0.25, 0.2, 0.1, *wrist, 0.05, 0.0, 0.45]),
                              vr_orientation=np.tile([1.0, 0.0, 0.0, 0.0], 3))  # fmt: skip
@@ -107,11 +107,12 @@ def main(*, seeds: int = 20) -> dict:
     run = step_response((1.0, 0.0), 3.0, 0, mode=3)
     print(f"sonic base, RUN 3.0 m/s forward: peak {run['peak_speed_mps']:.2f} m/s (the G1's 2.0 cap), "
           f"peak accel {run['peak_accel_mps2']:.2f} m/s^2")  # fmt: skip
-    for kind in ("sonic", "ideal"):
-        lag, rms = arm_lag(kind)
-        rows[f"arm_{kind}"] = {"lag_s": lag, "rms_rad": rms}
-        print(f"{kind} executor, right arm vs its 50 Hz targets (wrist sweep 1.2 Hz): lag "
-              f"{'n/a' if lag is None else f'{lag * 1e3:.1f} ms'}, RMS error {rms:.3f} rad")  # fmt: skip
+    for freq in (1.2, 3.0):
+        for kind in ("sonic", "ideal"):
+            lag, rms = arm_lag(kind, freq)
+            rows[f"arm_{kind}_{freq}"] = {"lag_s": lag, "rms_rad": rms}
+            print(f"{kind} executor, right arm vs its 50 Hz targets (wrist sweep {freq} Hz): lag "
+                  f"{'n/a' if lag is None else f'{lag * 1e3:.1f} ms'}, RMS error {rms:.3f} rad")  # fmt: skip
     for kind in ("sonic", "ideal"):
         rtf = real_time_factor(kind)
         rows[f"rtf_{kind}"] = rtf

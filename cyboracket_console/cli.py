@@ -18,7 +18,7 @@ COMMAND_MODULES = (
     "train_detector",
     "sonic",
     "replay",
-    "calibrate",
+    "calibrate_executor",
 )
 
 

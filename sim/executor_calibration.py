@@ -1,6 +1,6 @@
 """Fit the sonic executor's base response and measure the arm's tracking lag from a recording of commands and g1_debug.
 
-Input (pure numpy; the MCAP reading lives in cyboracket_console.commands.calibrate):
+Input (pure numpy; the MCAP reading lives in cyboracket_console.commands.calibrate_executor):
 - the planner messages with their receipt times,
 - the g1_debug samples: time, ``base_trans_target`` (SONIC's planner reference: on a real G1 the only base
   trajectory g1_debug carries; ``base_trans_measured`` is a placeholder), ``base_quat_target``, ``body_q``

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cyboracket_console.cli import main
-from cyboracket_console.commands.calibrate import record_g1_debug, record_planner
+from cyboracket_console.commands.calibrate_executor import record_g1_debug, record_planner
 from cyboracket_console.runtime.recording import SessionRecorder
 from pipeline.sonic.protocol import PlannerMessage, encode_planner
 from sim.executor_calibration import tracking_lag_s
