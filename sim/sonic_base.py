@@ -217,11 +217,15 @@ class SonicBase:
 
     def __init__(self, config: SonicBaseConfig | None = None) -> None:
         self.config = config or SonicBaseConfig()
+        self.resets = -1
         self.reset()
 
     def reset(self, p_xy: np.ndarray | None = None, yaw_rad: float = 0.0, t_s: float = 0.0) -> None:
+        """Stand still at p_xy, yaw_rad; the planner phase and jitter stream of the n-th reset depend on (seed, n)
+        alone, so an evaluation's trial sees the same timing whatever the trials before it did."""
         cfg = self.config
-        self._rng = np.random.default_rng([int(cfg.seed), 15])
+        self.resets += 1
+        self._rng = np.random.default_rng([int(cfg.seed), 15, self.resets])
         self.p_xy = np.zeros(2) if p_xy is None else np.asarray(p_xy, dtype=float).copy()
         self.v_xy = np.zeros(2)
         self.yaw_rad = float(yaw_rad)

@@ -210,3 +210,34 @@ def sonic_executor():
 
     world = SimWorld()
     return SonicExecutor(world), world
+
+
+# --- executor choice and parameter files ---------------------------------------------------------
+def test_executor_choice_and_parameter_files(tmp_path):
+    from sim.executor_params import ExecutorParamsError, load_params, make_executor, save_params
+
+    with pytest.raises(ExecutorParamsError, match="choose one of"):
+        make_executor("sonics", world=None)
+    with pytest.raises(ExecutorParamsError, match="sonic executor only"):
+        make_executor("ideal", world=None, params_file=tmp_path / "p.json")
+    cfg = SonicBaseConfig(position_halflife_s=0.5, walk_band_mps=(0.8, 1.2))
+    save_params(tmp_path / "p.json", cfg, arm_tracking_lag_s=0.01)
+    loaded, data = load_params(tmp_path / "p.json")
+    assert loaded == cfg and data["arm_tracking_lag_s"] == 0.01
+    (tmp_path / "bad.json").write_text('{"base": {"halflife": 0.5}}')
+    with pytest.raises(ExecutorParamsError, match="unknown base parameters"):
+        load_params(tmp_path / "bad.json")
+    (tmp_path / "neg.json").write_text('{"base": {"max_speed_mps": -1}}')
+    with pytest.raises(ExecutorParamsError, match="max_speed_mps"):
+        load_params(tmp_path / "neg.json")
+
+
+def test_planner_timing_depends_on_the_reset_count_only():
+    """Trial n of an evaluation gets the same planner phase and jitter whatever the earlier trials did."""
+    a, b = SonicBase(SonicBaseConfig(seed=1)), SonicBase(SonicBaseConfig(seed=1))
+    _run(a, lambda t: _msg(3, speed=2.0), 1.0)  # a busy first trial on a only
+    a.reset()
+    b.reset()
+    out_a = _run(a, lambda t: _msg(2, speed=1.0), 1.5)
+    out_b = _run(b, lambda t: _msg(2, speed=1.0), 1.5)
+    np.testing.assert_array_equal(out_a["vx"], out_b["vx"])
