@@ -9,8 +9,10 @@ from __future__ import annotations
 import http.client
 import json
 import os
+import shutil
 import socket
 import stat
+import subprocess
 import time
 
 import pytest
@@ -123,6 +125,29 @@ def test_telemetry_websocket_refuses_a_foreign_origin(served):
         assert "seq" in json.loads(ws.recv(timeout=30))  # the first frame imports the EKF (slow on a busy machine)
     with connect(url, open_timeout=5) as ws:  # a script: no Origin
         assert "seq" in json.loads(ws.recv(timeout=30))  # the first frame imports the EKF (slow on a busy machine)
+
+
+@pytest.mark.skipif(shutil.which("curl") is None, reason="needs curl")
+def test_cross_site_post_replayed_with_curl_against_the_real_server(served, runtime):
+    # the request a hostile page's <form enctype="text/plain" action="http://127.0.0.1:8000/api/start"> makes
+    port = served()
+    n = len(runtime.submitted)
+
+    def curl(*args: str) -> int:
+        out = subprocess.run(["curl", "-s", "-o", "/dev/null", "-w", "%{http_code}", "--max-time", "10", *args],
+                             capture_output=True, text=True, timeout=30, check=False)  # fmt: skip
+        return int(out.stdout or 0)
+
+    url = f"http://127.0.0.1:{port}"
+    assert curl("-X", "POST", "-H", "Content-Type: text/plain", "-H", "Origin: http://evil.example",
+                "--data", "x", f"{url}/api/start") == 403  # fmt: skip
+    assert curl("-X", "POST", "-H", "Content-Type: text/plain", "--data", "x", f"{url}/api/estop/clear") == 415
+    assert curl("-X", "POST", "-H", "Host: evil.example", "-H", "Content-Type: application/json",
+                f"{url}/api/start") == 400  # fmt: skip
+    assert len(runtime.submitted) == n
+    assert curl("-X", "POST", f"{url}/api/estop") == 200  # the operator's terminal stop
+    assert curl("-X", "POST", "-H", "Content-Type: application/json", f"{url}/api/estop/clear") == 200
+    assert [type(c) for c in runtime.submitted[n:]] == [cmd.EStop, cmd.ClearEStop]
 
 
 # ---------------------------------------------------------------- off loopback: what needs the token
