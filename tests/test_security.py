@@ -396,6 +396,19 @@ def test_console_with_a_token_refuses_clients_without_it_and_only_they_miss_the_
         assert f"?token={token}".encode() in _received_text(ws, 2.0)  # the GUI, dashboard link included
 
 
+def test_console_token_cookie_survives_any_token_characters(viser_console):
+    import urllib.parse
+    import urllib.request
+
+    token = "a b;c=d,e"  # $CYBORACKET_TOKEN may be anything
+    app = viser_console(token=token)
+    port = app.server.get_port()
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/?token={urllib.parse.quote(token)}", timeout=5) as r:
+        cookie = r.headers["Set-Cookie"].split(";")[0]
+    assert _viser_status(f"ws://127.0.0.1:{port}", additional_headers={"Cookie": cookie}) == "open"
+    assert _viser_status(f"ws://127.0.0.1:{port}", additional_headers={"Cookie": "cyboracket_token=a b"}) == 401
+
+
 def test_console_without_its_own_token_never_shows_one(viser_console):
     # the API is off loopback with a token, the console on loopback without: its clients presented nothing
     app = viser_console(dashboard_url="http://192.168.1.20:8000/dashboard?token=s3cret")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import secrets
 from collections.abc import Iterable, Mapping
 from http.cookies import CookieError, SimpleCookie
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import parse_qs, unquote, urlsplit
 
 from cyboracket_console.api.config import is_loopback
 
@@ -110,7 +110,7 @@ def presented_token(headers: Mapping[str, str], query_string: str = "", *, cooki
         except CookieError:
             return None
         if TOKEN_COOKIE in jar:
-            return jar[TOKEN_COOKIE].value
+            return unquote(jar[TOKEN_COOKIE].value)
     return None
 
 

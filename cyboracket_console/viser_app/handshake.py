@@ -26,7 +26,7 @@ import logging
 import threading
 from dataclasses import dataclass
 from typing import Any
-from urllib.parse import urlsplit
+from urllib.parse import quote, urlsplit
 
 from cyboracket_console.api.config import is_loopback
 from cyboracket_console.api.origins import (
@@ -101,7 +101,8 @@ def _guarded_hooks(rules: HandshakeRules, inner_request: Any, inner_response: An
         if rules.token and response.status_code == 200 and headers.get("upgrade", "").lower() != "websocket":
             token = presented_token({}, urlsplit(request.path).query)
             if token_ok(rules.token, token):  # the page opened with ?token=: its WebSocket will carry the cookie
-                response.headers["Set-Cookie"] = f"{TOKEN_COOKIE}={rules.token}; HttpOnly; SameSite=Strict; Path=/"
+                value = quote(rules.token, safe="")  # a token from $CYBORACKET_TOKEN may hold ';' or spaces
+                response.headers["Set-Cookie"] = f"{TOKEN_COOKIE}={value}; HttpOnly; SameSite=Strict; Path=/"
         return response
 
     return process_request, process_response
