@@ -327,6 +327,37 @@ class SimBackend:
             self._launches.append((t, launch))
             t += interval_s
 
+    def check_launch(self, cmd) -> None:
+        """Raise BackendError unless ``cmd`` (runtime.commands.Launch) describes launches this machine can make."""
+        from sim.ball_machine import PRESETS
+
+        if cmd.count < 1:
+            raise BackendError(f"Launch.count must be >= 1, got {cmd.count}")
+        if cmd.preset is not None:
+            if cmd.preset not in PRESETS:
+                raise BackendError(f"unknown preset {cmd.preset!r}; presets: {', '.join(sorted(PRESETS))}")
+        elif cmd.p_world is not None or cmd.v_world is not None:
+            for name, v in (("p_world", cmd.p_world), ("v_world", cmd.v_world)):
+                if v is None or len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
+                    raise BackendError(f"Launch.{name} must be three finite numbers, got {v!r}")
+        elif cmd.speed_mps is None or not math.isfinite(cmd.speed_mps) or cmd.speed_mps <= 0:
+            raise BackendError("Launch needs a preset, explicit p_world/v_world, or a positive speed_mps")
+
+    def launches_for(self, cmd) -> list:
+        """The sim.ball_machine.Launch list of a Launch command: drawn from a preset, explicit, or by speed
+        [m/s], elevation and azimuth [deg] (default 5 and 180: towards the robot) from an origin [m]."""
+        from sim.ball_machine import explicit_launch
+
+        if cmd.preset is not None or (cmd.p_world is None and cmd.speed_mps is None):
+            return self.launches_from(cmd.preset, cmd.count)
+        if cmd.p_world is not None:
+            return [explicit_launch(np.array(cmd.p_world), np.array(cmd.v_world)) for _ in range(cmd.count)]
+        el = math.radians(5.0 if cmd.elevation_deg is None else cmd.elevation_deg)
+        az = math.radians(180.0 if cmd.azimuth_deg is None else cmd.azimuth_deg)
+        v = cmd.speed_mps * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        origin = np.array(cmd.origin_world or (23.5, 0.0, 1.0))
+        return [explicit_launch(origin, v) for _ in range(cmd.count)]
+
     def launches_from(self, preset: str | None, count: int, seed: int | None = None) -> list:
         from sim.ball_machine import BallMachine
 

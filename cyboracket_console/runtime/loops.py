@@ -29,10 +29,11 @@ import numpy as np
 
 from cyboracket_console.params import DEFAULT_REGISTRY, ParamError, ParamRegistry
 from cyboracket_console.runtime import commands as C
+from cyboracket_console.runtime import payloads as P
 from cyboracket_console.runtime.backends import BackendError, RobotBackend, RobotSample
 from cyboracket_console.runtime.faults import FaultInjector
 from cyboracket_console.runtime.metrics import MetricsTracker
-from pipeline.core import PipelineCore, plan_summary
+from pipeline.core import PipelineCore
 from cyboracket_console.runtime.recording import SessionRecorder
 from cyboracket_console.runtime.snapshot import LoopMetrics, SessionState, Snapshot
 from cyboracket_console.runtime.snapshot_builder import SnapshotBuilder
@@ -94,6 +95,7 @@ class Runtime:
         self.realtime = realtime
         self._queue: queue.Queue = queue.Queue()
         self._errors: deque[str] = deque(maxlen=20)
+        self._log_publish_error = RateLimitedLog(log)
         # A loop that fails every tick is one fault, not 100 tracebacks a second in the log.
         self._loop_error_log = {name: RateLimitedLog(log, level=logging.ERROR) for name in ("perception", "planning",
                                                                                            "command")}  # fmt: skip
@@ -261,11 +263,21 @@ class Runtime:
         for name in ("planning", "command"):
             if self._due[name] <= t + 1e-9:
                 self._due[name] = _next_due(self._due[name], self._periods[name], t)
+                if name == "command":
+                    self._run_step("robot state", t, self._robot_step)
                 self._run_loop(name, t, getattr(self, f"_{name}"))
         self._handle_backend_events()
         if self._due["snapshot"] <= t + 1e-9:
             self._due["snapshot"] = _next_due(self._due["snapshot"], self._periods["snapshot"], t)
             self._publish_snapshot()
+
+    def _run_step(self, name: str, t: float, body) -> None:
+        """A tick step without a loop clock of its own; an error is a fault like a loop's."""
+        try:
+            body(t)
+        except Exception as exc:  # noqa: BLE001
+            self.tracker.count(f"{name.replace(' ', '_')}_errors")
+            self._fault(f"{name}: {exc!r}")
 
     def _run_loop(self, name: str, t: float, body) -> None:
         t0 = time.perf_counter()
@@ -311,18 +323,13 @@ class Runtime:
             p, R = meas
             if step is None:  # a non-finite measurement: the filter never saw it
                 self.tracker.count("measurements_dropped_nonfinite")
-                self._record("/perception/detection", t, {"frame_id": s.frame_id, "status": "dropped: non-finite"})
+                self._record("/perception/detection", t, P.dropped_detection_payload(s.frame_id, "non-finite"))
                 continue
             self.tracker.count(f"ekf_{step.reason}")
             self.builder.note_measurement(p, step)
             self._pending_latency.append((s.t_arrival_s, t_poll))
-            self._record("/perception/detection", t, {"frame_id": s.frame_id, "p_world": p, "R_world": R,
-                                                      "status": step.reason, "frame_t_s": s.t_s})  # fmt: skip
-            est = step.estimate
-            self._record("/ekf/state", t, {"x": None if est is None else est.x, "P": None if est is None else est.P,
-                                           "confidence": 0.0 if est is None else est.confidence, "reason": step.reason,
-                                           "mahalanobis_sq": step.mahalanobis_sq,
-                                           "track_id": -1 if est is None else est.track_id})  # fmt: skip
+            self._record("/perception/detection", t, P.detection_payload(s.frame_id, p, R, step.reason, s.t_s))
+            self._record("/ekf/state", t, P.ekf_payload(step))
             if s.frame is not None and self.recorder is not None and t >= self._next_record["image"]:
                 self._next_record["image"] = t + self._record_periods["image"]
                 self.recorder.write_image(t, s.frame.rgb[::2, ::2])
@@ -340,32 +347,25 @@ class Runtime:
         cycle = self.core.plan(t, robot.T_world_pelvis, invalid_reason=reason)
         pred, exp = cycle.prediction, cycle.export
         if pred is not None:
-            step = max(1, len(pred.p_world) // 20)
-            self._record("/prediction", t, {
-                "trajectory_world": pred.p_world[::step], "crossings": [c.p_world for c in pred.crossings],
-                "landing_world": None if pred.landing is None else pred.landing.p_world,
-                "landing_t_s": None if pred.landing is None else pred.landing.t_s,
-                "export_ok": bool(exp.ok), "export_reasons": list(exp.reasons)})  # fmt: skip
-        self._record("/plan", t, {"current": plan_summary(cycle.plan),
-                                  "fallback": plan_summary(self.core.planner.fallback)})  # fmt: skip
+            self._record("/prediction", t, P.prediction_payload(pred, exp))
+        self._record("/plan", t, P.plan_payload(cycle.plan, self.core.planner.fallback))
 
-    def _command(self, t: float) -> None:
-        self.faults.raise_in("command")
-        link_down = self.faults.link_down()
-        if not link_down:
+    def _robot_step(self, t: float) -> None:
+        """The tick's robot-state step (at the command rate, before the command loop): the newest state
+        from the backend, unless the link is down, and its recording."""
+        if not self.faults.link_down():
             robot = self.backend.robot_state()
             if robot is not None:
                 self._robot, self._robot_t_s = robot, t if self.backend.simulated else robot.t_s
         if self._robot is not None and t >= self._next_record["robot"]:
             self._next_record["robot"] = t + self._record_periods["robot"]
-            r = self._robot
-            self._record("/robot/state", t, {"q_joints": r.q_joints, "T_world_pelvis": r.T_world_pelvis,
-                                             "T_world_camera": r.T_world_camera})  # fmt: skip
+            self._record("/robot/state", t, P.robot_payload(self._robot))
+
+    def _command(self, t: float) -> None:
+        self.faults.raise_in("command")
         if t >= self._next_record["metrics"]:
             self._next_record["metrics"] = t + self._record_periods["metrics"]
-            m = self.tracker.metrics()
-            self._record("/metrics", t, {"rates_hz": m.rates_hz, "jitter_ms": m.jitter_ms, "counters": m.counters,
-                                         "latency_ms_median": m.latency_ms_median, "latency_ms_p99": m.latency_ms_p99})  # fmt: skip
+            self._record("/metrics", t, P.metrics_payload(self.tracker.metrics()))
         if self.state not in (SessionState.RUNNING, SessionState.PAUSED) or self._robot is None:
             return
         link = self.backend.link_status()
@@ -386,8 +386,7 @@ class Runtime:
         cycle = self.core.command(t, self._robot.T_world_pelvis)
         for ev in cycle.events:
             self.builder.note_swing_event(ev)
-            self._record("/swing/events", ev.t_s, {"from_phase": ev.from_phase.name, "to_phase": ev.to_phase.name,
-                                                   "reason": ev.reason})  # fmt: skip
+            self._record("/swing/events", ev.t_s, P.swing_event_payload(ev))
         self.backend.note_pipeline(self.core.plan_valid(), cycle.status.phase.is_swinging)
         self._publish(t, cycle.message, frame_linked=True)
 
@@ -398,7 +397,7 @@ class Runtime:
             self.backend.publish(message)
         except BackendError as exc:
             self.tracker.count("publish_errors")
-            log.warning("planner message not published: %s", exc)
+            self._log_publish_error("planner message not published: %s", exc)
             return
         self._last_publish_s = t
         self.tracker.count("published")
@@ -410,10 +409,7 @@ class Runtime:
                 self.tracker.compute_latency_ms.append((now_perf - t_poll) * 1e3)
             latency_ms = self.tracker.latency_ms[-1]
             self._pending_latency.clear()
-        self._record("/sonic/planner", t, {"mode": message.mode, "movement": message.movement, "facing": message.facing,
-                                           "speed": message.speed, "height": message.height,
-                                           "vr_position": message.vr_position, "vr_orientation": message.vr_orientation,
-                                           "latency_ms": latency_ms})  # fmt: skip
+        self._record("/sonic/planner", t, P.planner_payload(message, latency_ms))
 
     # ================================================================ commands and state
     def _drain_commands(self) -> None:
@@ -435,49 +431,56 @@ class Runtime:
                 ticket.resolve(True, f"state {self.state.value}")
 
     def _apply(self, cmd) -> None:
+        """Apply one command on the loop thread through the command-type -> handler table."""
+        self._HANDLERS[type(cmd)](self, cmd)
+
+    def _on_estop(self, cmd: C.EStop) -> None:
+        self._estop_latched = True
+        self._safe_stop(SessionState.ESTOPPED, f"e-stop: {cmd.reason}", estop=True)
+
+    def _on_clear_estop(self, cmd: C.ClearEStop) -> None:
+        if self.state == SessionState.ESTOPPED:
+            self._estop_latched = False
+            self.core.swing.step(self.backend.now_s(), None, self.builder.base_pose(), estop=False)
+            self._set_state(SessionState.STOPPED, "e-stop cleared")
+
+    def _on_start(self, cmd: C.Start) -> None:
+        if self._estop_latched:
+            raise RuntimeCommandError("e-stop is latched: ClearEStop first")
+        self._check_robot_state_fresh()
         t = self.backend.now_s()
-        s = self.state
-        if isinstance(cmd, C.EStop):
-            self._estop_latched = True
-            self._safe_stop(SessionState.ESTOPPED, f"e-stop: {cmd.reason}", estop=True)
-        elif isinstance(cmd, C.ClearEStop):
-            if s == SessionState.ESTOPPED:
-                self._estop_latched = False
-                self.core.swing.step(t, None, self.builder.base_pose(), estop=False)
-                self._set_state(SessionState.STOPPED, "e-stop cleared")
-        elif isinstance(cmd, C.Start):
-            if self._estop_latched:
-                raise RuntimeCommandError("e-stop is latched: ClearEStop first")
-            self._check_robot_state_fresh()
-            self.core.reset()
-            self.backend.start()
-            self.watchdog.arm(t)
-            self._last_publish_s = t
-            self._set_state(SessionState.RUNNING, "start")
-        elif isinstance(cmd, C.Stop):
-            self._clear_launches()
-            if s in (SessionState.RUNNING, SessionState.PAUSED):
-                self._safe_stop(SessionState.STOPPED, f"stop: {cmd.reason}")
-        elif isinstance(cmd, C.Pause):
-            if s == SessionState.RUNNING:
-                self._set_state(SessionState.PAUSED, "pause")
-        elif isinstance(cmd, C.Resume):
-            if s == SessionState.PAUSED:
-                self.watchdog.arm(t)
-                self._set_state(SessionState.RUNNING, "resume")
-        elif isinstance(cmd, C.SetParams):
-            self._set_config(self.registry.apply(self.config, cmd.values), cmd.values, "set")
-        elif isinstance(cmd, C.ResetParams):
-            self._set_config(self.registry.apply(self.config, self.registry.defaults()), self.registry.defaults(), "reset")
-        elif isinstance(cmd, C.Launch):
-            self._launch(cmd)
-        elif isinstance(cmd, C.SwitchBackend):
-            self._switch_backend(cmd)
-        elif isinstance(cmd, C.SetTimeMode):
-            self.realtime = bool(cmd.realtime)
-            for clock in self.tracker.loops.values():
-                clock.clear()  # jitter switches between wall and runtime clock
-            self.session_event("time_mode", "realtime" if self.realtime else "lockstep")
+        self.core.reset()
+        self.backend.start()
+        self.watchdog.arm(t)
+        self._last_publish_s = t
+        self._set_state(SessionState.RUNNING, "start")
+
+    def _on_stop(self, cmd: C.Stop) -> None:
+        self._clear_launches()
+        if self.state in (SessionState.RUNNING, SessionState.PAUSED):
+            self._safe_stop(SessionState.STOPPED, f"stop: {cmd.reason}")
+
+    def _on_pause(self, cmd: C.Pause) -> None:
+        if self.state == SessionState.RUNNING:
+            self._set_state(SessionState.PAUSED, "pause")
+
+    def _on_resume(self, cmd: C.Resume) -> None:
+        if self.state == SessionState.PAUSED:
+            self.watchdog.arm(self.backend.now_s())
+            self._set_state(SessionState.RUNNING, "resume")
+
+    def _on_set_params(self, cmd: C.SetParams) -> None:
+        self._set_config(self.registry.apply(self.config, cmd.values), cmd.values, "set")
+
+    def _on_reset_params(self, cmd: C.ResetParams) -> None:
+        defaults = self.registry.defaults()
+        self._set_config(self.registry.apply(self.config, defaults), defaults, "reset")
+
+    def _on_set_time_mode(self, cmd: C.SetTimeMode) -> None:
+        self.realtime = bool(cmd.realtime)
+        for clock in self.tracker.loops.values():
+            clock.clear()  # jitter switches between wall and runtime clock
+        self.session_event("time_mode", "realtime" if self.realtime else "lockstep")
 
     def _switch_backend(self, cmd: C.SwitchBackend) -> None:
         """Safe-stop, then swap backends and go IDLE; the outcome is a session event (and an error if it failed).
@@ -573,35 +576,15 @@ class Runtime:
                                       f"{limit}; wait, or Stop to clear it")  # fmt: skip
 
     def _check_launch(self, cmd: C.Launch) -> None:
-        if cmd.count < 1:
-            raise RuntimeCommandError(f"Launch.count must be >= 1, got {cmd.count}")
-        if cmd.preset is not None:
-            from sim.ball_machine import PRESETS
-
-            if cmd.preset not in PRESETS:
-                raise RuntimeCommandError(f"unknown preset {cmd.preset!r}; presets: {', '.join(sorted(PRESETS))}")
-        elif cmd.p_world is not None or cmd.v_world is not None:
-            for name, v in (("p_world", cmd.p_world), ("v_world", cmd.v_world)):
-                if v is None or len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
-                    raise RuntimeCommandError(f"Launch.{name} must be three finite numbers, got {v!r}")
-        elif cmd.speed_mps is None or not math.isfinite(cmd.speed_mps) or cmd.speed_mps <= 0:
-            raise RuntimeCommandError("Launch needs a preset, explicit p_world/v_world, or a positive speed_mps")
+        try:
+            self.backend.check_launch(cmd)  # the ball machine (SimBackend) knows what it can launch
+        except BackendError as exc:
+            raise RuntimeCommandError(str(exc)) from None
 
     def _launch(self, cmd: C.Launch) -> None:
-        from sim.ball_machine import explicit_launch
-
-        b = self.backend
-        if cmd.preset is not None or (cmd.p_world is None and cmd.speed_mps is None):
-            launches = b.launches_from(cmd.preset, cmd.count)
-        elif cmd.p_world is not None:
-            launches = [explicit_launch(np.array(cmd.p_world), np.array(cmd.v_world)) for _ in range(cmd.count)]
-        else:
-            el, az = math.radians(cmd.elevation_deg or 5.0), math.radians(cmd.azimuth_deg or 180.0)
-            v = cmd.speed_mps * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-            origin = np.array(cmd.origin_world or (23.5, 0.0, 1.0))
-            launches = [explicit_launch(origin, v) for _ in range(cmd.count)]
+        launches = self.backend.launches_for(cmd)
         self._check_launch_room(len(launches))  # the queue may have filled since submit
-        b.queue_launches(launches, interval_s=cmd.interval_s)
+        self.backend.queue_launches(launches, interval_s=cmd.interval_s)
 
     def _clear_launches(self) -> None:
         clear = getattr(self.backend, "clear_launches", None)
@@ -624,8 +607,7 @@ class Runtime:
                 self.session_event("launch", f"trial {ev['index']}")
             elif kind == "outcome":
                 self.builder.note_outcome(ev)
-                self._record("/trials", ev["t_s"], {k: ev[k] for k in ("index", "outcome", "hit", "returned", "reason",
-                                                                        "launch", "timed_out")})  # fmt: skip
+                self._record("/trials", ev["t_s"], P.trial_payload(ev))
 
     def _safe_stop(self, state: SessionState, reason: str, *, estop: bool = False) -> None:
         """Never raises: the backend's hold + stop is attempted whatever else fails, then the state changes."""
@@ -670,7 +652,7 @@ class Runtime:
         self._publish_snapshot()
 
     def session_event(self, event: str, detail: str = "") -> None:
-        self._record("/session", self.backend.now_s(), {"event": event, "state": self.state.value, "detail": detail})
+        self._record("/session", self.backend.now_s(), P.session_payload(event, self.state.value, detail))
 
     def _record(self, topic: str, t: float, payload: dict) -> None:
         if self.recorder is None:
@@ -712,6 +694,15 @@ class Runtime:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+Runtime._HANDLERS = {
+    C.EStop: Runtime._on_estop, C.ClearEStop: Runtime._on_clear_estop, C.Start: Runtime._on_start,
+    C.Stop: Runtime._on_stop, C.Pause: Runtime._on_pause, C.Resume: Runtime._on_resume,
+    C.SetParams: Runtime._on_set_params, C.ResetParams: Runtime._on_reset_params, C.Launch: Runtime._launch,
+    C.SwitchBackend: Runtime._switch_backend, C.SetTimeMode: Runtime._on_set_time_mode,
+}  # fmt: skip
+assert set(Runtime._HANDLERS) == set(_COMMAND_TYPES), "every command type needs a handler"
 
 
 def _next_due(due: float, period: float, now: float) -> float:
