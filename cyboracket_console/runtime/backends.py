@@ -618,9 +618,12 @@ class G1Backend:
         return sample
 
     def state_age_s(self) -> float:
-        """Age of the newest usable robot state on time.monotonic() (inf before the first) [s]."""
-        robot = self.robot_state()
-        return math.inf if robot is None else time.monotonic() - robot.t_s
+        """Age of the newest usable robot state on time.monotonic() (inf before the first) [s].
+
+        Safe from any thread: it reads the last sample the runtime's loop made and runs no forward
+        kinematics (the Pinocchio model is not thread-safe)."""
+        last = self._history[-1] if self._history else None
+        return math.inf if last is None else time.monotonic() - last.t_s
 
     def _state_near(self, t_s: float) -> RobotSample | None:
         """The recorded robot state closest in time to t_s (local clock): a frame's camera pose is
