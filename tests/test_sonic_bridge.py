@@ -194,6 +194,24 @@ def test_stop_sends_stop_and_ends_the_stream(bridge, collector):
     assert len(collector.snapshot(b"planner")) == n_planner
 
 
+def test_after_stop_only_the_hold_leaves_the_bridge_until_start_planner(bridge, collector):
+    bridge.start_planner()
+    bridge.set_target(_walk(facing=[0, 1, 0]))
+    collector.wait_for(b"planner")
+    bridge.stop()
+    assert bridge.stopped and bridge.target.mode == 0  # the streamed target became the hold at once
+    t_stop = time.monotonic()
+    report = bridge.publish_now(_walk(mode=3, speed=3.0))  # a late caller still computing motion
+    assert report.held and any("stopped" in r for r in report.reasons)
+    got = decode_planner(_planner_after(collector, t_stop))
+    assert got.mode == 0 and not np.any(got.movement)
+    np.testing.assert_allclose(got.facing, [0, 1, 0])  # the last commanded facing, kept
+    bridge.start_planner()
+    assert not bridge.stopped
+    bridge.publish_now(_walk())
+    assert bridge.target.mode == 2
+
+
 def test_close_is_prompt_idempotent_and_final():
     b = SonicBridge(BridgeConfig(endpoint=LOOPBACK_ANY_PORT, linger_ms=100))
     b.start_streaming()
