@@ -240,7 +240,8 @@ def test_start_is_refused_without_a_fresh_robot_state(reach):
         rt.start_background()
         with pytest.raises(RuntimeCommandError, match="no fresh robot state \\(none received"):
             rt.submit(C.Start())
-        client = TestClient(create_app(rt, ApiConfig()))
+        client = TestClient(create_app(rt, ApiConfig()), base_url="http://127.0.0.1:8000",
+                            headers={"Content-Type": "application/json"})  # fmt: skip
         r = client.post("/api/start")
         assert r.status_code == 409 and "no fresh robot state" in r.json()["detail"]
         # A link that was up and went silent: the newest state is older than the stale limit.
@@ -273,7 +274,8 @@ def test_start_answers_the_runtime_verdict_not_the_queueing(reach):
                  backend_factory=make_backend_factory(config))  # fmt: skip
     try:
         rt.start_background()
-        client = TestClient(create_app(rt, ApiConfig()))
+        client = TestClient(create_app(rt, ApiConfig()), base_url="http://127.0.0.1:8000",
+                            headers={"Content-Type": "application/json"})  # fmt: skip
         r = client.post("/api/start")
         assert r.status_code == 200 and r.json()["detail"]["verdict"] == "state running"
         switch = rt.submit(C.SwitchBackend(kind="g1", sonic_host="127.0.0.1", planner_port=free_port(),

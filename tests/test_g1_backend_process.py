@@ -141,7 +141,8 @@ def test_the_console_runtime_plans_from_the_g1_cameras_rendered_frames(tmp_path)
         config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=5.0, bridge_stale_s=5.0, camera_stale_s=2.0))
         runtime = _build_runtime(args, config)
         runtime.start_background()
-        client = TestClient(create_app(runtime, ApiConfig(sessions_dir=tmp_path)))
+        client = TestClient(create_app(runtime, ApiConfig(sessions_dir=tmp_path)), base_url="http://127.0.0.1:8000",
+                            headers={"Content-Type": "application/json"})  # fmt: skip
         assert _wait(lambda: runtime.backend.robot_state() is not None, 30.0), "no g1_debug state from the simulator"
         r = client.post("/api/start")
         assert r.status_code == 200, r.text
