@@ -58,7 +58,8 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     proc = subprocess.Popen(
         [sys.executable, "-m", "sim.executor_process", "--zmq-host", "127.0.0.1", "--zmq-port", str(planner),
-         "--state-port", str(state), "--camera-port", str(camera), "--launch-period", "0", "--duration", "60"],
+         "--state-port", str(state), "--camera-port", str(camera), "--launch-period", "0", "--duration", "60",
+         "--executor", "ideal"],  # the data path is under test: the ideal base settles at its ready pose in ~1 s
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )  # fmt: skip
     runtime = None
