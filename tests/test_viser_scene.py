@@ -254,10 +254,10 @@ def test_timeline_strip_colours():
     assert tuple(img[5, 300]) == (255, 255, 255)  # cursor
 
 
-def test_review_of_recorded_session(tmp_path, console):
+def _record_session(path):
+    """A two-swing session: pelvis x = 0.05 k [m] and q[0] = 0.01 k [rad] at t = 0.1 k [s], an EKF ball flying -x."""
     from cyboracket_console.runtime.recording import SessionRecorder
 
-    path = tmp_path / "session_review.mcap"
     rec = SessionRecorder(path)
     for ev, prev in zip(SWING_EVENTS, [_Ev(0, "READY")] + SWING_EVENTS):
         rec.write("/swing/events", ev.t_s, {"from_phase": prev.to_phase, "to_phase": ev.to_phase, "reason": "test"})
@@ -271,7 +271,11 @@ def test_review_of_recorded_session(tmp_path, console):
     rec.write("/trials", 2.9, {"index": 0, "outcome": "return", "hit": True, "returned": True, "reason": None})
     rec.write("/trials", 5.9, {"index": 1, "outcome": "net", "hit": True, "returned": False, "reason": "net"})
     rec.close()
+    return path
 
+
+def test_review_of_recorded_session(tmp_path, console):
+    path = _record_session(tmp_path / "session_review.mcap")
     review = SessionReview.load(path)
     assert review.t_range_s == pytest.approx((0.0, 6.0))
     assert [r.outcome for r in review.swings] == ["return", "net"]
@@ -308,3 +312,67 @@ def test_backend_panel_builds_the_switch_command(console):
     panel.host.value = "not a host"
     panel._on_switch()
     assert len(sent) == 1 and "Refused" in panel.message.content
+
+
+def _click(button):
+    """Run a viser button's callbacks as a browser click would (an event with a client)."""
+    from viser._gui_handles import GuiEvent
+
+    for cb in list(button._impl.update_cb):
+        cb(GuiEvent(client_id=1, client=object(), target=button))
+
+
+def test_review_is_an_explicit_mode_that_gives_the_live_robot_back(tmp_path, console):
+    """#19: after Load session the scene drew the recording forever (new tabs, E-STOP, live swings)."""
+    import mujoco
+
+    app, rt = console
+    layer, panel = app.scene.robot, app.review_panel
+    pelvis = mujoco.mj_name2id(layer.model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
+    review = SessionReview.load(_record_session(tmp_path / "session_mode.mcap"))
+    live_pelvis = lambda: rt.snapshot().robot.T_world_pelvis[:3, 3]  # noqa: E731
+    assert rt.snapshot().state.value in ("idle", "stopped")
+
+    def enter_review():
+        panel.open(review)
+        panel._actions.put(("jump", +1))  # the first swing starts at 1.5 s: recorded pelvis at x = 0.75 m
+        app.draw_once()
+        assert panel.active and panel.banner.visible and panel.back_to_live.visible
+        assert "REVIEW MODE" in panel.banner.content and "session_mode.mcap" in panel.banner.content
+        np.testing.assert_allclose(layer.data.xpos[pelvis], [0.75, 0.0, 0.79], atol=1e-6)
+
+    # 1. the operator's "Back to live"
+    enter_review()
+    _click(panel.back_to_live)
+    app.draw_once()
+    assert not panel.active and not panel.banner.visible and not panel.back_to_live.visible
+    assert panel.last_exit_reason == "operator" and panel.slider.disabled
+    np.testing.assert_allclose(layer.data.xpos[pelvis], live_pelvis(), atol=1e-6)
+
+    # 2. an E-STOP during review ends it: the live robot is drawn again
+    enter_review()
+    rt.submit(cmd.EStop(reason="test"))
+    _wait_for(rt, lambda s: s.state.value == "estopped")
+    app.draw_once()
+    assert not panel.active and panel.last_exit_reason == "E-STOP" and not panel.banner.visible
+    np.testing.assert_allclose(layer.data.xpos[pelvis], live_pelvis(), atol=1e-6)
+    # a session already latched in E-STOP can still be reviewed (what happened before it?)
+    enter_review()
+    app.draw_once()
+    assert panel.active and "estopped" in panel.banner.content
+    _click(panel.exit_button)
+    app.draw_once()
+    assert not panel.active
+    rt.submit(cmd.ClearEStop())
+    _wait_for(rt, lambda s: s.state.value == "stopped")
+
+    # 3. a live swing ends review
+    enter_review()
+    rt.submit(cmd.Start())
+    rt.submit(cmd.Launch(p_world=(12.0, 0.0, 1.0), v_world=(-14.0, 0.0, 2.0)))
+    _wait_for(rt, lambda s: s.state.value == "running" and s.swing.phase == "COCK", timeout_s=15.0)
+    app.draw_once()
+    assert not panel.active and "swing" in panel.last_exit_reason
+    np.testing.assert_allclose(layer.data.xpos[pelvis], live_pelvis(), atol=1e-6)
+    rt.submit(cmd.Stop(reason="test"))
+    _wait_for(rt, lambda s: s.state.value == "stopped")

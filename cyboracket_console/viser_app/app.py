@@ -159,8 +159,9 @@ class ConsoleApp:
     def draw_once(self, dt_wall_s: float = 0.0, refresh_panels: bool = True) -> None:
         """One scene update from the latest snapshot (the scene thread's body; tests call it directly)."""
         snap = self.runtime.snapshot()
-        self.review_panel.tick(dt_wall_s)
-        if snap.seq != self.scene.last_seq:
+        self.review_panel.tick(dt_wall_s, snap)
+        restored, self.review_panel.live_restored = self.review_panel.live_restored, False
+        if snap.seq != self.scene.last_seq or restored:  # review just ended: the live robot at once
             self.scene.update(snap, draw_robot=not self.review_panel.active)
         if refresh_panels:
             for panel in self.panels:

@@ -4,6 +4,13 @@ The pure part (phase bands, swings joined with trial outcomes, the timeline stri
 next/previous swing) works on the reader's records (`cyboracket_console.runtime.recording`)
 and is tested without a server. `ReviewPanel` puts it in the GUI; its callbacks only queue
 review actions, which the console's scene thread applies in `tick()`.
+
+Review is an explicit mode: loading a session enters it, and while it lasts a banner at the
+top of the panel says that the robot drawn is the recording (with the live state beside it)
+and offers *Back to live*. The scene is shared by every client (mjviser draws one robot), so
+the mode is the console's, not one tab's. Review never outlives a live event the operator must
+see: an E-STOP, or the live robot starting a swing, ends it and the live robot is drawn again
+at once (`live_exit_reason`).
 """
 from __future__ import annotations
 
@@ -28,6 +35,7 @@ PHASE_COLOURS: dict[str, tuple[int, int, int]] = {
     "STOPPED": (150, 40, 160),
 }
 SWING_START_PHASE = "COCK"
+LIVE_SWING_PHASES = frozenset({"COCK", "CONTACT", "FOLLOW_THROUGH"})  # the live robot swings: review must end
 PLAYBACK_SPEEDS = ("0.1x", "0.25x", "0.5x", "1x", "2x")
 
 
@@ -149,6 +157,23 @@ def legend_markdown() -> str:
     return " ".join(f"<span style='color:rgb{c}'>&#9632;</span> {p.lower()}" for p, c in PHASE_COLOURS.items())
 
 
+def live_exit_reason(before: tuple[str, str] | None, now: tuple[str, str]) -> str | None:
+    """Why review must end when the live (session state, swing phase) goes from `before` to `now`, or None.
+
+    An E-STOP, and a swing of the live robot in a running session, are what an operator must
+    watch as they happen (on a real G1 the recorded pose would hide a motion that is happening).
+    Only the event ends review: a session that is already latched in E-STOP can still be reviewed.
+    before: the live pair at the previous tick (None: the first tick of this review).
+    """
+    state, phase = now
+    was_state, was_phase = before if before is not None else ("", "")
+    if state == "ESTOPPED" and was_state != "ESTOPPED" and before is not None:
+        return "E-STOP"
+    if state == "RUNNING" and phase in LIVE_SWING_PHASES and (was_phase not in LIVE_SWING_PHASES or before is None):
+        return f"the live robot started a swing ({phase})"
+    return None
+
+
 class SessionReview:
     """A loaded recording prepared for review: time range, bands, swings, posture lookup."""
 
@@ -201,6 +226,13 @@ class ReviewPanel:
         self.playing = False
         self.speed = 1.0
         self._actions: queue.Queue = queue.Queue()
+        self._live: tuple[str, str] | None = None  # live (state, phase) at the last tick in review
+        self.live_restored = False  # set by tick() when review ended: the caller redraws the live robot
+        self.last_exit_reason: str | None = None
+        # The banner and its exit button sit above every folder (order < 0), shown only in review.
+        self.banner = gui.add_markdown("", order=-2.0, visible=False)
+        self.back_to_live = gui.add_button("Back to live", color="yellow", icon="arrow-back-up", order=-1.0,
+                                           visible=False, hint="leave review: the scene shows the live robot again")  # fmt: skip
         with gui.add_folder("Review", expand_by_default=False):
             self.session = gui.add_dropdown("Session", self.session_names() or ("(none)",))
             self.refresh = gui.add_button("Refresh list", icon="refresh")
@@ -214,6 +246,9 @@ class ReviewPanel:
             self.next = gui.add_button("Next swing", icon="player-skip-forward", disabled=True)
             self.info = gui.add_markdown("Load a recorded session (MCAP) to review its swings.")
             self.table = gui.add_markdown("")
+        self.exit_button = gui.add_button("Exit review", icon="arrow-back-up", disabled=True)
+        self.back_to_live.on_click(lambda _: self._actions.put(("exit", "operator")))
+        self.exit_button.on_click(lambda _: self._actions.put(("exit", "operator")))
         self.refresh.on_click(lambda _: self._actions.put(("refresh",)))
         self.load_button.on_click(lambda _: self._actions.put(("load", self.session.value)))
         self.slider.on_update(lambda e: e.client is not None and self._actions.put(("seek", float(self.slider.value))))
@@ -234,9 +269,13 @@ class ReviewPanel:
     def open(self, review: SessionReview) -> None:
         """Show a prepared review (also used directly by tests and `cyboracket console --review`)."""
         self.review = review
+        self.live_restored, self._live = False, None
         t0, t1 = review.t_range_s
         self.slider.min, self.slider.max = 0.0, max(t1 - t0, 0.01)
         self.slider.disabled = self.play.disabled = self.prev.disabled = self.next.disabled = False
+        self.exit_button.disabled = False
+        self.back_to_live.visible = self.banner.visible = True
+        log.info("review mode: %s (the scene shows the recorded robot)", Path(review.recording.path).name)
         self.t_s = t0
         self.table.content = swing_table_markdown(review.swings, t0)
         n_hits = sum(r.outcome in ("hit", "return") for r in review.swings)
@@ -244,9 +283,25 @@ class ReviewPanel:
         self.info.content = f"**{Path(review.recording.path).name}**{trunc}: {t1 - t0:.1f} s, {len(review.swings)} swings, {n_hits} hit"
         self._show()
 
+    def exit(self, reason: str) -> None:
+        """Leave review: controls off, banner hidden, `live_restored` set so the live robot is redrawn."""
+        if self.review is None:
+            return
+        name = Path(self.review.recording.path).name
+        self.review, self.playing = None, False
+        self.play.label = "Play"
+        self.slider.disabled = self.play.disabled = self.prev.disabled = self.next.disabled = True
+        self.exit_button.disabled = True
+        self.back_to_live.visible = self.banner.visible = False
+        self.live_restored, self.last_exit_reason = True, reason
+        self.info.content = f"Review of **{name}** ended ({reason}); the scene shows the live robot."
+        log.info("review mode ended (%s): the scene shows the live robot", reason)
+
     def _apply(self, action: tuple) -> None:
         kind = action[0]
-        if kind == "refresh":
+        if kind == "exit":
+            self.exit(action[1])
+        elif kind == "refresh":
             self.session.options = self.session_names() or ("(none)",)
         elif kind == "load":
             path = self.sessions_dir / action[1]
@@ -269,8 +324,12 @@ class ReviewPanel:
             if t is not None:
                 self.t_s = t
 
-    def tick(self, dt_wall_s: float) -> None:
-        """Apply queued actions, advance playback, draw the posture at the cursor (scene thread only)."""
+    def tick(self, dt_wall_s: float, snap: Any = None) -> None:
+        """Apply queued actions, advance playback, draw the posture at the cursor (scene thread only).
+
+        snap: the live snapshot; an E-STOP or a live swing in it ends review (see live_exit_reason),
+        and the banner shows its state beside the recording.
+        """
         changed = False
         while True:
             try:
@@ -278,6 +337,13 @@ class ReviewPanel:
                 changed = True
             except queue.Empty:
                 break
+        if self.review is not None and snap is not None:
+            now = (str(getattr(snap.state, "value", snap.state)).upper(), str(snap.swing.phase))
+            reason = live_exit_reason(self._live, now)
+            if reason is not None:
+                self.exit(reason)
+            elif now != self._live:
+                self._live, changed = now, True
         if self.review is None:
             return
         if self.playing:
@@ -298,4 +364,9 @@ class ReviewPanel:
         posture = review.posture_at(self.t_s)
         if self.robot_layer is not None and posture is not None:
             self.robot_layer.set_state(posture[0], posture[1], review.ball_at(self.t_s))
-        self.legend.content = f"{legend_markdown()}<br>**{phase_at(review.bands, self.t_s)}** at {self.t_s - t0:.2f} s"
+        phase = phase_at(review.bands, self.t_s)
+        self.legend.content = f"{legend_markdown()}<br>**{phase}** at {self.t_s - t0:.2f} s"
+        live = "" if self._live is None else f" Live: {self._live[0].lower()}, phase {self._live[1]}."
+        self.banner.content = (f"**REVIEW MODE**: the robot shown is the recording "
+                               f"`{Path(review.recording.path).name}` at {self.t_s - t0:.2f} s ({phase}), "
+                               f"not the live robot.{live}")  # fmt: skip
