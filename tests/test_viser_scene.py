@@ -376,3 +376,26 @@ def test_review_is_an_explicit_mode_that_gives_the_live_robot_back(tmp_path, con
     np.testing.assert_allclose(layer.data.xpos[pelvis], live_pelvis(), atol=1e-6)
     rt.submit(cmd.Stop(reason="test"))
     _wait_for(rt, lambda s: s.state.value == "stopped")
+
+
+def test_default_launch_is_a_playable_standard_ball(console):
+    """#19: the old default (18 m/s, 12 deg from x = 23.5 m) bounced at x = 8.9 m, 4 cm over the net: no_valid_plan."""
+    from pipeline.court import Court
+    from pipeline.estimation.dynamics import BallModel
+    from sim.ball_machine import PRESETS, first_bounce
+
+    from cyboracket_console.viser_app.panels import LaunchPanel
+
+    launch = LaunchPanel(console[0].server.gui, lambda c: None).manual_launch()  # as built, before any edit
+    el, az = np.radians(launch.elevation_deg), np.radians(launch.azimuth_deg)
+    v0 = launch.speed_mps * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    p_bounce, net_clearance_m = first_bounce(np.array(launch.origin_world), v0, BallModel(), Court())
+    standard = PRESETS["standard"]
+    # a ball the standard ball machine could have thrown: from its machine box, at its speeds ...
+    for value, (lo, hi) in zip(launch.origin_world, (standard.x_m, standard.y_m, standard.z_m)):
+        assert lo <= value <= hi
+    assert standard.speed_mps[0] <= launch.speed_mps <= standard.speed_mps[1]
+    # ... clearing the net by its margin and bouncing in the middle of its bounce range, towards the robot
+    assert net_clearance_m >= standard.net_clearance_m
+    assert p_bounce is not None and abs(p_bounce[0] - np.mean(standard.bounce_x_m)) < 0.25
+    assert abs(p_bounce[1]) <= standard.lateral_band_m

@@ -228,17 +228,51 @@ class ParamsPanel:
                 slider.value = value
 
 
+def _mid(lo_hi: tuple[float, float]) -> float:
+    return 0.5 * (lo_hi[0] + lo_hi[1])
+
+
+def default_manual_launch(preset: str = "standard") -> tuple[float, float, float, tuple[float, float, float]]:
+    """The Launch button's first ball: the middle of a ball-machine preset (sim/ball_machine.py PRESETS).
+
+    Machine at the middle of the preset's x, y, z ranges, its middle speed, aimed through
+    (0, 0) (the middle of the lateral band) at the middle of its bounce range; the elevation is
+    the ball machine's own low solution for that bounce with the estimator's drag model, rounded
+    to the slider's 0.1 deg step. Returns (speed [m/s], elevation [deg], azimuth [deg], origin [m]).
+    """
+    from pipeline.court import Court
+    from pipeline.estimation.dynamics import BallModel
+    from sim.ball_machine import PRESETS, solve_elevation
+
+    pr = PRESETS[preset]
+    origin = (_mid(pr.x_m), _mid(pr.y_m), _mid(pr.z_m))
+    speed = _mid(pr.speed_mps)
+    azimuth = math.atan2(0.0 - origin[1], 0.0 - origin[0])
+    x_b = _mid(pr.bounce_x_m)
+    range_m = math.hypot(x_b - origin[0], origin[1] + (x_b - origin[0]) * math.tan(azimuth) - origin[1])
+    elevation = solve_elevation(origin, azimuth, speed, range_m, BallModel(), Court())
+    if elevation is None:  # the presets are solvable at their middle; say so loudly if one ever is not
+        raise ValueError(f"preset {preset!r} has no low-elevation solution at its middle ({speed} m/s, {range_m:.1f} m)")
+    return speed, round(math.degrees(elevation), 1), round(math.degrees(azimuth) % 360.0, 1), origin
+
+
 class LaunchPanel:
-    """Ball launches: speed, elevation, azimuth, origin; presets, random draws and bursts of N."""
+    """Ball launches: speed, elevation, azimuth, origin; presets, random draws and bursts of N.
+
+    The manual sliders start at the standard preset's middle ball (`default_manual_launch`), so
+    the first Launch a newcomer presses is a ball the robot can play.
+    """
 
     def __init__(self, gui, submit: Submit) -> None:
         self._submit = submit
+        speed, elevation, azimuth, origin = default_manual_launch("standard")
         with gui.add_folder("Ball launcher"):
-            self.speed = gui.add_slider("Speed [m/s]", min=5.0, max=40.0, step=0.5, initial_value=18.0)
-            self.elevation = gui.add_slider("Elevation [deg]", min=-10.0, max=35.0, step=0.5, initial_value=12.0)
-            self.azimuth = gui.add_slider("Azimuth [deg]", min=150.0, max=210.0, step=0.5, initial_value=180.0,
+            self.speed = gui.add_slider("Speed [m/s]", min=5.0, max=40.0, step=0.5, initial_value=speed)
+            self.elevation = gui.add_slider("Elevation [deg]", min=-10.0, max=35.0, step=0.1, initial_value=elevation)
+            self.azimuth = gui.add_slider("Azimuth [deg]", min=150.0, max=210.0, step=0.5, initial_value=azimuth,
                                           hint="180 = straight at the robot's baseline (-x)")  # fmt: skip
-            self.origin = gui.add_vector3("Origin [m]", (23.5, 0.0, 1.0), step=0.1)
+            self.origin = gui.add_vector3("Origin [m]", origin, step=0.1,
+                                          hint="default: the standard preset's middle ball")  # fmt: skip
             self.launch = gui.add_button("Launch", color="orange", icon="ball-tennis")
             self.preset = gui.add_dropdown("Preset", LAUNCH_PRESETS, initial_value="standard")
             self.random = gui.add_button("Random from preset", icon="dice-5")
