@@ -399,3 +399,52 @@ def test_default_launch_is_a_playable_standard_ball(console):
     assert net_clearance_m >= standard.net_clearance_m
     assert p_bounce is not None and abs(p_bounce[0] - np.mean(standard.bounce_x_m)) < 0.25
     assert abs(p_bounce[1]) <= standard.lateral_band_m
+
+
+def test_session_buttons_follow_the_state(console):
+    """#19: Start stayed enabled while paused, beside Resume; only what applies is enabled."""
+    import dataclasses
+
+    from cyboracket_console.runtime.snapshot import SessionState
+    from cyboracket_console.viser_app.panels import SessionPanel
+
+    app, rt = console
+    panel = SessionPanel(app.server.gui, lambda c: None)  # its own panel: the drawing thread cannot touch it
+    snap = rt.snapshot()
+    expect = {  # state: (start enabled, pause/resume enabled, its label, release e-stop enabled)
+        SessionState.IDLE: (True, False, "Pause", False), SessionState.RUNNING: (False, True, "Pause", False),
+        SessionState.PAUSED: (False, True, "Resume", False), SessionState.STOPPED: (True, False, "Pause", False),
+        SessionState.ESTOPPED: (False, False, "Pause", True),
+    }  # fmt: skip
+    for state, (start, pause, label, clear) in expect.items():
+        panel.update(dataclasses.replace(snap, state=state))
+        assert (not panel.start.disabled, not panel.pause.disabled, panel.pause.label, not panel.clear.disabled) == (
+            start, pause, label, clear), state  # fmt: skip
+        assert not panel.estop.disabled and not panel.stop.disabled
+
+
+def test_backend_panel_names_the_g1_model_and_disables_what_does_not_apply(console, monkeypatch, tmp_path):
+    """#19: the panel said "resolved (env, mjlab or embedded)", never which model runs."""
+    import os
+
+    from cyboracket_console.viser_app import panels
+
+    app, rt = console
+    # CI sets $CYBORACKET_G1_MJCF: that file is the one the resolution order picks, and the panel names it
+    env_path = os.environ.get("CYBORACKET_G1_MJCF")
+    if env_path:
+        assert str(os.path.realpath(env_path)) in app.backend_panel.model.content
+        assert "CYBORACKET_G1_MJCF" in app.backend_panel.model.content
+    monkeypatch.delenv("CYBORACKET_G1_MJCF", raising=False)
+    monkeypatch.setattr("sim.g1_model.find_mjlab_g1", lambda: None)  # no mjlab: the embedded model runs
+    assert "embedded primitive" in panels.describe_g1_model(None)
+    missing = tmp_path / "nope.xml"
+    assert "not found" in panels.describe_g1_model(str(missing)) and str(missing) in panels.describe_g1_model(str(missing))
+    panel = panels.BackendPanel(app.server.gui, lambda c: None, backend="sim", sonic_host="localhost",
+                                command_port=5556, state_port=5557,
+                                g1_model_description=panels.describe_g1_model(None))  # fmt: skip
+    assert "embedded primitive" in panel.model.content
+    # simulation chosen and running: the SONIC fields and switching to the same backend do not apply
+    assert panel.host.disabled and panel.state_port.disabled and panel.switch.disabled and not panel.time_mode.disabled
+    panel.kind.value = "real G1 (SONIC)"
+    assert not panel.host.disabled and not panel.command_port.disabled and not panel.switch.disabled

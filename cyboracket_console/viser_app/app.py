@@ -96,6 +96,10 @@ class ConsoleApp:
         self.server.initial_camera.position = (-3.2, -2.6, 2.4)
         self.server.initial_camera.look_at = (2.5, 0.0, 0.8)
         self.scene = ConsoleScene(self.server, mj_model)
+        from cyboracket_console.viser_app.panels import describe_g1_model
+
+        self.g1_model = describe_g1_model(c.g1_model)  # which G1 runs: said in the Backend panel and here
+        log.info("console: G1 model %s", self.g1_model)
         gui = self.server.gui
         submit = self.submit
         dashboard_url = c.shown_dashboard_url()
@@ -107,7 +111,7 @@ class ConsoleApp:
         self.params_panel = ParamsPanel(gui, submit, registry or DEFAULT_REGISTRY, c.params_dir)
         self.backend_panel = BackendPanel(gui, submit, backend=c.backend, sonic_host=c.sonic_host,
                                           command_port=c.sonic_command_port, state_port=c.sonic_state_port,
-                                          g1_model=c.g1_model)  # fmt: skip
+                                          g1_model=c.g1_model, g1_model_description=self.g1_model)  # fmt: skip
         self.toggles_panel = SceneTogglesPanel(gui, self.scene)
         self.review_panel = ReviewPanel(gui, c.sessions_dir, self.scene.robot)
         self.panels = [self.session_panel, self.launch_panel, self.stats_panel, self.params_panel,

@@ -28,14 +28,44 @@ def _from_user(event) -> bool:
     return getattr(event, "client", None) is not None
 
 
+G1_MODEL_KINDS = {
+    "explicit": "Unitree MJCF given by --g1-model",
+    "env": "Unitree MJCF from $CYBORACKET_G1_MJCF",
+    "mjlab": "mjlab's G1 (Unitree meshes)",
+    "embedded": "embedded primitive G1 (boxes and capsules, no meshes)",
+}
+
+
+def describe_g1_model(g1_model: str | None) -> str:
+    """Which G1 model runs, in the operator's words: the resolution step (sim/g1_model.py) and the file.
+
+    g1_model: the explicit MJCF path (None: $CYBORACKET_G1_MJCF, then mjlab, then the embedded model).
+    A named file that does not exist is reported, not raised: the panel must still build.
+    """
+    from sim.g1_model import G1ModelNotFoundError, resolve_g1_mjcf
+
+    try:
+        source = resolve_g1_mjcf(g1_model)
+    except G1ModelNotFoundError as exc:
+        return f"not found: {str(exc).splitlines()[0]}"
+    return f"{G1_MODEL_KINDS.get(source.kind, source.kind)}: {source.path}"
+
+
 class BackendPanel:
-    """Which backend runs (MuJoCo sim or a real G1 through the SONIC bridge), switching, and the clock mode."""
+    """Which backend runs (MuJoCo sim or a real G1 through the SONIC bridge), switching, and the clock mode.
+
+    g1_model_description: which G1 model runs (see describe_g1_model), shown as is. The SONIC
+    fields apply only when the chosen backend is the real G1, the clock only to the simulation,
+    and switching only to another backend (or to a G1 again, to reconnect): the rest is disabled.
+    """
 
     KINDS = {"MuJoCo simulation": "sim", "real G1 (SONIC)": "g1"}
 
     def __init__(self, gui, submit: Submit, *, backend: str, sonic_host: str, command_port: int, state_port: int,
-                 g1_model: str | None = None) -> None:  # fmt: skip
+                 g1_model: str | None = None, g1_model_description: str | None = None) -> None:  # fmt: skip
         self._submit = submit
+        self._backend = backend
+        shown_model = g1_model_description or (f"explicit path: {g1_model}" if g1_model else "resolved (env, mjlab or embedded)")
         with gui.add_folder("Backend"):
             self.info = gui.add_markdown(f"**Backend:** {backend}")
             label = next(k for k, v in self.KINDS.items() if v == backend)
@@ -49,13 +79,23 @@ class BackendPanel:
                                            hint="real G1: RealSense D455, or the simulator process's stream")  # fmt: skip
             self.switch = gui.add_button("Switch backend", icon="switch-horizontal",
                                          hint="safe-stops the session, then connects the chosen backend (IDLE)")  # fmt: skip
-            self.model = gui.add_text("G1 model", g1_model or "resolved (env, mjlab or embedded)", disabled=True)
+            self.model = gui.add_markdown(f"**G1 model:** {shown_model}")
             self.time_mode = gui.add_dropdown("Clock", ("real time", "lockstep"), initial_value="real time",
                                               disabled=backend != "sim",
                                               hint="lockstep runs the simulation as fast as the pipeline allows")  # fmt: skip
             self.message = gui.add_markdown("")
         self.time_mode.on_update(self._on_time_mode)
         self.switch.on_click(lambda _: self._on_switch())
+        self.kind.on_update(lambda _: self._sync_enabled())
+        self._sync_enabled()
+
+    def _sync_enabled(self) -> None:
+        """Enable only what applies to the chosen backend (the dropdown) and the running one."""
+        chosen = self.KINDS[self.kind.value]
+        for widget in (self.host, self.command_port, self.state_port, self.camera):
+            widget.disabled = chosen != "g1"
+        self.switch.disabled = chosen == "sim" and self._backend == "sim"
+        self.time_mode.disabled = self._backend != "sim"
 
     def switch_command(self) -> cmd.SwitchBackend:
         """The SwitchBackend the widgets describe (raises ValueError for a bad host or port)."""
@@ -79,7 +119,9 @@ class BackendPanel:
         want = "real time" if snap.realtime else "lockstep"
         if self.time_mode.value != want:
             self.time_mode.value = want
-        self.time_mode.disabled = snap.backend != "sim"
+        if snap.backend != self._backend:
+            self._backend = snap.backend
+            self._sync_enabled()
         rtf = snap.metrics.real_time_factor
         self.info.content = f"**Backend:** {snap.backend} &middot; t = {snap.t_s:.2f} s" + (
             f" &middot; RTF {rtf:.2f}" if rtf is not None and math.isfinite(rtf) else "")  # fmt: skip
@@ -114,7 +156,10 @@ class SessionPanel:
         self.status.content = f"**State:** {snap.state.value} &middot; **phase:** {snap.swing.phase}{errors}"
         self.pause.label = "Resume" if snap.state == SessionState.PAUSED else "Pause"
         self.clear.disabled = snap.state != SessionState.ESTOPPED
-        self.start.disabled = snap.state in (SessionState.RUNNING, SessionState.ESTOPPED)
+        # Paused: Resume (the pause button) continues; Start does not apply. Stop (it also drops queued
+        # launches) and the E-STOP stay enabled in every state.
+        self.start.disabled = snap.state in (SessionState.RUNNING, SessionState.PAUSED, SessionState.ESTOPPED)
+        self.pause.disabled = snap.state not in (SessionState.RUNNING, SessionState.PAUSED)
 
 
 class ParamsPanel:
