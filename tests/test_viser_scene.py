@@ -161,14 +161,48 @@ def test_robot_layer_places_pelvis_and_moves_arm(console):
         layer.set_state(np.zeros(12), T, None)
 
 
-def test_console_thread_draws_at_scene_rate(console):
+class _SteppedRuntime:
+    """A runtime whose snapshot changes only when the test says: the scene thread's input, under control."""
+
+    def __init__(self, snap) -> None:
+        self.snap = snap
+
+    def snapshot(self):
+        return self.snap
+
+    def submit(self, command) -> None:
+        pass
+
+
+def test_console_thread_draws_every_snapshot_once_in_order(console, monkeypatch):
+    """The scene thread draws each new snapshot exactly once, in sequence order, and never a stale one twice.
+
+    (Its wall-clock rate depends on the machine: benchmarks/console_load.py prints it.)
+    """
+    import dataclasses
+
     app, rt = console
+    stepped = _SteppedRuntime(dataclasses.replace(rt.snapshot(), seq=10_000))
+    drawn: list[int] = []
+    real_update = app.scene.update
+    monkeypatch.setattr(app.scene, "update", lambda snap, **kw: (drawn.append(snap.seq), real_update(snap, **kw)))
+    monkeypatch.setattr(app, "runtime", stepped)
     app.start()
-    n0, t0 = app.frames_drawn, time.perf_counter()
-    time.sleep(1.5)
-    rate = (app.frames_drawn - n0) / (time.perf_counter() - t0)
-    app.stop_drawing()
-    assert rate >= 0.8 * app.config.scene_hz and app.draw_errors == 0
+    try:
+        for seq in range(10_000, 10_020):
+            stepped.snap = dataclasses.replace(stepped.snap, seq=seq)
+            deadline = time.time() + 30.0  # generous: the machine may be loaded; no rate is asserted
+            while app.scene.last_seq != seq:
+                assert time.time() < deadline, f"snapshot {seq} never drawn (last {app.scene.last_seq})"
+                time.sleep(0.005)
+        frames = app.frames_drawn
+        deadline = time.time() + 30.0
+        while app.frames_drawn < frames + 5:  # the thread keeps ticking with nothing new to draw
+            assert time.time() < deadline
+            time.sleep(0.01)
+    finally:
+        app.stop_drawing()
+    assert drawn == list(range(10_000, 10_020)) and app.draw_errors == 0
 
 
 def test_panels_submit_commands_only_for_user_events(console):
