@@ -1,4 +1,4 @@
-"""Headless-browser test of the 3D console and the dashboard: Launch, see estimate and plan, tune a slider."""
+"""Headless-browser test of the 3D console and the dashboard: Launch, see estimate and plan, tune a slider, review and back to live."""
 from __future__ import annotations
 
 import json
@@ -97,3 +97,49 @@ def test_dashboard_receives_telemetry(browser, stack, tmp_path):
     assert last["state"] == runtime.snapshot().state.value and "lat_med" in last
     page.screenshot(path=str(tmp_path / "dashboard.png"))
     page.close()
+
+
+def test_review_mode_shows_a_banner_and_back_to_live_ends_it(browser, stack, tmp_path):
+    """#19: after Load session the scene drew the recording with nothing saying so and no way back."""
+    import mujoco
+    import numpy as np
+
+    from cyboracket_console.runtime import commands as cmd
+    from tests.test_viser_scene import _record_session
+
+    runtime, console, api_url, console_url = stack
+    runtime.submit(cmd.Pause())  # a live swing would end review by itself (tested without a browser)
+    deadline = time.time() + 20
+    while runtime.snapshot().state.value != "paused":
+        assert time.time() < deadline, "the session never paused"
+        time.sleep(0.05)
+    sessions = Path(console.config.sessions_dir)
+    sessions.mkdir(parents=True, exist_ok=True)
+    _record_session(sessions / "review_me.mcap")
+
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    page.goto(console_url, wait_until="domcontentloaded")
+    page.get_by_role("button", name="Launch", exact=True).wait_for(timeout=60_000)  # the GUI has arrived
+    page.get_by_text("Review", exact=True).first.click(timeout=60_000, no_wait_after=True)
+    page.get_by_role("button", name="Refresh list").click(timeout=60_000, no_wait_after=True)
+    deadline = time.time() + 30
+    while console.review_panel.session.value != "review_me.mcap":
+        assert time.time() < deadline, f"the session list never showed the recording: {console.review_panel.session.options}"
+        time.sleep(0.1)
+    page.get_by_role("button", name="Load session").click(timeout=30_000, no_wait_after=True)
+    banner = page.get_by_text("REVIEW MODE")
+    banner.wait_for(state="visible", timeout=60_000)
+    assert console.review_panel.active and "review_me.mcap" in console.review_panel.banner.content
+
+    page.get_by_role("button", name="Back to live").click(timeout=30_000, no_wait_after=True)
+    banner.wait_for(state="hidden", timeout=60_000)
+    assert not console.review_panel.active and console.review_panel.last_exit_reason == "operator"
+    layer = console.scene.robot
+    pelvis = mujoco.mj_name2id(layer.model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
+    live = runtime.snapshot().robot.T_world_pelvis[:3, 3]
+    deadline = time.time() + 10
+    while not np.allclose(layer.data.xpos[pelvis], live, atol=1e-6):
+        assert time.time() < deadline, f"the scene still draws {layer.data.xpos[pelvis]}, live pelvis {live}"
+        time.sleep(0.05)
+    page.close()
+    runtime.submit(cmd.Resume())
