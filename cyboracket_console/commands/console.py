@@ -132,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"3D console:  {console.url}")
     print(f"Dashboard:   {api_url}" + (f"?token={token}" if token else ""))
     print(f"API docs:    http://{shown_host}:{args.api_port}/docs")
+    print(f"G1 model:    {console.g1_model}")
     if not is_loopback(args.host):
         print("!" * 78)
         if console_host != args.host:
