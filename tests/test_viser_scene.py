@@ -161,14 +161,48 @@ def test_robot_layer_places_pelvis_and_moves_arm(console):
         layer.set_state(np.zeros(12), T, None)
 
 
-def test_console_thread_draws_at_scene_rate(console):
+class _SteppedRuntime:
+    """A runtime whose snapshot changes only when the test says: the scene thread's input, under control."""
+
+    def __init__(self, snap) -> None:
+        self.snap = snap
+
+    def snapshot(self):
+        return self.snap
+
+    def submit(self, command) -> None:
+        pass
+
+
+def test_console_thread_draws_every_snapshot_once_in_order(console, monkeypatch):
+    """The scene thread draws each new snapshot exactly once, in sequence order, and never a stale one twice.
+
+    (Its wall-clock rate depends on the machine: benchmarks/console_load.py prints it.)
+    """
+    import dataclasses
+
     app, rt = console
+    stepped = _SteppedRuntime(dataclasses.replace(rt.snapshot(), seq=10_000))
+    drawn: list[int] = []
+    real_update = app.scene.update
+    monkeypatch.setattr(app.scene, "update", lambda snap, **kw: (drawn.append(snap.seq), real_update(snap, **kw)))
+    monkeypatch.setattr(app, "runtime", stepped)
     app.start()
-    n0, t0 = app.frames_drawn, time.perf_counter()
-    time.sleep(1.5)
-    rate = (app.frames_drawn - n0) / (time.perf_counter() - t0)
-    app.stop_drawing()
-    assert rate >= 0.8 * app.config.scene_hz and app.draw_errors == 0
+    try:
+        for seq in range(10_000, 10_020):
+            stepped.snap = dataclasses.replace(stepped.snap, seq=seq)
+            deadline = time.time() + 30.0  # generous: the machine may be loaded; no rate is asserted
+            while app.scene.last_seq != seq:
+                assert time.time() < deadline, f"snapshot {seq} never drawn (last {app.scene.last_seq})"
+                time.sleep(0.005)
+        frames = app.frames_drawn
+        deadline = time.time() + 30.0
+        while app.frames_drawn < frames + 5:  # the thread keeps ticking with nothing new to draw
+            assert time.time() < deadline
+            time.sleep(0.01)
+    finally:
+        app.stop_drawing()
+    assert drawn == list(range(10_000, 10_020)) and app.draw_errors == 0
 
 
 def test_panels_submit_commands_only_for_user_events(console):
@@ -254,10 +288,10 @@ def test_timeline_strip_colours():
     assert tuple(img[5, 300]) == (255, 255, 255)  # cursor
 
 
-def test_review_of_recorded_session(tmp_path, console):
+def _record_session(path):
+    """A two-swing session: pelvis x = 0.05 k [m] and q[0] = 0.01 k [rad] at t = 0.1 k [s], an EKF ball flying -x."""
     from cyboracket_console.runtime.recording import SessionRecorder
 
-    path = tmp_path / "session_review.mcap"
     rec = SessionRecorder(path)
     for ev, prev in zip(SWING_EVENTS, [_Ev(0, "READY")] + SWING_EVENTS):
         rec.write("/swing/events", ev.t_s, {"from_phase": prev.to_phase, "to_phase": ev.to_phase, "reason": "test"})
@@ -271,7 +305,11 @@ def test_review_of_recorded_session(tmp_path, console):
     rec.write("/trials", 2.9, {"index": 0, "outcome": "return", "hit": True, "returned": True, "reason": None})
     rec.write("/trials", 5.9, {"index": 1, "outcome": "net", "hit": True, "returned": False, "reason": "net"})
     rec.close()
+    return path
 
+
+def test_review_of_recorded_session(tmp_path, console):
+    path = _record_session(tmp_path / "session_review.mcap")
     review = SessionReview.load(path)
     assert review.t_range_s == pytest.approx((0.0, 6.0))
     assert [r.outcome for r in review.swings] == ["return", "net"]
@@ -308,3 +346,139 @@ def test_backend_panel_builds_the_switch_command(console):
     panel.host.value = "not a host"
     panel._on_switch()
     assert len(sent) == 1 and "Refused" in panel.message.content
+
+
+def _click(button):
+    """Run a viser button's callbacks as a browser click would (an event with a client)."""
+    from viser._gui_handles import GuiEvent
+
+    for cb in list(button._impl.update_cb):
+        cb(GuiEvent(client_id=1, client=object(), target=button))
+
+
+def test_review_is_an_explicit_mode_that_gives_the_live_robot_back(tmp_path, console):
+    """#19: after Load session the scene drew the recording forever (new tabs, E-STOP, live swings)."""
+    import mujoco
+
+    app, rt = console
+    layer, panel = app.scene.robot, app.review_panel
+    pelvis = mujoco.mj_name2id(layer.model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
+    review = SessionReview.load(_record_session(tmp_path / "session_mode.mcap"))
+    live_pelvis = lambda: rt.snapshot().robot.T_world_pelvis[:3, 3]  # noqa: E731
+    assert rt.snapshot().state.value in ("idle", "stopped")
+
+    def enter_review():
+        panel.open(review)
+        panel._actions.put(("jump", +1))  # the first swing starts at 1.5 s: recorded pelvis at x = 0.75 m
+        app.draw_once()
+        assert panel.active and panel.banner.visible and panel.back_to_live.visible
+        assert "REVIEW MODE" in panel.banner.content and "session_mode.mcap" in panel.banner.content
+        np.testing.assert_allclose(layer.data.xpos[pelvis], [0.75, 0.0, 0.79], atol=1e-6)
+
+    # 1. the operator's "Back to live"
+    enter_review()
+    _click(panel.back_to_live)
+    app.draw_once()
+    assert not panel.active and not panel.banner.visible and not panel.back_to_live.visible
+    assert panel.last_exit_reason == "operator" and panel.slider.disabled
+    np.testing.assert_allclose(layer.data.xpos[pelvis], live_pelvis(), atol=1e-6)
+
+    # 2. an E-STOP during review ends it: the live robot is drawn again
+    enter_review()
+    rt.submit(cmd.EStop(reason="test"))
+    _wait_for(rt, lambda s: s.state.value == "estopped")
+    app.draw_once()
+    assert not panel.active and panel.last_exit_reason == "E-STOP" and not panel.banner.visible
+    np.testing.assert_allclose(layer.data.xpos[pelvis], live_pelvis(), atol=1e-6)
+    # a session already latched in E-STOP can still be reviewed (what happened before it?)
+    enter_review()
+    app.draw_once()
+    assert panel.active and "estopped" in panel.banner.content
+    _click(panel.exit_button)
+    app.draw_once()
+    assert not panel.active
+    rt.submit(cmd.ClearEStop())
+    _wait_for(rt, lambda s: s.state.value == "stopped")
+
+    # 3. a live swing ends review
+    enter_review()
+    rt.submit(cmd.Start())
+    rt.submit(cmd.Launch(p_world=(12.0, 0.0, 1.0), v_world=(-14.0, 0.0, 2.0)))
+    _wait_for(rt, lambda s: s.state.value == "running" and s.swing.phase == "COCK", timeout_s=15.0)
+    app.draw_once()
+    assert not panel.active and "swing" in panel.last_exit_reason
+    np.testing.assert_allclose(layer.data.xpos[pelvis], live_pelvis(), atol=1e-6)
+    rt.submit(cmd.Stop(reason="test"))
+    _wait_for(rt, lambda s: s.state.value == "stopped")
+
+
+def test_default_launch_is_a_playable_standard_ball(console):
+    """#19: the old default (18 m/s, 12 deg from x = 23.5 m) bounced at x = 8.9 m, 4 cm over the net: no_valid_plan."""
+    from pipeline.court import Court
+    from pipeline.estimation.dynamics import BallModel
+    from sim.ball_machine import PRESETS, first_bounce
+
+    from cyboracket_console.viser_app.panels import LaunchPanel
+
+    launch = LaunchPanel(console[0].server.gui, lambda c: None).manual_launch()  # as built, before any edit
+    el, az = np.radians(launch.elevation_deg), np.radians(launch.azimuth_deg)
+    v0 = launch.speed_mps * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    p_bounce, net_clearance_m = first_bounce(np.array(launch.origin_world), v0, BallModel(), Court())
+    standard = PRESETS["standard"]
+    # a ball the standard ball machine could have thrown: from its machine box, at its speeds ...
+    for value, (lo, hi) in zip(launch.origin_world, (standard.x_m, standard.y_m, standard.z_m)):
+        assert lo <= value <= hi
+    assert standard.speed_mps[0] <= launch.speed_mps <= standard.speed_mps[1]
+    # ... clearing the net by its margin and bouncing in the middle of its bounce range, towards the robot
+    assert net_clearance_m >= standard.net_clearance_m
+    assert p_bounce is not None and abs(p_bounce[0] - np.mean(standard.bounce_x_m)) < 0.25
+    assert abs(p_bounce[1]) <= standard.lateral_band_m
+
+
+def test_session_buttons_follow_the_state(console):
+    """#19: Start stayed enabled while paused, beside Resume; only what applies is enabled."""
+    import dataclasses
+
+    from cyboracket_console.runtime.snapshot import SessionState
+    from cyboracket_console.viser_app.panels import SessionPanel
+
+    app, rt = console
+    panel = SessionPanel(app.server.gui, lambda c: None)  # its own panel: the drawing thread cannot touch it
+    snap = rt.snapshot()
+    expect = {  # state: (start enabled, pause/resume enabled, its label, release e-stop enabled)
+        SessionState.IDLE: (True, False, "Pause", False), SessionState.RUNNING: (False, True, "Pause", False),
+        SessionState.PAUSED: (False, True, "Resume", False), SessionState.STOPPED: (True, False, "Pause", False),
+        SessionState.ESTOPPED: (False, False, "Pause", True),
+    }  # fmt: skip
+    for state, (start, pause, label, clear) in expect.items():
+        panel.update(dataclasses.replace(snap, state=state))
+        assert (not panel.start.disabled, not panel.pause.disabled, panel.pause.label, not panel.clear.disabled) == (
+            start, pause, label, clear), state  # fmt: skip
+        assert not panel.estop.disabled and not panel.stop.disabled
+
+
+def test_backend_panel_names_the_g1_model_and_disables_what_does_not_apply(console, monkeypatch, tmp_path):
+    """#19: the panel said "resolved (env, mjlab or embedded)", never which model runs."""
+    import os
+
+    from cyboracket_console.viser_app import panels
+
+    app, rt = console
+    # CI sets $CYBORACKET_G1_MJCF: that file is the one the resolution order picks, and the panel names it
+    env_path = os.environ.get("CYBORACKET_G1_MJCF")
+    if env_path:
+        assert str(os.path.realpath(env_path)) in app.backend_panel.model.content
+        assert "CYBORACKET_G1_MJCF" in app.backend_panel.model.content
+    monkeypatch.delenv("CYBORACKET_G1_MJCF", raising=False)
+    monkeypatch.setattr("sim.g1_model.find_mjlab_g1", lambda: None)  # no mjlab: the embedded model runs
+    assert "embedded primitive" in panels.describe_g1_model(None)
+    missing = tmp_path / "nope.xml"
+    assert "not found" in panels.describe_g1_model(str(missing)) and str(missing) in panels.describe_g1_model(str(missing))
+    panel = panels.BackendPanel(app.server.gui, lambda c: None, backend="sim", sonic_host="localhost",
+                                command_port=5556, state_port=5557,
+                                g1_model_description=panels.describe_g1_model(None))  # fmt: skip
+    assert "embedded primitive" in panel.model.content
+    # simulation chosen and running: the SONIC fields and switching to the same backend do not apply
+    assert panel.host.disabled and panel.state_port.disabled and panel.switch.disabled and not panel.time_mode.disabled
+    panel.kind.value = "real G1 (SONIC)"
+    assert not panel.host.disabled and not panel.command_port.disabled and not panel.switch.disabled
