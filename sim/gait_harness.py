@@ -1,0 +1,127 @@
+"""Drives the gait, feasibility and IMU modules from a pelvis reference trajectory (tests and benchmarks).
+
+The reference here is a plain rate-limited integrator of planar velocity and heading commands, not SONIC's
+base response (sim/sonic_executor.py models that); its limits default to the envelope of issue 15:
+Unitree's 2.0 m/s for the G1, 2.5 m/s^2 forward and 1.5 m/s^2 sideways and backwards.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from pipeline.frames import rot_z, wrap_angle
+from pipeline.kinematics.g1 import G1Kinematics
+from sim.gait import BaseReference, GaitGenerator, GaitState
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReferenceLimits:
+    """Envelope of the reference integrator.
+
+    max_speed_mps: planar speed cap forwards [m/s] (Unitree: about 2 m/s for the G1)
+    max_backward_speed_mps, max_side_speed_mps: caps backwards and sideways [m/s]; the velocity is kept inside
+        the ellipse of these semi-axes (sim/gait.py side-steps widen the stance by at most 0.3 m per step of about 0.37 s: 0.4 m/s)
+    max_accel_forward_mps2: forward acceleration limit [m/s^2] (issue 15's default 2.5)
+    max_accel_side_mps2: sideways and backwards acceleration limit [m/s^2] (issue 15's default 1.5)
+    max_yaw_rate_radps: heading rate limit [rad/s]
+    max_yaw_accel_radps2: heading acceleration limit [rad/s^2]
+    yaw_gain_per_s: heading error to heading rate gain [1/s]
+    height_m: pelvis height [m] (SONIC's default 0.78874)
+    """
+
+    max_speed_mps: float = 2.0
+    max_backward_speed_mps: float = 1.0
+    max_side_speed_mps: float = 0.5
+    max_accel_forward_mps2: float = 2.5
+    max_accel_side_mps2: float = 1.5
+    max_yaw_rate_radps: float = 1.5
+    max_yaw_accel_radps2: float = 6.0
+    yaw_gain_per_s: float = 4.0
+    height_m: float = 0.78874
+
+
+class BaseReferenceIntegrator:
+    """Integrates velocity and heading commands into a smooth, limited BaseReference."""
+
+    def __init__(self, limits: ReferenceLimits | None = None, p_world_xy=(0.0, 0.0), yaw_rad: float = 0.0) -> None:
+        self.limits = limits or ReferenceLimits()
+        self.p = np.asarray(p_world_xy, dtype=float).copy()
+        self.v = np.zeros(2)
+        self.yaw = float(yaw_rad)
+        self.yaw_rate = 0.0
+
+    def reference(self) -> BaseReference:
+        return BaseReference(p_world_xy=self.p.copy(), yaw_rad=self.yaw, height_m=self.limits.height_m,
+                             v_world_xy=self.v.copy(), yaw_rate_radps=self.yaw_rate)  # fmt: skip
+
+    def step(self, dt: float, v_cmd_world_xy, yaw_cmd_rad: float | None = None) -> BaseReference:
+        """Advance by ``dt`` [s] towards a planar velocity [m/s] and a heading [rad] (None: keep)."""
+        lim = self.limits
+        R = rot_z(self.yaw)[:2, :2]
+        v_cmd_base = R.T @ np.asarray(v_cmd_world_xy, dtype=float)
+        a_x = lim.max_speed_mps if v_cmd_base[0] >= 0 else lim.max_backward_speed_mps
+        scale = math.hypot(v_cmd_base[0] / a_x, v_cmd_base[1] / lim.max_side_speed_mps)
+        v_cmd = R @ (v_cmd_base / max(scale, 1.0))
+        dv_base = R.T @ (v_cmd - self.v)
+        # Forward acceleration up to the forward limit; braking and backward acceleration up to the side limit.
+        dv_base[0] = float(np.clip(dv_base[0], -lim.max_accel_side_mps2 * dt, lim.max_accel_forward_mps2 * dt))
+        dv_base[1] = float(np.clip(dv_base[1], -lim.max_accel_side_mps2 * dt, lim.max_accel_side_mps2 * dt))
+        v_new = self.v + R @ dv_base
+        self.p = self.p + 0.5 * (self.v + v_new) * dt
+        self.v = v_new
+        rate_cmd = 0.0 if yaw_cmd_rad is None else lim.yaw_gain_per_s * wrap_angle(yaw_cmd_rad - self.yaw)
+        rate_cmd = float(np.clip(rate_cmd, -lim.max_yaw_rate_radps, lim.max_yaw_rate_radps))
+        d_rate = float(np.clip(rate_cmd - self.yaw_rate, -lim.max_yaw_accel_radps2 * dt, lim.max_yaw_accel_radps2 * dt))
+        new_rate = self.yaw_rate + d_rate
+        self.yaw = wrap_angle(self.yaw + 0.5 * (self.yaw_rate + new_rate) * dt)
+        self.yaw_rate = new_rate
+        return self.reference()
+
+
+class WalkSample(NamedTuple):
+    """One step of a harness run: the reference and the gait's output."""
+
+    ref: BaseReference
+    gait: GaitState
+
+
+def walk(gait: GaitGenerator, commands, duration_s: float, dt: float = 0.002,
+         integrator: BaseReferenceIntegrator | None = None) -> list[WalkSample]:  # fmt: skip
+    """Run the gait for ``duration_s`` [s]; ``commands(t) -> (v_cmd_world_xy, yaw_cmd_rad or None)``."""
+    integ = integrator or BaseReferenceIntegrator()
+    gait.reset(integ.reference(), 0.0)
+    out = []
+    n = int(round(duration_s / dt))
+    for k in range(1, n + 1):
+        t = k * dt
+        v_cmd, yaw_cmd = commands(t)
+        ref = integ.step(dt, v_cmd, yaw_cmd)
+        out.append(WalkSample(ref, gait.update(t, ref)))
+    return out
+
+
+def random_commands(rng: np.random.Generator, duration_s: float, *, max_speed_mps: float = 2.0,
+                    hold_s: tuple[float, float] = (0.5, 2.0)):  # fmt: skip
+    """A piecewise-constant random command sequence: planar velocities and headings held 0.5-2 s each."""
+    times, cmds = [0.0], []
+    t = 0.0
+    while t < duration_s:
+        speed = rng.uniform(0.0, max_speed_mps) if rng.random() > 0.2 else 0.0
+        direction = rng.uniform(-math.pi, math.pi)
+        cmds.append((speed * np.array([math.cos(direction), math.sin(direction)]), rng.uniform(-math.pi, math.pi)))
+        t += rng.uniform(*hold_s)
+        times.append(t)
+
+    def commands(t_s: float):
+        i = min(int(np.searchsorted(times, t_s, side="right")) - 1, len(cmds) - 1)
+        return cmds[i]
+
+    return commands
+
+
+def default_gait(g1_path) -> GaitGenerator:
+    """A gait generator on the G1 model at ``g1_path`` (an MJCF)."""
+    return GaitGenerator(G1Kinematics.from_mjcf(g1_path))
