@@ -129,7 +129,7 @@ class GaitConfig:
     dcm_horizon_steps: int = 4
     tilt_gain: float = 0.1
     tilt_time_constant_s: float = 0.1
-    swing_knee_slack_m: float = 0.15
+    swing_knee_slack_m: float = 0.03
     ik_max_iterations: int = 8
     ik_tolerance_m: float = 1e-7
 
@@ -488,7 +488,7 @@ class GaitGenerator:
         # Compass gait: a leg reaches at most leg_extension_max of its length from its hip to its ankle on the
         # ground. The swing leg shortens by bending its knee: its constraint (for its foot's current place,
         # on the ground) is relaxed by up to swing_knee_slack_m in mid-swing and is exact at lift-off and
-        # touchdown. A soft minimum (scale 1 cm, always below the true minimum) keeps the height smooth.
+        # touchdown. A soft minimum (scale 2 cm, always below the true minimum) keeps the height smooth.
         reach = self.config.leg_extension_max * self.leg_length_m
         terms = [min(ref.height_m, self.pelvis_height_cap_m())]
         for side in SIDES:
@@ -498,7 +498,7 @@ class GaitGenerator:
             if self._lifted(self._t) and side == self._swing:
                 h += self.config.swing_knee_slack_m * 4.0 * min(phase, 1.0 - phase) ** 2
             terms.append(h)
-        k = 0.01
+        k = 0.02
         m = min(terms)
         z = m - k * math.log(sum(math.exp(-(t - m) / k) for t in terms))
         return make_transform(R, np.array([p_xy[0], p_xy[1], z]))
