@@ -12,9 +12,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pipeline.estimation.odometry import LegOdometry, OdometryConfig
 from pipeline.frames import rot_z, wrap_angle
 from pipeline.kinematics.g1 import G1Kinematics
+from pipeline.perception.geometry import CameraMount
 from sim.gait import BaseReference, GaitGenerator, GaitState
+from sim.imu import ImuConfig, ImuModel
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -125,3 +128,92 @@ def random_commands(rng: np.random.Generator, duration_s: float, *, max_speed_mp
 def default_gait(g1_path) -> GaitGenerator:
     """A gait generator on the G1 model at ``g1_path`` (an MJCF)."""
     return GaitGenerator(G1Kinematics.from_mjcf(g1_path))
+
+
+def rally_commands(t: float):
+    """10 s of tennis footwork facing the net: shuffles left and right, a step in and back, a short sprint."""
+    phases = [(1.2, (0.0, 0.4)), (1.2, (0.0, -0.4)), (1.0, (0.8, 0.0)), (1.0, (-0.6, 0.0)),
+              (1.2, (0.0, -0.4)), (1.0, (1.5, 0.0)), (1.0, (-0.8, 0.2)), (2.4, (0.0, 0.0))]  # fmt: skip
+    t_end = 0.0
+    for duration, v in phases:
+        t_end += duration
+        if t < t_end:
+            return np.array(v), 0.0
+    return np.zeros(2), 0.0
+
+
+class OdometryRun(NamedTuple):
+    """Result of ``odometry_run``.
+
+    drift_m: horizontal pelvis position error at the end [m]
+    distance_m: path length of the base reference [m]
+    camera_errors_deg: head-camera orientation error of each frame [deg]
+    imu_error_max_deg: largest attitude error of the IMU itself after the yaw alignment [deg]
+    """
+
+    drift_m: float
+    distance_m: float
+    camera_errors_deg: np.ndarray
+    imu_error_max_deg: float
+
+
+def _log_so3(R: np.ndarray) -> np.ndarray:
+    cos = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
+    angle = math.acos(cos)
+    if angle < 1e-9:
+        return np.zeros(3)
+    return np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2.0 * math.sin(angle)) * angle
+
+
+def odometry_run(kin: G1Kinematics, commands, duration_s: float, seed: int, *, dt_s: float = 0.004,
+                 debug_every: int = 5, camera_every: int = 8, camera_offset_s: float = 0.012,
+                 camera_offset_known: bool = True, imu_config: ImuConfig | None = None) -> OdometryRun:  # fmt: skip
+    """Walk with the gait (the truth; waist and right arm moving as in a rally), measure with the IMU model,
+    estimate with the leg odometry from g1_debug-like samples every ``debug_every`` gait steps (50 Hz at the
+    defaults), and look up the head camera at exposures every ``camera_every`` steps, stamped
+    ``camera_offset_s`` before the exposure."""
+    gait = GaitGenerator(kin)
+    samples = walk(gait, commands, duration_s, dt=dt_s)
+    rng = np.random.default_rng(seed)
+    imu = ImuModel(imu_config or ImuConfig(), rng)
+    iw = kin.joint_index("waist_yaw_joint")
+    isp = kin.joint_index("right_shoulder_pitch_joint")
+    q_ready = kin.ready_q()
+    qs = []
+    for k, s in enumerate(samples):  # the upper body moves too: waist and arm, as in a rally
+        q = gait.apply_legs(q_ready, s.gait.q_legs)
+        q[iw] = 0.3 * math.sin(2 * math.pi * 0.8 * k * dt_s)
+        q[isp] = -0.4 + 0.3 * math.sin(2 * math.pi * 1.3 * k * dt_s)
+        qs.append(q)
+    qs = np.array(qs)
+    dqs = np.gradient(qs, dt_s, axis=0)
+    T_true = [s.gait.T_world_pelvis for s in samples]
+    odo = LegOdometry(kin, OdometryConfig(camera_time_offset_s=camera_offset_s if camera_offset_known else 0.0))
+    first = imu.measure(dt_s, T_true[0][:3, :3], np.zeros(3))
+    odo.reset(T_true[0], first.base_quat, 0.0)
+    mount = CameraMount()
+    cam_errors, pending, imu_errors = [], [], []
+    R_prev = T_true[0][:3, :3]
+    for k in range(1, len(samples)):
+        R = T_true[k][:3, :3]
+        omega = _log_so3(R_prev.T @ R) / dt_s
+        R_prev = R
+        reading = imu.measure(dt_s, R, omega)
+        t = k * dt_s
+        if k % camera_every == 0:
+            pending.append((t - camera_offset_s, T_true[k] @ kin.T_pelvis_camera(qs[k], mount)))
+        if k % debug_every == 0:
+            state = {"base_quat": reading.base_quat, "base_ang_vel": reading.base_ang_vel,
+                     "body_q": qs[k], "body_dq": dqs[k]}  # fmt: skip
+            est = odo.update_from_g1_debug(state, t)
+            imu_errors.append(math.degrees(np.linalg.norm(_log_so3(est.T_world_pelvis[:3, :3].T @ R))))
+            # Frames are looked up once the IMU sample after their exposure has arrived.
+            while pending and pending[0][0] + camera_offset_s <= t:
+                stamp, T_cam_true = pending.pop(0)
+                T_cam = odo.T_world_camera(stamp, mount)
+                cam_errors.append(math.degrees(np.linalg.norm(_log_so3(T_cam[:3, :3].T @ T_cam_true[:3, :3]))))
+    T_est, _ = odo.T_world_pelvis_at(samples[-1].gait.t_s)
+    drift = float(np.linalg.norm(T_est[:2, 3] - T_true[-1][:2, 3]))
+    path = np.array([s.ref.p_world_xy for s in samples])
+    distance = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    return OdometryRun(drift, distance, np.array(cam_errors), max(imu_errors))

@@ -1,20 +1,16 @@
 """Tests for pipeline/estimation/odometry.py against the simulator's truth (sim/gait.py walking, sim/imu.py)."""
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from pipeline.estimation.odometry import LegOdometry, OdometryConfig, OdometryError
+from pipeline.estimation.odometry import LegOdometry, OdometryError
 from pipeline.kinematics.g1 import G1Kinematics
-from pipeline.perception.geometry import CameraMount
 from sim.g1_model import resolve_g1_mjcf
-from sim.gait import GaitGenerator
-from sim.gait_harness import walk
-from sim.imu import ImuConfig, ImuModel
+from sim.gait_harness import odometry_run, rally_commands
 
 DT_S = 0.004  # gait and truth at 250 Hz
 DEBUG_EVERY = 5  # g1_debug at 50 Hz, SONIC's control tick
@@ -27,62 +23,12 @@ def kin() -> G1Kinematics:
     return G1Kinematics.from_mjcf(resolve_g1_mjcf().path)
 
 
-def _log_so3(R):
-    cos = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
-    angle = math.acos(cos)
-    if angle < 1e-9:
-        return np.zeros(3)
-    return np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2.0 * math.sin(angle)) * angle
-
-
 def _simulate(kin, commands, duration_s, seed, *, camera_offset_known=True):
-    """Walk with the gait (the truth), measure with the IMU model, estimate with the odometry."""
-    gait = GaitGenerator(kin)
-    samples = walk(gait, commands, duration_s, dt=DT_S)
-    rng = np.random.default_rng(seed)
-    imu = ImuModel(ImuConfig(), rng)
-    iw = kin.joint_index("waist_yaw_joint")
-    isp = kin.joint_index("right_shoulder_pitch_joint")
-    q_ready = kin.ready_q()
-    qs = []
-    for k, s in enumerate(samples):  # the upper body moves too: waist and arm, as in a rally
-        q = gait.apply_legs(q_ready, s.gait.q_legs)
-        q[iw] = 0.3 * math.sin(2 * math.pi * 0.8 * k * DT_S)
-        q[isp] = -0.4 + 0.3 * math.sin(2 * math.pi * 1.3 * k * DT_S)
-        qs.append(q)
-    qs = np.array(qs)
-    dqs = np.gradient(qs, DT_S, axis=0)
-    T_true = [s.gait.T_world_pelvis for s in samples]
-    odo = LegOdometry(kin, OdometryConfig(camera_time_offset_s=CAMERA_OFFSET_S if camera_offset_known else 0.0))
-    first = imu.measure(DT_S, T_true[0][:3, :3], np.zeros(3))
-    odo.reset(T_true[0], first.base_quat, 0.0)
-    mount = CameraMount()
-    cam_errors, pending, imu_errors = [], [], []
-    R_prev = T_true[0][:3, :3]
-    for k in range(1, len(samples)):
-        R = T_true[k][:3, :3]
-        omega = _log_so3(R_prev.T @ R) / DT_S
-        R_prev = R
-        reading = imu.measure(DT_S, R, omega)
-        t = k * DT_S
-        if k % CAMERA_EVERY == 0:
-            pending.append((t - CAMERA_OFFSET_S, T_true[k] @ kin.T_pelvis_camera(qs[k], mount)))
-        if k % DEBUG_EVERY == 0:
-            state = {"base_quat": reading.base_quat, "base_ang_vel": reading.base_ang_vel,
-                     "body_q": qs[k], "body_dq": dqs[k]}  # fmt: skip
-            est = odo.update_from_g1_debug(state, t)
-            imu_errors.append(math.degrees(np.linalg.norm(_log_so3(est.T_world_pelvis[:3, :3].T @ R))))
-            # Frames are looked up once the IMU sample after their exposure has arrived.
-            while pending and pending[0][0] + CAMERA_OFFSET_S <= t:
-                stamp, T_cam_true = pending.pop(0)
-                T_cam = odo.T_world_camera(stamp, mount)
-                cam_errors.append(math.degrees(np.linalg.norm(_log_so3(T_cam[:3, :3].T @ T_cam_true[:3, :3]))))
-    T_est, _ = odo.T_world_pelvis_at(samples[-1].gait.t_s)
-    drift = float(np.linalg.norm(T_est[:2, 3] - T_true[-1][:2, 3]))
-    path = np.array([s.ref.p_world_xy for s in samples])
-    distance = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
-    _simulate.imu_error_max_deg = max(imu_errors)  # the IMU's own attitude error (after the yaw alignment)
-    return drift, distance, np.array(cam_errors)
+    run = odometry_run(kin, commands, duration_s, seed, dt_s=DT_S, debug_every=DEBUG_EVERY,
+                       camera_every=CAMERA_EVERY, camera_offset_s=CAMERA_OFFSET_S,
+                       camera_offset_known=camera_offset_known)  # fmt: skip
+    _simulate.imu_error_max_deg = run.imu_error_max_deg
+    return run.drift_m, run.distance_m, run.camera_errors_deg
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -92,16 +38,7 @@ def test_odometry_drift_is_within_1_percent_of_the_distance_walked(kin, seed):
     assert drift <= 0.01 * distance, (drift, distance)
 
 
-def _rally(t):
-    """10 s of tennis footwork facing the net: shuffles left and right, a step in and back, a short sprint."""
-    phases = [(1.2, (0.0, 0.4)), (1.2, (0.0, -0.4)), (1.0, (0.8, 0.0)), (1.0, (-0.6, 0.0)),
-              (1.2, (0.0, -0.4)), (1.0, (1.5, 0.0)), (1.0, (-0.8, 0.2)), (2.4, (0.0, 0.0))]  # fmt: skip
-    t_end = 0.0
-    for duration, v in phases:
-        t_end += duration
-        if t < t_end:
-            return np.array(v), 0.0
-    return np.zeros(2), 0.0
+_rally = rally_commands
 
 
 @pytest.mark.parametrize("seed", [0, 1])
