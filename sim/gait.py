@@ -12,14 +12,19 @@ two feet. What it models, and from where:
   with a smooth apex of ``swing_height_m``.
 - Centre of mass: the linear inverted pendulum (Kajita et al. 2003, "Biped walking pattern generation by
   using preview control of zero-moment point", ICRA) with the divergent component of motion
-  xi = c + c_dot / omega planned backwards over the next footsteps and tracked by the ZMP, clipped to the
-  stance foot (Englsberger, Ott & Albu-Schaeffer 2015, "Three-dimensional bipedal walking control based
-  on divergent component of motion", IEEE T-RO 31(2)). The pelvis rides on the CoM: lateral sway towards
-  the stance foot, and roll/pitch leaning a fraction of the way into the CoM's acceleration.
-- Vertical bob: the stance leg is an inverted pendulum of fixed length (compass gait; Kuo 2007, "The six
-  determinants of gait and the inverted pendulum analogy", Human Movement Science 26): at double support
-  the hip must come down for both legs to reach their feet, by a drop set by the step and the G1's leg
-  length (from the model), and rises again over mid-stance.
+  xi = c + c_dot / omega planned backwards over the next footsteps with the ZMP at each stance sole's centre
+  (Englsberger, Ott & Albu-Schaeffer 2015, "Three-dimensional bipedal walking control based on divergent
+  component of motion", IEEE T-RO 31(2)); the CoM follows it (c_dot = -omega (c - xi)). From standing, the
+  DCM first moves over the first stance foot while both feet stay planted. The pelvis is placed so that the
+  whole-body CoM (legs, arms and racket, Pinocchio) lands on the LIPM CoM: lateral sway towards the stance
+  foot, and roll/pitch leaning a fraction of the way into the CoM's acceleration. This is a kinematic
+  pattern, as SONIC's planner output is: its whole-body dynamic consistency is what sim/feasibility.py
+  checks (and, with the swing leg's momentum and the step-to-step transition left out, does not get yet:
+  docs/BENCHMARKS.md).
+- Vertical bob: each leg is at most ``leg_extension_max`` of its hip-to-ankle length (compass gait; Kuo
+  2007, "The six determinants of gait and the inverted pendulum analogy", Human Movement Science 26): at
+  touchdown the hip comes down for both legs to reach their feet, by a drop set by the step and the G1's
+  leg length (from the model), and rises again over mid-stance.
 - Leg joints: damped Newton IK of each 6-DoF leg to its foot pose with Pinocchio.
 """
 from __future__ import annotations
