@@ -36,3 +36,19 @@ def test_core_imports_no_io_stacks():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "", f"core pulled in: {out}"
+
+
+def test_config_and_core_import_no_io_or_model_stacks():
+    """The whole config tree and the core import without pyzmq, torch, OpenCV or a GUI: the detector,
+    the colour mask and the SONIC sockets import those on use (a robot integrator can build and tune
+    the pipeline's config on a machine without them)."""
+    forbidden = ["viser", "fastapi", "mujoco", "zmq", "uvicorn", "torch", "cv2"]
+    code = (
+        "import sys\n"
+        "import pipeline.config, pipeline.core\n"
+        "pipeline.config.PipelineConfig()\n"
+        f"bad = [f for f in {forbidden!r} if f in sys.modules]\n"
+        "print(','.join(bad))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "", f"config/core pulled in: {out}"

@@ -19,11 +19,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from pipeline.perception.acquisition import AcquisitionConfig, SearchPlan, plan_search
 from pipeline.perception.detection import Detection
-from pipeline.perception.detector_net import STRIDE, BallDetectorNet, DetectorNetConfig, decode_output
 from pipeline.perception.letterbox import LetterboxTransform, crop_around, crop_rect, letterbox
 
 log = logging.getLogger(__name__)
@@ -80,6 +78,10 @@ def suppress_duplicates(boxes: np.ndarray, scores: np.ndarray, margin_px: float)
 
 
 def load_net(weights: str | Path = DEFAULT_WEIGHTS) -> BallDetectorNet:
+    import torch
+
+    from pipeline.perception.detector_net import BallDetectorNet, DetectorNetConfig
+
     path = Path(weights)
     if not path.is_file():
         raise DetectorWeightsError(f"detector weights {path} not found (train them with `cyboracket train-detector`)")
@@ -100,12 +102,18 @@ class BallDetector:
         if any(s % 8 for s in sizes) or config.rescore_crop_px < 0:
             raise ValueError(f"input sizes must be non-negative multiples of 8, got {config.full_input_size}, {config.crop_size},"
                              f" {config.rescore_crop_px}")
+        from pipeline.perception.detector_net import BallDetectorNet
+
         self.config = config
         self.net = weights if isinstance(weights, BallDetectorNet) else load_net(weights)
         self.net.eval()
 
     def _forward(self, image: np.ndarray, transform: LetterboxTransform) -> tuple[np.ndarray, np.ndarray]:
         """Boxes (N, 4) in original-image pixels and scores (N,) of one net input (h, w, 3) uint8."""
+        import torch
+
+        from pipeline.perception.detector_net import decode_output
+
         x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float().div_(255.0)
         with torch.inference_mode():
             out = self.net(x)[0].numpy()
@@ -148,6 +156,10 @@ class BallDetector:
         size = self.config.rescore_crop_px
         if size == 0 or len(boxes) == 0:
             return scores
+        import torch
+
+        from pipeline.perception.detector_net import STRIDE
+
         crops, cells = [], []
         for b in boxes:
             cu, cv = (b[0] + b[2]) / 2, (b[1] + b[3]) / 2

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 PAD_VALUE = 114  # mid-grey, as in YOLO letterboxing
@@ -71,6 +70,8 @@ def letterbox(
     w_new, h_new = max(1, round(w * scale)), max(1, round(h * scale))
     # The exact per-axis factors differ from `scale` by rounding; keep them so the mapping is exact.
     if (w_new, h_new) != (w, h):
+        import cv2  # imported on use: the config and the core stay importable without OpenCV
+
         interp = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
         resized = cv2.resize(img, (w_new, h_new), interpolation=interp)
     else:

@@ -10,7 +10,6 @@ import collections
 import math
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from pipeline.perception.depth import DepthConfig
@@ -81,6 +80,8 @@ def tennis_colour_mask(rgb: np.ndarray, config: TaskFilterConfig) -> np.ndarray:
     OpenCV's full-range HSV has hue in 256 steps per turn and saturation/value in 0-255, so the
     thresholds become the integer bounds ceil(40 * 256 / 360) = 29 ... floor(110 * 256 / 360) = 78 etc.
     """
+    import cv2  # imported on use: the config and the core stay importable without OpenCV
+
     hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV_FULL)
     h0, h1 = config.hue_range_deg
     lower = (math.ceil(h0 * 256.0 / 360.0 - 1e-9), math.ceil(config.min_saturation * 255.0 - 1e-9),

@@ -8,7 +8,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import zmq
 
 from pipeline.sonic.protocol import CommandMessage, PlannerMessage, encode_command, encode_planner
 from pipeline.sonic.state import RateLimitedLog
@@ -88,6 +87,8 @@ class SonicBridge:
     def __init__(self, config: BridgeConfig = BridgeConfig(), *, context: zmq.Context | None = None) -> None:
         self.config = config
         self._own_context = context is None
+        import zmq  # imported on use: the config and the core stay importable without pyzmq
+
         self._context = context or zmq.Context()
         self._socket = self._context.socket(zmq.PUB)
         self._socket.setsockopt(zmq.LINGER, config.linger_ms)
@@ -256,6 +257,8 @@ class SonicBridge:
                 self._send_times.popleft()
 
     def _send(self, payload: bytes) -> None:
+        import zmq  # imported on use: the config and the core stay importable without pyzmq
+
         with self._send_lock:
             if self._closed:
                 raise BridgeError("bridge is closed")

@@ -16,7 +16,6 @@ from typing import Any
 
 import msgpack
 import numpy as np
-import zmq
 
 from pipeline.sonic.protocol import ProtocolError
 
@@ -230,6 +229,8 @@ class StateSubscriber:
         self.limits = limits
         self._log_drop = RateLimitedLog(logger)
         self._own_context = context is None
+        import zmq  # imported on use: the config and the core stay importable without pyzmq
+
         self._context = context or zmq.Context()
         self._socket = self._context.socket(zmq.SUB)
         self._socket.setsockopt(zmq.LINGER, 0)
@@ -249,6 +250,8 @@ class StateSubscriber:
         self._thread.start()
 
     def _run(self) -> None:
+        import zmq  # imported on use: the config and the core stay importable without pyzmq
+
         poller = zmq.Poller()
         poller.register(self._socket, zmq.POLLIN)
         try:
@@ -325,6 +328,8 @@ class StatePublisher:
     ) -> None:
         self.topic = topic
         self._own_context = context is None
+        import zmq  # imported on use: the config and the core stay importable without pyzmq
+
         self._context = context or zmq.Context()
         self._socket = self._context.socket(zmq.PUB)
         self._socket.setsockopt(zmq.LINGER, 0)
