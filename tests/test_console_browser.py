@@ -120,19 +120,20 @@ def test_review_mode_shows_a_banner_and_back_to_live_ends_it(browser, stack, tmp
     page = browser.new_page(viewport={"width": 1200, "height": 900})
     page.goto(console_url, wait_until="domcontentloaded")
     page.get_by_role("button", name="Launch", exact=True).wait_for(timeout=60_000)  # the GUI has arrived
-    page.get_by_text("Review", exact=True).first.click(timeout=60_000, no_wait_after=True)
-    page.get_by_role("button", name="Refresh list").click(timeout=60_000, no_wait_after=True)
+    page.get_by_text("Review", exact=True).first.click(timeout=120_000, no_wait_after=True)
+    page.get_by_role("button", name="Refresh list").click(timeout=120_000, no_wait_after=True)  # waits are generous:
+    # on the loaded 2-core VM the folder takes tens of seconds to open (the old Launch test times out there too)
     deadline = time.time() + 30
     while console.review_panel.session.value != "review_me.mcap":
         assert time.time() < deadline, f"the session list never showed the recording: {console.review_panel.session.options}"
         time.sleep(0.1)
-    page.get_by_role("button", name="Load session").click(timeout=30_000, no_wait_after=True)
+    page.get_by_role("button", name="Load session").click(timeout=120_000, no_wait_after=True)
     banner = page.get_by_text("REVIEW MODE")
-    banner.wait_for(state="visible", timeout=60_000)
+    banner.wait_for(state="visible", timeout=120_000)
     assert console.review_panel.active and "review_me.mcap" in console.review_panel.banner.content
 
-    page.get_by_role("button", name="Back to live").click(timeout=30_000, no_wait_after=True)
-    banner.wait_for(state="hidden", timeout=60_000)
+    page.get_by_role("button", name="Back to live").click(timeout=120_000, no_wait_after=True)
+    banner.wait_for(state="hidden", timeout=120_000)
     assert not console.review_panel.active and console.review_panel.last_exit_reason == "operator"
     layer = console.scene.robot
     pelvis = mujoco.mj_name2id(layer.model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")

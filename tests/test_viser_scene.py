@@ -365,7 +365,8 @@ def test_review_is_an_explicit_mode_that_gives_the_live_robot_back(tmp_path, con
     pelvis = mujoco.mj_name2id(layer.model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
     review = SessionReview.load(_record_session(tmp_path / "session_mode.mcap"))
     live_pelvis = lambda: rt.snapshot().robot.T_world_pelvis[:3, 3]  # noqa: E731
-    assert rt.snapshot().state.value in ("idle", "stopped")
+    rt.submit(cmd.Stop(reason="test"))  # earlier tests launched balls: start from a stopped session
+    _wait_for(rt, lambda s: s.state.value in ("idle", "stopped"))
 
     def enter_review():
         panel.open(review)

@@ -169,7 +169,9 @@ def live_exit_reason(before: tuple[str, str] | None, now: tuple[str, str]) -> st
     was_state, was_phase = before if before is not None else ("", "")
     if state == "ESTOPPED" and was_state != "ESTOPPED" and before is not None:
         return "E-STOP"
-    if state == "RUNNING" and phase in LIVE_SWING_PHASES and (was_phase not in LIVE_SWING_PHASES or before is None):
+    swinging = state == "RUNNING" and phase in LIVE_SWING_PHASES
+    was_swinging = was_state == "RUNNING" and was_phase in LIVE_SWING_PHASES
+    if swinging and (not was_swinging or before is None):  # a swing began, or a session resumed mid-swing
         return f"the live robot started a swing ({phase})"
     return None
 
