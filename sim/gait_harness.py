@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pipeline.estimation.odometry import LegOdometry, OdometryConfig
-from pipeline.frames import rot_z, wrap_angle
+from pipeline.frames import rot_z, so3_log, wrap_angle
 from pipeline.kinematics.g1 import G1Kinematics
 from pipeline.perception.geometry import CameraMount
 from sim.gait import BaseReference, GaitGenerator, GaitState
@@ -157,14 +157,6 @@ class OdometryRun(NamedTuple):
     imu_error_max_deg: float
 
 
-def _log_so3(R: np.ndarray) -> np.ndarray:
-    cos = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
-    angle = math.acos(cos)
-    if angle < 1e-9:
-        return np.zeros(3)
-    return np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2.0 * math.sin(angle)) * angle
-
-
 def odometry_run(kin: G1Kinematics, commands, duration_s: float, seed: int, *, dt_s: float = 0.004,
                  debug_every: int = 5, camera_every: int = 8, camera_offset_s: float = 0.012,
                  camera_offset_known: bool = True, imu_config: ImuConfig | None = None) -> OdometryRun:  # fmt: skip
@@ -196,7 +188,7 @@ def odometry_run(kin: G1Kinematics, commands, duration_s: float, seed: int, *, d
     R_prev = T_true[0][:3, :3]
     for k in range(1, len(samples)):
         R = T_true[k][:3, :3]
-        omega = _log_so3(R_prev.T @ R) / dt_s
+        omega = so3_log(R_prev.T @ R) / dt_s
         R_prev = R
         reading = imu.measure(dt_s, R, omega)
         t = k * dt_s
@@ -206,12 +198,12 @@ def odometry_run(kin: G1Kinematics, commands, duration_s: float, seed: int, *, d
             state = {"base_quat": reading.base_quat, "base_ang_vel": reading.base_ang_vel,
                      "body_q": qs[k], "body_dq": dqs[k]}  # fmt: skip
             est = odo.update_from_g1_debug(state, t)
-            imu_errors.append(math.degrees(np.linalg.norm(_log_so3(est.T_world_pelvis[:3, :3].T @ R))))
+            imu_errors.append(math.degrees(np.linalg.norm(so3_log(est.T_world_pelvis[:3, :3].T @ R))))
             # Frames are looked up once the IMU sample after their exposure has arrived.
             while pending and pending[0][0] + camera_offset_s <= t:
                 stamp, T_cam_true = pending.pop(0)
                 T_cam = odo.T_world_camera(stamp, mount)
-                cam_errors.append(math.degrees(np.linalg.norm(_log_so3(T_cam[:3, :3].T @ T_cam_true[:3, :3]))))
+                cam_errors.append(math.degrees(np.linalg.norm(so3_log(T_cam[:3, :3].T @ T_cam_true[:3, :3]))))
     T_est, _ = odo.T_world_pelvis_at(samples[-1].gait.t_s)
     drift = float(np.linalg.norm(T_est[:2, 3] - T_true[-1][:2, 3]))
     path = np.array([s.ref.p_world_xy for s in samples])

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pipeline.frames import matrix_to_quat_wxyz, rot_z
+from pipeline.frames import matrix_to_quat_wxyz, rot_z, so3_exp
 
 
 class ImuError(ValueError):
@@ -50,15 +50,6 @@ class ImuReading(NamedTuple):
     base_ang_vel: np.ndarray
 
 
-def _exp_so3(w: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(w))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = w / angle
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
-
-
 class ImuModel:
     """Turns the true pelvis orientation and body rate into what the G1's IMU reports."""
 
@@ -88,5 +79,5 @@ class ImuModel:
         self.yaw_drift_rad += float(z_body_in_world @ (gyro - w)) * dt_s
         tilt = self.tilt_bias + self.rng.normal(0.0, cfg.tilt_noise_sigma_rad, 2)
         # Reported relative to the IMU's own yaw zero (its heading at power-on), with the drift and tilt errors.
-        R_meas = rot_z(self.yaw_drift_rad - self.yaw_zero) @ _exp_so3(np.array([tilt[0], tilt[1], 0.0])) @ R
+        R_meas = rot_z(self.yaw_drift_rad - self.yaw_zero) @ so3_exp(np.array([tilt[0], tilt[1], 0.0])) @ R
         return ImuReading(matrix_to_quat_wxyz(R_meas), gyro)

@@ -15,7 +15,6 @@ no position: ``base_trans_measured`` is a constant and ``base_trans_target`` is 
 """
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from pipeline.frames import make_transform, quat_wxyz_to_matrix, rot_z, yaw_of_matrix
+from pipeline.frames import make_transform, quat_wxyz_to_matrix, rot_z, so3_exp, so3_log, yaw_of_matrix
 from pipeline.kinematics.g1 import G1Kinematics
 
 SIDES = ("left", "right")
@@ -76,24 +75,6 @@ class _Sample(NamedTuple):
     q: np.ndarray
     omega: np.ndarray
     dq: np.ndarray
-
-
-def _log_so3(R: np.ndarray) -> np.ndarray:
-    cos = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
-    angle = math.acos(cos)
-    if angle < 1e-9:
-        return np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2.0
-    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2.0 * math.sin(angle))
-    return axis * angle
-
-
-def _exp_so3(w: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(w))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = w / angle
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
 
 
 class LegOdometry:
@@ -195,7 +176,7 @@ class LegOdometry:
         if t_s >= hist[-1].t_s:
             s = hist[-1]
             h = min(t_s - s.t_s, 0.05)
-            R = s.R @ _exp_so3(s.omega * h)
+            R = s.R @ so3_exp(s.omega * h)
             return make_transform(R, s.p), s.q + s.dq * h
         if t_s <= hist[0].t_s:
             s = hist[0]
@@ -203,7 +184,7 @@ class LegOdometry:
         k = next(i for i in range(len(hist) - 1, -1, -1) if hist[i].t_s <= t_s)
         a, b = hist[k], hist[k + 1]
         u = (t_s - a.t_s) / (b.t_s - a.t_s)
-        R = a.R @ _exp_so3(u * _log_so3(a.R.T @ b.R))
+        R = a.R @ so3_exp(u * so3_log(a.R.T @ b.R))
         return make_transform(R, a.p + u * (b.p - a.p)), a.q + u * (b.q - a.q)
 
     def T_world_camera(self, t_camera_stamp_s: float, mount) -> np.ndarray:
