@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
+import re
 
 import pytest
 from fastapi.testclient import TestClient
@@ -262,3 +264,58 @@ def test_3d_console_stays_on_loopback_unless_exposed():
     assert console_bind_host("0.0.0.0", False) == "127.0.0.1"  # no login on viser: not on the network
     assert console_bind_host("192.168.1.20", False) == "127.0.0.1"
     assert console_bind_host("0.0.0.0", True) == "0.0.0.0"
+
+
+def _audit_lines(caplog):
+    return [r.getMessage() for r in caplog.records if r.name == "cyboracket.audit" and r.levelno == logging.INFO]
+
+
+def test_operator_actions_are_audited_with_client_and_time(client, caplog):
+    caplog.set_level(logging.INFO, logger="cyboracket.audit")
+    client.post("/api/start")
+    client.post("/api/pause")
+    client.post("/api/resume")
+    client.post("/api/launch", json={"preset": "easy"})
+    client.put("/api/params", json={"values": {"gate_confidence": 0.99}})
+    client.post("/api/stop", json={"reason": "done"})
+    client.post("/api/estop", json={"reason": "hand in the way"})
+    client.post("/api/estop/clear")
+    client.post("/api/backend", json={"kind": "sim"})
+    lines = _audit_lines(caplog)
+    actions = [line.split("action=")[1].split()[0] for line in lines]
+    assert actions == ["start", "pause", "resume", "launch", "set_params", "stop", "estop", "clear_estop", "backend"]
+    for line in lines:  # who (TestClient's peer is "testclient") and when (an ISO UTC time)
+        assert "client=testclient" in line
+        assert re.match(r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ ", line)
+    assert "gate_confidence" in lines[4] and "hand in the way" in lines[6]
+
+
+def test_refused_operator_actions_are_audited_with_the_reason(client, caplog):
+    caplog.set_level(logging.INFO, logger="cyboracket.audit")
+    assert client.put("/api/params", json={"values": {"no_such_param": 1.0}}).status_code == 422
+    lines = _audit_lines(caplog)
+    assert len(lines) == 1 and "action=set_params" in lines[0] and "outcome=refused" in lines[0]
+
+
+def test_console_makes_the_audit_logger_visible_at_the_cli_default_level():
+    """The CLI configures the root logger at WARNING; the console's audit lines still reach its handler."""
+    import io
+
+    from cyboracket_console.commands.console import show_audit_log
+
+    root, audit_logger = logging.getLogger(), logging.getLogger("cyboracket.audit")
+    old_root, old_audit = root.level, audit_logger.level
+    stream = io.StringIO()
+    handler = logging.StreamHandler(stream)
+    root.addHandler(handler)
+    try:
+        root.setLevel(logging.WARNING)
+        audit_logger.setLevel(logging.NOTSET)
+        logging.getLogger("cyboracket.audit").info("before")
+        show_audit_log()
+        logging.getLogger("cyboracket.audit").info("after")
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(old_root)
+        audit_logger.setLevel(old_audit)
+    assert stream.getvalue().splitlines() == ["after"]

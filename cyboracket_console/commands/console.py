@@ -51,6 +51,15 @@ def console_bind_host(host: str, expose: bool) -> str:
     return host if (is_loopback(host) or expose) else "127.0.0.1"
 
 
+def show_audit_log() -> None:
+    """The CLI logs at WARNING: lift the operator audit logger to INFO so every action reaches stderr."""
+    from cyboracket_console.api.routes.audit import AUDIT_LOGGER
+
+    audit_logger = logging.getLogger(AUDIT_LOGGER)
+    if audit_logger.getEffectiveLevel() > logging.INFO:
+        audit_logger.setLevel(logging.INFO)
+
+
 def _build_runtime(args, config=None):
     """The console's runtime: the backend, the recording and the one PipelineCore (it owns the perception
     front end, so RGB-D frames from the G1's camera or the rendered simulation are perceived)."""
@@ -110,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
     from cyboracket_console.runtime import commands as cmd
     from cyboracket_console.viser_app.app import ConsoleApp, ConsoleConfig
 
+    show_audit_log()
     token = resolve_token(args.host)
     runtime = _build_runtime(args)
     runtime.start_background()

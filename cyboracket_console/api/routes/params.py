@@ -1,9 +1,10 @@
 """Tunable parameters: GET the registry and current values, PUT validated changes (422 with the reason otherwise)."""
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Request
 
 from cyboracket_console.api.deps import RegistryDep, RuntimeDep, submit
+from cyboracket_console.api.routes.audit import audit
 from cyboracket_console.api.schemas import UNPROCESSABLE, Accepted, ParamsResponse, ParamsUpdate
 from cyboracket_console.api.security import Authorized
 from cyboracket_console.params import PARAM_SET_FORMAT, ParamError
@@ -20,7 +21,19 @@ def get_params(runtime: RuntimeDep, registry: RegistryDep) -> ParamsResponse:
 
 
 @router.put("", response_model=Accepted)
-def put_params(body: ParamsUpdate, runtime: RuntimeDep, registry: RegistryDep, _: Authorized) -> Accepted:
+def put_params(body: ParamsUpdate, request: Request, runtime: RuntimeDep, registry: RegistryDep, _: Authorized) -> Accepted:
+    try:
+        checked = _checked_values(body, runtime, registry)
+        submit(runtime, cmd.SetParams(values=checked))
+    except HTTPException as exc:
+        audit(request, "set_params", f"refused: {exc.detail}", values=body.values)
+        raise
+    audit(request, "set_params", "accepted", values=checked)
+    return Accepted(command="set_params", detail={"values": checked})
+
+
+def _checked_values(body: ParamsUpdate, runtime, registry) -> dict:
+    """The validated values of ``body`` (HTTPException 422 with the reason otherwise)."""
     if body.format is not None and body.format != PARAM_SET_FORMAT:
         raise HTTPException(UNPROCESSABLE, f"unsupported parameter-set format {body.format!r}; "
                             f"expected {PARAM_SET_FORMAT!r}")  # fmt: skip
@@ -33,11 +46,15 @@ def put_params(body: ParamsUpdate, runtime: RuntimeDep, registry: RegistryDep, _
         registry.check_pairs({**current, **checked})  # e.g. hue_min above the live hue_max
     except ParamError as exc:
         raise HTTPException(UNPROCESSABLE, str(exc)) from None
-    submit(runtime, cmd.SetParams(values=checked))
-    return Accepted(command="set_params", detail={"values": checked})
+    return checked
 
 
 @router.post("/reset", response_model=Accepted)
-def reset_params(runtime: RuntimeDep, _: Authorized) -> Accepted:
-    submit(runtime, cmd.ResetParams())
+def reset_params(request: Request, runtime: RuntimeDep, _: Authorized) -> Accepted:
+    try:
+        submit(runtime, cmd.ResetParams())
+    except HTTPException as exc:
+        audit(request, "reset_params", f"refused: {exc.detail}")
+        raise
+    audit(request, "reset_params", "accepted")
     return Accepted(command="reset_params")
