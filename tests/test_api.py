@@ -5,6 +5,7 @@ import json
 import logging
 import math
 import re
+import time
 
 import pytest
 from fastapi.testclient import TestClient
@@ -319,3 +320,33 @@ def test_console_makes_the_audit_logger_visible_at_the_cli_default_level():
         root.setLevel(old_root)
         audit_logger.setLevel(old_audit)
     assert stream.getvalue().splitlines() == ["after"]
+
+
+def test_state_plan_is_always_an_object_with_the_same_keys(client, runtime):
+    """Before any planning cycle the plan is an invalid plan with a reason, never null; a live plan has the same keys."""
+    before = client.get("/api/state").json()
+    for key in ("plan", "fallback_plan"):
+        assert isinstance(before[key], dict) and before[key]["valid"] is False and before[key]["reasons"]
+    client.post("/api/start")
+    client.post("/api/launch", json={"preset": "easy"})
+    for _ in range(200):
+        live = client.get("/api/state").json()
+        if live["plan"]["valid"]:
+            break
+        time.sleep(0.02)
+    assert live["plan"]["valid"] is True and live["plan"]["t_hit_s"] is not None
+    assert set(live["plan"]) == set(before["plan"]) == set(before["fallback_plan"])
+
+
+@pytest.mark.parametrize("halt", ["/api/stop", "/api/estop"])
+def test_launch_while_stopped_is_refused_with_the_reason(client, runtime, halt):
+    assert client.post("/api/start").status_code == 200
+    assert client.post(halt).status_code == 200
+    for _ in range(100):  # the runtime applies the stop on its next tick
+        if client.get("/api/state").json()["state"] in ("stopped", "estopped"):
+            break
+        time.sleep(0.01)
+    n_before = len(runtime.submitted)
+    r = client.post("/api/launch", json={"preset": "easy"})
+    assert r.status_code == 409 and "Start" in r.json()["detail"]
+    assert len(runtime.submitted) == n_before  # nothing queued behind the operator's back

@@ -89,6 +89,30 @@ class Accepted(BaseModel):
     detail: dict[str, Any] = Field(default_factory=dict)
 
 
+class PlanSummary(BaseModel):
+    """``plan`` and ``fallback_plan`` of GET /api/state: always this object, never null.
+
+    Before the first planning cycle (or without a fallback) it is ``valid: false`` with the reason
+    in ``reasons`` and every other field null. Units: times [s, pipeline clock], positions [m, world
+    frame], velocities [m/s, world frame], heading psi_des_rad [rad], base_height_m [m].
+    """
+
+    t_plan_s: float | None = None
+    t_hit_s: float | None = None
+    p_world_hit: list[float | None] | None = None
+    v_world_hit: list[float | None] | None = None
+    p_world_base_des: list[float | None] | None = None
+    psi_des_rad: float | None = None
+    base_height_m: float | None = None
+    racket_speed_mps: float | None = None
+    valid: bool = False
+    reasons: list[str] = Field(default_factory=list)
+    after_bounce: bool | None = None
+    is_fallback: bool | None = None
+    mode: str | None = None
+    required_base_speed_mps: float | None = None
+
+
 class SessionInfo(BaseModel):
     name: str
     size_bytes: int

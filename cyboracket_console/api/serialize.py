@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from cyboracket_console.api.schemas import PlanSummary
 from cyboracket_console.runtime.snapshot import LoopMetrics, SessionStats, Snapshot
 
 
@@ -41,13 +42,18 @@ def to_jsonable(value: Any, digits: int = 4) -> Any:
     return str(value)
 
 
-def plan_summary(plan: Any) -> dict[str, Any] | None:
-    """The fields of an InterceptPlan an operator reads (None without a plan)."""
+def plan_summary(plan: Any, absent_reason: str = "no planning cycle yet") -> dict[str, Any]:
+    """The fields of an InterceptPlan / NoPlan an operator reads: always the same object (api.schemas.PlanSummary),
+    ``valid: false`` with ``absent_reason`` and null fields when there is no plan, never null itself."""
     if plan is None:
-        return None
-    keys = ("t_plan_s", "t_hit_s", "p_world_hit", "v_world_hit", "p_world_base_des", "psi_des_rad", "base_height_m",
-            "racket_speed_mps", "valid", "reasons", "after_bounce", "is_fallback", "mode", "required_base_speed_mps")  # fmt: skip
-    return {k: to_jsonable(getattr(plan, k, None)) for k in keys}
+        return PlanSummary(valid=False, reasons=[absent_reason]).model_dump()
+    d = {k: to_jsonable(getattr(plan, k, None)) for k in _PLAN_KEYS}
+    d["valid"] = bool(d["valid"])
+    d["reasons"] = [str(r) for r in (d["reasons"] or [])]
+    return d
+
+
+_PLAN_KEYS = tuple(PlanSummary.model_fields)
 
 
 def stats_dict(stats: SessionStats) -> dict[str, Any]:
@@ -88,7 +94,7 @@ def snapshot_to_state(snap: Snapshot) -> dict[str, Any]:
         "seq": snap.seq, "t_s": to_jsonable(snap.t_s), "wall_time_s": to_jsonable(snap.wall_time_s, 3),
         "state": snap.state.value, "backend": snap.backend, "realtime": snap.realtime,
         "ball": ball, "prediction": pred,
-        "plan": plan_summary(snap.plans.current), "fallback_plan": plan_summary(snap.plans.fallback),
+        "plan": plan_summary(snap.plans.current), "fallback_plan": plan_summary(snap.plans.fallback, "no fallback plan"),
         "swing": {"phase": snap.swing.phase, "progress": to_jsonable(snap.swing.progress),
                   "events": to_jsonable(snap.swing.events[-10:])},
         "targets": to_jsonable(snap.targets), "robot": None if snap.robot is None else {

@@ -17,6 +17,8 @@ STALE_AFTER_S = 2.0
 
 @router.get("/state")
 def get_state(runtime: RuntimeDep) -> dict[str, Any]:
+    """The latest snapshot. ``plan`` and ``fallback_plan`` are always objects (schema PlanSummary), never
+    null: without a plan they read ``valid: false`` with the reason in ``reasons``."""
     return snapshot_to_state(runtime.snapshot())
 
 
