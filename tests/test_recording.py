@@ -75,3 +75,40 @@ def test_unknown_channel_and_missing_file(tmp_path):
     rec.close()  # idempotent
     with pytest.raises(RecordingError, match="not found"):
         load_session(tmp_path / "missing.mcap")
+
+
+def test_size_limit_stops_recording_with_a_warning_and_a_readable_file(tmp_path, caplog):
+    """A tiny limit: writes past it are dropped without an exception, one warning names the file, the
+    MCAP stays readable (it was closed with its summary) and the file passes the limit by at most the
+    documented one chunk (256 KiB) plus summary."""
+    import logging
+
+    path = tmp_path / "s.mcap"
+    limit = 20_000
+    rec = SessionRecorder(path, flush_interval_s=0.0, max_bytes=limit)
+    rng = np.random.default_rng(0)
+    with caplog.at_level(logging.WARNING, logger="cyboracket_console.runtime.recording"):
+        for i in range(400):  # ~400 x 400 B of incompressible numbers, far beyond 20 kB
+            rec.write("/robot/state", i * 0.02, {"q_joints": rng.standard_normal(29), "T_world_pelvis": np.eye(4)})
+    assert rec.limit_reached and rec.closed
+    warnings = [r for r in caplog.records if r.levelno == logging.WARNING and "size limit" in r.getMessage()]
+    assert len(warnings) == 1 and str(path) in warnings[0].getMessage()
+    rec.close()  # idempotent after the limit closed it
+    n = len(load_session(path).messages("/robot/state"))
+    assert 0 < n < 400
+    assert limit <= path.stat().st_size <= limit + 256 * 1024 + 64 * 1024
+
+
+def test_size_limit_default_and_environment(monkeypatch, tmp_path):
+    from cyboracket_console.runtime.recording import DEFAULT_MAX_BYTES, default_max_bytes
+
+    monkeypatch.delenv("CYBORACKET_RECORDING_MAX_MB", raising=False)
+    assert default_max_bytes() == DEFAULT_MAX_BYTES == 500_000_000
+    monkeypatch.setenv("CYBORACKET_RECORDING_MAX_MB", "2.5")
+    assert default_max_bytes() == 2_500_000
+    for bad in ("0", "-1", "nan", "lots"):
+        monkeypatch.setenv("CYBORACKET_RECORDING_MAX_MB", bad)
+        with pytest.raises(RecordingError, match="CYBORACKET_RECORDING_MAX_MB"):
+            default_max_bytes()
+    with pytest.raises(RecordingError, match="max_bytes"):
+        SessionRecorder(tmp_path / "x.mcap", max_bytes=0)

@@ -143,6 +143,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"Dashboard:   {api_url}" + (f"?token={token}" if token else ""))
     print(f"API docs:    http://{shown_host}:{args.api_port}/docs")
     print(f"G1 model:    {console.g1_model}")
+    rec = runtime.recorder
+    print(f"Recording:   {rec.path.resolve()} (stops at {rec.max_bytes / 1e6:.0f} MB; --no-record to turn off)"
+          if rec is not None else "Recording:   off (--no-record)")  # fmt: skip
     if not is_loopback(args.host):
         print("!" * 78)
         if console_host != args.host:

@@ -32,6 +32,24 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 RECORDING_FILE_MODE = 0o600  # sessions are readable by the operator's account only
+# Size limit of one session file [bytes], default 500 MB (about 3 h 20 min at the console's ~2.5 MB/min);
+# $CYBORACKET_RECORDING_MAX_MB overrides it (a positive number of megabytes, 1 MB = 1e6 bytes).
+DEFAULT_MAX_BYTES = 500_000_000
+MAX_MB_ENV_VAR = "CYBORACKET_RECORDING_MAX_MB"
+
+
+def default_max_bytes() -> int:
+    """The session size limit [bytes]: $CYBORACKET_RECORDING_MAX_MB megabytes, else DEFAULT_MAX_BYTES."""
+    raw = os.environ.get(MAX_MB_ENV_VAR)
+    if raw is None or raw.strip() == "":
+        return DEFAULT_MAX_BYTES
+    try:
+        mb = float(raw)
+    except ValueError:
+        raise RecordingError(f"${MAX_MB_ENV_VAR} must be a positive number of megabytes, got {raw!r}") from None
+    if not math.isfinite(mb) or mb <= 0:
+        raise RecordingError(f"${MAX_MB_ENV_VAR} must be a positive number of megabytes, got {raw!r}")
+    return int(mb * 1e6)
 _NUM = {"type": "number"}
 _VEC = {"type": "array", "items": {"type": ["number", "null"]}}
 _OBJ = {"type": "object"}
@@ -118,12 +136,23 @@ def _compression():
 
 
 class SessionRecorder:
-    """Incremental MCAP writer of one session; thread-safe, idempotent ``close``."""
+    """Incremental MCAP writer of one session; thread-safe, idempotent ``close``.
+
+    max_bytes: size limit of the file [bytes, > 0; None: default_max_bytes(), 500 MB unless
+        $CYBORACKET_RECORDING_MAX_MB says otherwise]. Once the bytes on disk reach it, recording stops
+        (later writes are dropped, one warning is logged) and the file is closed as a valid MCAP; the
+        session itself goes on. The file may pass the limit by at most one chunk (256 KiB before
+        compression, written at the next flush) plus the MCAP summary.
+    """
 
     def __init__(self, path: str | Path, *, flush_interval_s: float = 1.0, start_wall_time_s: float | None = None,
-                 metadata: dict[str, str] | None = None) -> None:  # fmt: skip
+                 metadata: dict[str, str] | None = None, max_bytes: int | None = None) -> None:  # fmt: skip
         from mcap.writer import Writer
 
+        self.max_bytes = default_max_bytes() if max_bytes is None else int(max_bytes)
+        if self.max_bytes <= 0:
+            raise RecordingError(f"max_bytes must be positive, got {max_bytes!r}")
+        self.limit_reached = False
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.flush_interval_s = flush_interval_s
@@ -167,6 +196,19 @@ class SessionRecorder:
             self.counts[topic] += 1
             if time.monotonic() - self._last_flush >= self.flush_interval_s:
                 self._flush_locked()
+            size = self._file.tell()
+        if size >= self.max_bytes:
+            self._stop_at_limit(size)
+
+    def _stop_at_limit(self, size: int) -> None:
+        """Close the file at the size limit: a warning, never an exception (the session goes on unrecorded)."""
+        with self._lock:
+            if self.limit_reached:
+                return
+            self.limit_reached = True
+        log.warning("recording %s reached its size limit (%d bytes >= %d): recording stopped, the session goes on "
+                    "(raise it with $%s)", self.path, size, self.max_bytes, MAX_MB_ENV_VAR)  # fmt: skip
+        self.close()
 
     def write_image(self, t_s: float, rgb: np.ndarray, *, frame_id: str = "head_camera", quality: int = 70) -> None:
         """A (downscaled) RGB image as foxglove.CompressedImage with base64 JPEG data."""
