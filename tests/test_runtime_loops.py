@@ -153,16 +153,24 @@ def test_background_scheduler_with_a_slow_snapshot_reader(reach):
                 time.sleep(0.05)  # a slow console panel holding a snapshot
                 seen.append((snap.seq, snap.state))
 
+        def fresh_seen() -> int:
+            return len({seq for seq, _ in list(seen)})
+
         reader = threading.Thread(target=slow_reader)
         reader.start()
         rt.start_background()  # not paced: as fast as possible
-        time.sleep(1.0)
+        # Neither side starves the other: the scheduler advances simulated time while the reader holds
+        # snapshots, and the reader keeps getting fresh ones. Waited for (bounded), never timed: on a
+        # loaded machine both only take longer.
+        deadline = time.monotonic() + 60.0
+        while not (rt.snapshot().t_s > 0.3 and fresh_seen() > 3) and time.monotonic() < deadline:
+            time.sleep(0.02)
         stop.set()
         reader.join()
         rt.stop_background()
         s = rt.snapshot()
         assert s.t_s > 0.3 and s.state == SessionState.RUNNING and not s.errors
-        assert len({seq for seq, _ in seen}) > 3  # readers keep getting fresh snapshots
+        assert fresh_seen() > 3  # readers keep getting fresh snapshots
         assert s.metrics.rates_hz["command"] == pytest.approx(100.0, rel=0.02)  # sim-time rate unaffected
     finally:
         rt.close()
