@@ -67,18 +67,28 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
         backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state, camera="zmq",
                                             camera_endpoint=f"tcp://127.0.0.1:{camera}"))  # fmt: skip
         frontend = NoBallFrontend()
-        # The simulator renders its camera in software on a shared CI core: allow it pauses of a second or so.
-        config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=2.0, bridge_stale_s=2.0, camera_stale_s=2.0))
+        # The simulator renders its camera in software on a shared CI core that may be loaded (load averages
+        # of 10+ on 2 cores were seen): a starved process pauses for seconds. This test is about the data
+        # path, not speed, so the staleness limits are generous and every wait is bounded, never timed.
+        config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=10.0, bridge_stale_s=10.0, camera_stale_s=2.0))
         core = PipelineCore.for_kinematics(backend.kinematics, config, frontend=frontend)
         runtime = Runtime(backend, config, realtime=True, core=core, record_path=tmp_path / "g1.mcap")
-        assert _wait(lambda: backend.robot_state() is not None, 30.0), "no g1_debug state from the simulator process"
+        assert _wait(lambda: backend.robot_state() is not None, 60.0), "no g1_debug state from the simulator process"
         runtime.submit(C.Start())
         runtime.start_background()
-        assert _wait(lambda: len(frontend.frames) >= 5, 20.0), "no camera frames arrived"
-        time.sleep(1.0)
+        assert _wait(lambda: len(frontend.frames) >= 5, 60.0), "no camera frames arrived"
+
+        # The command loop keeps publishing to the robot on its clock (counted, not timed: the rate on a
+        # quiet machine is a benchmark figure) and the bridge streams them without a send error.
+        def published() -> int:
+            return runtime.snapshot().metrics.counters.get("published", 0)
+
+        published_0, sent_0 = published(), backend.bridge.stats().sent
+        assert _wait(lambda: published() >= published_0 + 50, 60.0), "the command loop stopped publishing"
+        assert _wait(lambda: backend.bridge.stats().sent >= sent_0 + 25, 60.0), "the bridge stopped streaming"
         snap = runtime.snapshot()
         assert snap.state == SessionState.RUNNING, snap.errors
-        assert snap.metrics.rates_hz["command"] > 50.0
+        assert snap.metrics.counters.get("publish_errors", 0) == 0 and backend.bridge.stats().errors == 0
 
         # Pinocchio FK of the measured joints puts the camera where the simulator rendered it from.
         # Compared once the robot stands (it first walks to its ready position): while it walks,
@@ -91,7 +101,7 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
             p_fk = np.array([T[:3, 3] for _, T in recent])
             return bool(np.ptp(p, axis=0).max() < 0.003 and np.ptp(p_fk, axis=0).max() < 0.003)
 
-        assert _wait(settled, 15.0), "the simulated robot never stood still"
+        assert _wait(settled, 60.0), "the simulated robot never stood still"
         frame, T_fk = frontend.frames[-1]
         T_sim = frame.metadata["T_world_camera_sim"]
         np.testing.assert_allclose(T_fk[:3, 3], T_sim[:3, 3], atol=0.03)
@@ -99,13 +109,13 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
 
         # Our planner bytes reached the deploy: it reports the VR targets we stream.
         sent = backend.bridge.target.vr_position
-        assert _wait(lambda: len(backend.state.latest().raw.get("vr_3point_position", [])) == 9, 5.0)
+        assert _wait(lambda: len(backend.state.latest().raw.get("vr_3point_position", [])) == 9, 30.0)
         np.testing.assert_allclose(backend.state.latest().raw["vr_3point_position"], sent, atol=0.05)
 
         # Losing the robot: the state goes stale and the runtime safe-stops into FAULT, visibly.
         proc.kill()
-        proc.wait(10)
-        assert _wait(lambda: runtime.snapshot().state == SessionState.FAULT, 8.0)
+        proc.wait(60)  # a loaded machine took over 10 s to reap the killed simulator (its renderer's memory)
+        assert _wait(lambda: runtime.snapshot().state == SessionState.FAULT, 60.0)  # state_stale_s after the kill
         assert any("robot state stale" in e for e in runtime.snapshot().errors)
     finally:
         if runtime is not None:
