@@ -77,14 +77,17 @@ def test_switch_while_the_background_scheduler_runs(reach):
         rt.submit(C.Start())
         rt.submit(C.SwitchBackend(kind="g1", sonic_host="127.0.0.1", planner_port=_free_port(),
                                   state_port=_free_port(), camera="zmq"))  # fmt: skip
-        deadline = time.time() + 10
-        while rt.snapshot().backend != "g1" and time.time() < deadline:
+        # Bounded waits, generous on purpose: on a loaded machine (load average 10+ on 2 cores) the switch
+        # (sockets closed and bound, the bridge thread joined) and 0.5 s of paced simulated time take many
+        # seconds of wall clock. What is asserted is what happened, never how fast.
+        deadline = time.monotonic() + 60
+        while rt.snapshot().backend != "g1" and time.monotonic() < deadline:
             time.sleep(0.05)
         assert rt.snapshot().backend == "g1"
         rt.submit(C.SwitchBackend(kind="sim"))
         rt.submit(C.Start())
-        deadline = time.time() + 10
-        while not (rt.snapshot().backend == "sim" and rt.snapshot().t_s > 0.5) and time.time() < deadline:
+        deadline = time.monotonic() + 60
+        while not (rt.snapshot().backend == "sim" and rt.snapshot().t_s > 0.5) and time.monotonic() < deadline:
             time.sleep(0.05)
         snap = rt.snapshot()
         rt.stop_background()
