@@ -166,7 +166,8 @@ def test_the_console_runtime_plans_from_the_g1_cameras_rendered_frames(tmp_path)
             if s["state"] == "fault":  # the simulator starved of CPU for seconds: start again, as an operator would
                 client.post("/api/start")
                 return False
-            if s["state"] == "running" and s["ball"] is not None and s["prediction"] is not None and s["plan"]:
+            if s["state"] == "running" and s["ball"] is not None and s["prediction"] is not None \
+                    and s["plan"]["t_plan_s"] is not None:  # a planning cycle ran on it (plan is always an object)
                 seen.update(s)
                 return True
             return False
