@@ -118,7 +118,18 @@ class SessionStats:
 
 @dataclass(frozen=True)
 class LoopMetrics:
-    """Measured loop rates [Hz], jitter [ms], frame-to-command latency [ms] and counters."""
+    """Measured loop rates [Hz], jitter [ms], frame-to-command latency [ms] and counters.
+
+    rates_hz: runs per second of the runtime clock (simulated time in simulation: in lockstep it
+    equals the target by construction); wall_rates_hz: runs per second of the wall clock, what the
+    machine achieved; compute_ms_median / compute_ms_p99: compute per run of each loop [ms];
+    missed_period: a loop paced to the wall clock (real time) runs more than 10 % below its target
+    on the wall clock; paced: the loops were paced to the wall clock (real time).
+    latency_ms_*: frame arrival to the SONIC message that used it [ms], on the wall clock when paced
+    (the wait for the command tick, its lateness and the compute), on the runtime clock in lockstep;
+    compute_latency_ms_*: the compute part alone, polling the frame to publishing (wall clock).
+    real_time_factor: runtime seconds per wall second.
+    """
 
     rates_hz: dict[str, float] = field(default_factory=dict)
     targets_hz: dict[str, float] = field(default_factory=dict)
@@ -127,6 +138,13 @@ class LoopMetrics:
     latency_ms_p99: float | None = None
     counters: dict[str, int] = field(default_factory=dict)
     real_time_factor: float | None = None
+    wall_rates_hz: dict[str, float] = field(default_factory=dict)
+    compute_ms_median: dict[str, float | None] = field(default_factory=dict)
+    compute_ms_p99: dict[str, float | None] = field(default_factory=dict)
+    missed_period: dict[str, bool] = field(default_factory=dict)
+    paced: bool = False
+    compute_latency_ms_median: float | None = None
+    compute_latency_ms_p99: float | None = None
 
 
 @dataclass(frozen=True)

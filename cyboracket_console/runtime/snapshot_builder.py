@@ -1,9 +1,14 @@
-"""Builds the immutable Snapshot from the runtime's state (called only on the runtime's scheduler thread)."""
+"""Builds the immutable Snapshot from a frozen view of the runtime that the runtime hands it each snapshot tick.
+
+The builder never sees the runtime: ``build(view)`` reads a RuntimeView (values taken on the
+scheduler thread) and the short histories the loops noted (measurements, swing events, outcomes).
+"""
 from __future__ import annotations
 
 import math
 import time
 from collections import Counter, deque
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -19,11 +24,12 @@ from cyboracket_console.runtime.snapshot import (
     SwingView,
     TargetsView,
 )
-from pipeline.planning.base_motion import BasePose
-from pipeline.sonic.safety import safe_hold_message
+from cyboracket_console.runtime.snapshot import LoopMetrics, SessionState
 
 if TYPE_CHECKING:
-    from cyboracket_console.runtime.loops import Runtime
+    from cyboracket_console.runtime.backends import RobotSample
+    from pipeline.core import CommandCycle, PlanCycle
+    from pipeline.estimation.ekf import BallEstimate
 
 _EMPTY3 = np.zeros((0, 3))
 CAMERA_VIEW_WIDTH_PX = 212
@@ -37,11 +43,39 @@ def _frozen(a: np.ndarray | None) -> np.ndarray | None:
     return out
 
 
-class SnapshotBuilder:
-    """Keeps the short histories a Snapshot shows (measurements, swing events, outcomes)."""
+@dataclass(frozen=True, kw_only=True)
+class RuntimeView:
+    """What the runtime hands the builder at a snapshot tick: values, not the runtime's objects' insides.
 
-    def __init__(self, runtime: Runtime) -> None:
-        self.rt = runtime
+    t_s: runtime clock [s] (may be -inf before the backend's clock starts); state, backend_name,
+    realtime: the session; robot: the newest robot state (or None); estimate: the filter's posterior
+    (or None); last_plan / last_command: the core's latest cycles (immutable, or None); fallback:
+    the planner's fallback plan (or None); swing_phase: the swing machine's phase name;
+    hit_height_m: the hit plane's height [m]; metrics: frozen LoopMetrics; params: the registry's
+    values of the live config; errors: recent error lines; recording_path: the MCAP file, or None.
+    """
+
+    t_s: float
+    state: SessionState
+    backend_name: str
+    realtime: bool
+    robot: RobotSample | None
+    estimate: BallEstimate | None
+    last_plan: PlanCycle | None
+    fallback: Any | None
+    last_command: CommandCycle | None
+    swing_phase: str
+    hit_height_m: float
+    metrics: LoopMetrics
+    params: dict[str, Any]
+    errors: tuple[str, ...]
+    recording_path: str | None
+
+
+class SnapshotBuilder:
+    """Keeps the short histories a Snapshot shows (measurements, swing events, outcomes) and builds Snapshots."""
+
+    def __init__(self) -> None:
         self._seq = 0
         self.measured: deque[np.ndarray] = deque(maxlen=60)
         self.rejected: deque[np.ndarray] = deque(maxlen=30)
@@ -92,26 +126,16 @@ class SnapshotBuilder:
         self.last_outcome = dict(ev)
         self.outcomes.append(dict(ev))
 
-    # --- helpers for the runtime ----------------------------------------------------------------
-    def base_pose(self) -> BasePose:
-        r = self.rt._robot
-        return BasePose(0.0, 0.0, 0.0) if r is None else BasePose.from_transform(r.T_world_pelvis)
-
-    def hold_message(self):
-        r = self.rt._robot
-        return safe_hold_message((1.0, 0.0, 0.0) if r is None else r.T_world_pelvis[:3, 0])
-
     # --- the snapshot ---------------------------------------------------------------------------
-    def build(self) -> Snapshot:
-        rt = self.rt
+    def build(self, view: RuntimeView) -> Snapshot:
+        """The Snapshot of ``view`` and the histories; arrays are read-only copies."""
         self._seq += 1
-        core = rt.core
         robot = None
-        if rt._robot is not None:
-            r = rt._robot
+        r = view.robot
+        if r is not None:
             robot = RobotView(q_joints=_frozen(r.q_joints), T_world_pelvis=_frozen(r.T_world_pelvis),
                               T_world_camera=_frozen(r.T_world_camera), T_world_racket=_frozen(r.T_world_racket))  # fmt: skip
-        est = core.filter.estimate()
+        est = view.estimate
         ball = BallView(
             measured_world=_frozen(np.array(self.measured)) if self.measured else _EMPTY3,
             rejected_world=_frozen(np.array(self.rejected)) if self.rejected else _EMPTY3,
@@ -120,10 +144,10 @@ class SnapshotBuilder:
             mahalanobis_sq=_frozen(np.array(self.d2)), truth_world=_frozen(self._truth),
         )  # fmt: skip
         prediction = None
-        plans = PlanView(current=None, fallback=core.planner.fallback)
-        lp = core.last_plan
+        plans = PlanView(current=None, fallback=view.fallback)
+        lp = view.last_plan
         if lp is not None:
-            plans = PlanView(current=lp.plan, fallback=core.planner.fallback)
+            plans = PlanView(current=lp.plan, fallback=view.fallback)
             if lp.prediction is not None:
                 pr, ex = lp.prediction, lp.export
                 prediction = PredictionView(
@@ -131,16 +155,15 @@ class SnapshotBuilder:
                     landing_world=None if pr.landing is None else _frozen(pr.landing.p_world),
                     landing_t_s=None if pr.landing is None else float(pr.landing.t_s),
                     crossings_world=_frozen(np.array([c.p_world for c in pr.crossings])) if pr.crossings else _EMPTY3,
-                    hit_height_m=float(rt.config.prediction.hit_height_m), export_ok=bool(ex.ok),
-                    export_reasons=tuple(ex.reasons),
+                    hit_height_m=float(view.hit_height_m), export_ok=bool(ex.ok), export_reasons=tuple(ex.reasons),
                 )  # fmt: skip
-        lc = core.last_command
+        lc = view.last_command
         status = lc.status if lc is not None else None
-        swing = SwingView(phase=core.swing.phase.name, progress=0.0 if status is None else float(status.progress),
+        swing = SwingView(phase=view.swing_phase, progress=0.0 if status is None else float(status.progress),
                           events=tuple(self.swing_events))  # fmt: skip
         targets = None
-        if lc is not None and robot is not None:
-            T = rt._robot.T_world_pelvis
+        if lc is not None and r is not None:
+            T = r.T_world_pelvis
             cmd = lc.command
             targets = TargetsView(T_world_head=_frozen(T @ cmd.T_pelvis_head), T_world_left_wrist=_frozen(T @ cmd.T_pelvis_left_wrist),
                                   T_world_right_wrist=_frozen(T @ cmd.T_pelvis_right_wrist),
@@ -148,12 +171,10 @@ class SnapshotBuilder:
                                   nav_mode=cmd.nav.mode.name)  # fmt: skip
         stats = SessionStats(trials=self.trials, hits=self.hits, returns=self.returns, misses=dict(self.misses),
                              last_outcome=self.last_outcome)  # fmt: skip
-        metrics = rt.tracker.metrics()
-        t = rt.backend.now_s()
+        t = view.t_s
         return Snapshot(
-            seq=self._seq, t_s=float(t) if math.isfinite(t) else 0.0, wall_time_s=time.time(), state=rt.state,
-            backend=rt.backend.name, realtime=bool(rt.realtime), robot=robot, ball=ball, prediction=prediction,
-            plans=plans, swing=swing, targets=targets, camera=self._camera, stats=stats, metrics=metrics,
-            params=rt.registry.values(rt.config), errors=tuple(rt._errors),
-            recording_path=None if rt.recorder is None else str(rt.recorder.path),
+            seq=self._seq, t_s=float(t) if math.isfinite(t) else 0.0, wall_time_s=time.time(), state=view.state,
+            backend=view.backend_name, realtime=bool(view.realtime), robot=robot, ball=ball, prediction=prediction,
+            plans=plans, swing=swing, targets=targets, camera=self._camera, stats=stats, metrics=view.metrics,
+            params=view.params, errors=view.errors, recording_path=view.recording_path,
         )  # fmt: skip
