@@ -1,8 +1,11 @@
-"""Runtime benchmark: achieved loop rates, jitter and frame-to-command latency (median, p99), lockstep and real time.
+"""Runtime benchmark: loop rates (runtime and wall clock), compute per loop and frame-to-command latency, lockstep and real time.
 
-Latency is measured from a frame's arrival at the runtime (camera latency excluded) to the
-publication of the first SONIC planner message after it: the wait for the next command tick
-on the runtime clock plus the compute from polling the frame to publishing (perf_counter).
+Real time is run twice on the same seeds, alternating: planning inside the scheduler's tick (the
+old scheduler, ``replan_off_loop=False``) and planning on the PlanWorker thread (the default), so
+the before/after share the machine's load. Latency in real time is measured on the wall clock from
+a frame's arrival at the runtime (camera latency excluded) to the publication of the first SONIC
+planner message after it: the wait for the command tick, the tick's lateness and the compute. In
+lockstep it is the wait on the simulated clock (the compute is shown beside it).
 Targets: <= 10 ms median, <= 20 ms p99 on one core. Run pinned: ``taskset -c 0 python benchmarks/runtime.py``.
 """
 from __future__ import annotations
@@ -11,6 +14,7 @@ import argparse
 import logging
 import os
 import platform
+import sys
 import time
 
 from cyboracket_console.runtime import commands as C
@@ -18,28 +22,55 @@ from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 from cyboracket_console.runtime.loops import Runtime
 from pipeline.core import racket_reach_region
 
+LOOPS = ("perception", "planning", "command")
+
+
+def _ms(x: float | None) -> str:
+    return "   -  " if x is None else f"{x:6.2f}"
+
 
 def _report(label: str, rt: Runtime, wall_s: float) -> None:
     m = rt.metrics()
     c = m.counters
     print(f"--- {label}: {rt.backend.now_s():.1f} s of sim time in {wall_s:.1f} s wall "
-          f"(real-time factor {rt.backend.now_s() / wall_s:.2f}); trials {rt.snapshot().stats.trials}")  # fmt: skip
-    for loop in ("perception", "planning", "command"):
-        print(f"{loop:>10}: rate {m.rates_hz[loop]:7.2f} Hz (target {m.targets_hz[loop]:.0f}), jitter {m.jitter_ms[loop]:6.3f} ms, "
-              f"compute median {c.get(f'{loop}_compute_us_median', 0) / 1e3:6.3f} ms p99 {c.get(f'{loop}_compute_us_p99', 0) / 1e3:6.3f} ms")  # fmt: skip
-    wait_med, wait_p99 = m.latency_ms_median or 0.0, m.latency_ms_p99 or 0.0
-    comp_med, comp_p99 = c.get("compute_latency_us_median", 0) / 1e3, c.get("compute_latency_us_p99", 0) / 1e3
-    print(f"frame->command latency: wait for the command tick median {wait_med:.2f} ms p99 {wait_p99:.2f} ms; "
-          f"compute median {comp_med:.2f} ms p99 {comp_p99:.2f} ms; "
-          f"total median <= {wait_med + comp_med:.2f} ms, p99 <= {wait_p99 + comp_p99:.2f} ms (targets 10 / 20 ms)")  # fmt: skip
+          f"(real-time factor {rt.backend.now_s() / wall_s:.2f}); trials {rt.snapshot().stats.trials}; "
+          f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")  # fmt: skip
+    for loop in LOOPS:
+        miss = "  MISSES ITS PERIOD" if m.missed_period.get(loop) else ""
+        print(f"{loop:>10}: rate {m.rates_hz[loop]:7.2f} Hz sim, {m.wall_rates_hz[loop]:7.2f} Hz wall "
+              f"(target {m.targets_hz[loop]:.0f}), jitter {m.jitter_ms[loop]:6.3f} ms, compute median "
+              f"{_ms(m.compute_ms_median[loop])} ms p99 {_ms(m.compute_ms_p99[loop])} ms{miss}")  # fmt: skip
+    print(f"    counters: plans handed over {c.get('plans_handed_over', 0)}, skipped (worker busy) "
+          f"{c.get('plans_skipped_busy', 0)}, published {c.get('published', 0)}")  # fmt: skip
+    clock = "wall clock" if m.paced else "sim clock"
+    print(f"frame->command latency ({clock}): median {_ms(m.latency_ms_median)} ms, p99 {_ms(m.latency_ms_p99)} ms; "
+          f"of which compute median {_ms(m.compute_latency_ms_median)} ms, p99 {_ms(m.compute_latency_ms_p99)} ms "
+          f"(targets 10 / 20 ms)")  # fmt: skip
 
 
-def main(*, launches: int = 4, realtime_s: float = 8.0, perception: str = "noisy", seed: int = 0) -> None:
-    """launches: balls in the lockstep run; realtime_s: length of the paced run [s]; perception: truth|noisy."""
+def _realtime(label: str, reach, *, perception: str, seed: int, realtime_s: float, replan_off_loop: bool) -> None:
+    backend = SimBackend(SimBackendConfig(perception=perception, seed=seed))
+    with Runtime(backend, reach=reach, realtime=True, replan_off_loop=replan_off_loop) as rt:
+        rt.submit(C.Start())
+        rt.submit(C.Launch(preset="standard", count=max(1, int(realtime_s / 2.0)), interval_s=0.5))
+        wall0 = time.perf_counter()
+        rt.start_background()
+        time.sleep(realtime_s)
+        rt.stop_background()
+        _report(label, rt, time.perf_counter() - wall0)
+
+
+def main(*, launches: int = 4, realtime_s: float = 8.0, perception: str = "noisy", seed: int = 0, repeats: int = 2,
+         switch_interval_s: float | None = None) -> None:  # fmt: skip
+    """launches: balls in the lockstep run; realtime_s: length of each paced run [s]; perception: truth|noisy;
+    repeats: before/after pairs in real time; switch_interval_s: sys.setswitchinterval for the runs (None: keep)."""
     logging.basicConfig(level=logging.WARNING)
+    if switch_interval_s is not None:
+        sys.setswitchinterval(switch_interval_s)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"runtime benchmark on {platform.processor() or platform.machine()} ({cores} core(s) usable), "
-          f"python {platform.python_version()}, perception {perception}")  # fmt: skip
+          f"python {platform.python_version()}, perception {perception}, "
+          f"switch interval {sys.getswitchinterval() * 1e3:.1f} ms")  # fmt: skip
     backend = SimBackend(SimBackendConfig(perception=perception, seed=seed))
     reach = racket_reach_region(backend.kinematics)
     with Runtime(backend, reach=reach) as rt:
@@ -48,15 +79,11 @@ def main(*, launches: int = 4, realtime_s: float = 8.0, perception: str = "noisy
         wall0 = time.perf_counter()
         rt.run_until(lambda r: r.snapshot().stats.trials >= launches, launches * 7.0)
         _report("lockstep (as fast as possible)", rt, time.perf_counter() - wall0)
-    backend = SimBackend(SimBackendConfig(perception=perception, seed=seed + 1))
-    with Runtime(backend, reach=reach, realtime=True) as rt:
-        rt.submit(C.Start())
-        rt.submit(C.Launch(preset="standard", count=max(1, int(realtime_s / 2.5)), interval_s=0.5))
-        wall0 = time.perf_counter()
-        rt.start_background()
-        time.sleep(realtime_s)
-        rt.stop_background()
-        _report("real time (paced to the wall clock)", rt, time.perf_counter() - wall0)
+    for k in range(repeats):
+        for off_loop in (False, True):
+            where = "planning on its own thread (after)" if off_loop else "planning inside the tick (before)"
+            _realtime(f"real time #{k + 1}, {where}", reach, perception=perception, seed=seed + 1 + k,
+                      realtime_s=realtime_s, replan_off_loop=off_loop)  # fmt: skip
 
 
 if __name__ == "__main__":
@@ -65,5 +92,8 @@ if __name__ == "__main__":
     parser.add_argument("--realtime-s", type=float, default=8.0)
     parser.add_argument("--perception", choices=("truth", "noisy"), default="noisy")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=2, help="before/after pairs in real time")
+    parser.add_argument("--switch-interval-ms", type=float, default=None, help="sys.setswitchinterval [ms]")
     a = parser.parse_args()
-    main(launches=a.launches, realtime_s=a.realtime_s, perception=a.perception, seed=a.seed)
+    main(launches=a.launches, realtime_s=a.realtime_s, perception=a.perception, seed=a.seed, repeats=a.repeats,
+         switch_interval_s=None if a.switch_interval_ms is None else a.switch_interval_ms * 1e-3)  # fmt: skip

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import threading
+import time
 from typing import Any
 
 import numpy as np
@@ -18,7 +19,7 @@ from cyboracket_console.runtime.backends import CameraSample
 
 log = logging.getLogger(__name__)
 
-FAULTS = ("camera_drop", "nan_depth", "zero_depth", "false_detections", "sonic_link_lost", "loop_exception")
+FAULTS = ("camera_drop", "nan_depth", "zero_depth", "false_detections", "sonic_link_lost", "loop_exception", "slow_loop")
 
 
 class FaultError(ValueError):
@@ -39,7 +40,8 @@ class FaultInjector:
         self.counts: dict[str, int] = {name: 0 for name in FAULTS}
 
     def set(self, name: str, **options: Any) -> None:
-        """Switch a fault on. Options: false_detections(count=N, spread_m=S); loop_exception(loop="planning", once=True)."""
+        """Switch a fault on. Options: false_detections(count=N, spread_m=S); loop_exception(loop="planning", once=True);
+        slow_loop(loop="command", delay_s=0.05): every run of that loop takes delay_s [s] longer (an overloaded machine)."""
         if name not in FAULTS:
             raise FaultError(f"unknown fault {name!r}; faults: {', '.join(FAULTS)}")
         with self._lock:
@@ -118,12 +120,20 @@ class FaultInjector:
         return down
 
     def raise_in(self, loop: str) -> None:
-        """Raise InjectedFault inside ``loop`` ("perception", "planning", "command") when armed for it."""
+        """Raise InjectedFault inside ``loop`` ("perception", "planning", "command") when armed for it; slow it down
+        when ``slow_loop`` is armed for it."""
         with self._lock:
+            slow = self._active.get("slow_loop")
+            delay_s = float(slow.get("delay_s", 0.05)) if slow is not None and slow.get("loop", "command") == loop else 0.0
             opts = self._active.get("loop_exception")
-            if opts is None or opts.get("loop", "planning") != loop:
-                return
-            if opts.get("once", True):
+            if opts is not None and opts.get("loop", "planning") != loop:
+                opts = None
+            if opts is not None and opts.get("once", True):
                 self._active.pop("loop_exception", None)
+        if delay_s > 0.0:
+            self._count("slow_loop")
+            time.sleep(delay_s)
+        if opts is None:
+            return
         self._count("loop_exception")
         raise InjectedFault(f"injected exception in the {loop} loop")

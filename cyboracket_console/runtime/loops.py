@@ -42,7 +42,9 @@ class Runtime:
 
     core: the PipelineCore to run (tests inject one with a scripted front end); None builds the one
     every entry point builds, ``PipelineCore(config, reach)``, whose front end perceives RGB-D frames.
-    ``submit`` returns a CommandTicket with the runtime's verdict on the command. The attributes
+    ``submit`` returns a CommandTicket with the runtime's verdict on the command. replan_off_loop: in
+    real time, plan on the PlanWorker (False: plan inside the tick, as lockstep does; for the
+    benchmark's before/after). The attributes
     below (backend, core, config, ...) are the scheduler thread's: read them from other threads
     only through ``snapshot()``.
     """
@@ -50,7 +52,8 @@ class Runtime:
     def __init__(self, backend: RobotBackend, config: PipelineConfig | None = None, *, reach=None,
                  registry: ParamRegistry = DEFAULT_REGISTRY, realtime: bool = False, record_path: str | Path | None = None,
                  faults: FaultInjector | None = None, image_record_hz: float = 5.0,
-                 robot_record_hz: float = 50.0, backend_factory=None, core: PipelineCore | None = None) -> None:  # fmt: skip
+                 robot_record_hz: float = 50.0, backend_factory=None, core: PipelineCore | None = None,
+                 replan_off_loop: bool = True) -> None:  # fmt: skip
         self.backend = backend
         # backend_factory(SwitchBackend) -> RobotBackend builds a replacement; without one the
         # backend is fixed for the runtime's life and SwitchBackend is refused.
@@ -77,7 +80,8 @@ class Runtime:
         self.realtime = realtime
         self.builder = SnapshotBuilder()
         self.session = Session(self)
-        self.steps = LoopSteps(self, image_record_hz=image_record_hz, robot_record_hz=robot_record_hz)
+        self.steps = LoopSteps(self, image_record_hz=image_record_hz, robot_record_hz=robot_record_hz,
+                               replan_off_loop=replan_off_loop)  # fmt: skip
         self.scheduler = Scheduler(self, {"planning": 1.0 / loops.planning_hz, "command": 1.0 / loops.command_hz,
                                           "snapshot": 1.0 / loops.snapshot_hz})  # fmt: skip
         self._snapshot_lock = threading.Lock()

@@ -20,7 +20,9 @@ import copy
 import logging
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
@@ -30,19 +32,45 @@ from pipeline.planning.base_motion import BasePose
 log = logging.getLogger(__name__)
 
 
+def _is_immutable(value: object) -> bool:
+    """Values a stage replaces rather than changes: scalars, enums, tuples and frozen dataclasses (configs, plans)."""
+    if value is None or isinstance(value, (bool, int, float, str, Enum, tuple)):
+        return True
+    params = getattr(type(value), "__dataclass_params__", None)
+    return params is not None and params.frozen
+
+
+def _state_copy(stage: object, shared: tuple[object, ...]) -> object:
+    """A copy of a stage object whose state the original's later steps cannot change.
+
+    Immutable attributes and those in ``shared`` are shared, arrays and containers are copied (a
+    step may change them in place), anything else is deep-copied."""
+    out = copy.copy(stage)
+    for name, value in vars(stage).items():
+        if _is_immutable(value) or any(value is s for s in shared):
+            continue
+        if isinstance(value, np.ndarray):
+            setattr(out, name, value.copy())
+        elif isinstance(value, (list, dict, set, deque)):
+            setattr(out, name, copy.copy(value))
+        else:
+            setattr(out, name, copy.deepcopy(value))
+    return out
+
+
 def fork_for_planning(core: PipelineCore, t_s: float, T_world_pelvis: np.ndarray) -> PipelineCore:
     """A copy of ``core`` that ``plan(t_s, ...)`` may run on in another thread (call on the core's owner thread).
 
     The base velocity at t_s is estimated here, on the core (as a synchronous plan at t_s would):
     the fork's ``base_velocity(t_s, ...)`` then returns that estimate without touching the shared
-    estimator. Filter, planner and swing machine are deep copies; the reach region is shared.
+    estimator. Filter, planner and swing machine are state copies; the reach region is shared.
     """
     core.base_velocity(t_s, BasePose.from_transform(T_world_pelvis))
     fork = copy.copy(core)
-    memo = {id(core.reach): core.reach}
-    fork.filter = copy.deepcopy(core.filter, memo)
-    fork.planner = copy.deepcopy(core.planner, memo)
-    fork.swing = copy.deepcopy(core.swing, memo)
+    shared = (core.reach,)
+    fork.filter = _state_copy(core.filter, shared)
+    fork.planner = _state_copy(core.planner, shared)
+    fork.swing = _state_copy(core.swing, shared)
     return fork
 
 
@@ -75,28 +103,31 @@ class PlanWorker:
         self._cv = threading.Condition()
         self._job: tuple | None = None
         self._result: PlanResult | None = None
-        self._busy = False
+        self._running = False  # a job is queued or being planned
         self._generation = 0
         self._closed = False
         self._thread: threading.Thread | None = None
 
     @property
     def busy(self) -> bool:
-        """A plan is queued or running."""
+        """A plan is queued, running, or finished and not yet taken (a new fork would miss its planner update)."""
         with self._cv:
-            return self._busy
+            return self._running or self._result is not None
 
     def submit(self, core: PipelineCore, t_s: float, T_world_pelvis: np.ndarray, invalid_reason: str | None) -> bool:
-        """Start planning at t_s on a fork of ``core``; False (nothing started) while a plan is in flight."""
+        """Start planning at t_s on a fork of ``core``; False (nothing started) while ``busy``.
+
+        A finished plan must be taken (and adopted) before the next fork is made: the next plan
+        starts from the planner state that plan left (its current and fallback plans)."""
         with self._cv:
-            if self._busy or self._closed:
+            if self._running or self._result is not None or self._closed:
                 return False
             generation = self._generation
         fork = fork_for_planning(core, t_s, T_world_pelvis)
         T = np.array(T_world_pelvis, dtype=float, copy=True)
         with self._cv:
             self._job = (generation, fork, float(t_s), T, invalid_reason)
-            self._busy = True
+            self._running = True
             if self._thread is None or not self._thread.is_alive():
                 self._thread = threading.Thread(target=self._run, name=self._name, daemon=True)
                 self._thread.start()
@@ -118,7 +149,7 @@ class PlanWorker:
     def wait_idle(self, timeout_s: float) -> bool:
         """Wait until no plan is in flight; False if one still is after timeout_s."""
         with self._cv:
-            return self._cv.wait_for(lambda: not self._busy, timeout_s)
+            return self._cv.wait_for(lambda: not self._running, timeout_s)
 
     def close(self, timeout_s: float = 5.0) -> None:
         """Stop the thread (a plan in flight finishes first, its result dropped)."""
@@ -150,7 +181,7 @@ class PlanWorker:
             with self._cv:
                 if generation == self._generation:
                     self._result = result
-                self._busy = False
+                self._running = False
                 self._cv.notify_all()
                 if self._closed:
                     return

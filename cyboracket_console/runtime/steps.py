@@ -32,8 +32,9 @@ log = logging.getLogger(__name__)
 class LoopSteps:
     """The loops' bodies and the state only they touch: the newest robot state, publish times, pending latencies."""
 
-    def __init__(self, rt: Runtime, *, image_record_hz: float, robot_record_hz: float) -> None:
+    def __init__(self, rt: Runtime, *, image_record_hz: float, robot_record_hz: float, replan_off_loop: bool = True) -> None:
         self._rt = rt
+        self.replan_off_loop = replan_off_loop
         self.plan_worker = PlanWorker()
         self.robot: RobotSample | None = None
         self.robot_t_s = -math.inf
@@ -151,7 +152,7 @@ class LoopSteps:
         reason = verdict.camera_reason if rt.session.state == SessionState.RUNNING else None
         if reason is not None:
             rt.tracker.count("plans_invalidated_camera_stale")
-        if rt.scheduler.paced:
+        if rt.scheduler.paced and self.replan_off_loop:
             if not self.plan_worker.submit(rt.core, t, robot.T_world_pelvis, reason):
                 rt.tracker.count("plans_skipped_busy")  # the previous plan is still being made
             return False  # the loop's run is counted when its plan is handed over
