@@ -12,3 +12,16 @@ def reach():
     region = racket_reach_region(backend.kinematics)
     backend.close()
     return region
+
+
+@pytest.fixture
+def runtime():
+    """A started FakeRuntime (tests/fakes_runtime.py) at 100 Hz for the API and security tests; closed after the test.
+
+    Test files that need a real Runtime define their own ``runtime`` fixture, which takes precedence."""
+    from tests.fakes_runtime import FakeRuntime
+
+    rt = FakeRuntime(rate_hz=100.0)
+    rt.start()
+    yield rt
+    rt.close()

@@ -16,15 +16,6 @@ from cyboracket_console.api.schemas import LAUNCH_PRESETS
 from cyboracket_console.api.security import TokenBucket
 from cyboracket_console.params import DEFAULT_REGISTRY, PARAM_SET_FORMAT
 from cyboracket_console.runtime import commands as cmd
-from tests.fakes_runtime import FakeRuntime
-
-
-@pytest.fixture
-def runtime():
-    rt = FakeRuntime(rate_hz=100.0)
-    rt.start()
-    yield rt
-    rt.close()
 
 
 # What a same-origin client sends: a loopback Host (the guard refuses other names, against DNS

@@ -2,7 +2,7 @@
 
 The process subscribes to our planner/command topics, publishes g1_debug and streams its head
 camera over ZMQ, so the bytes are those a real robot would exchange. Free high ports on
-127.0.0.1, bounded waits, the process killed in a finally.
+127.0.0.1, bounded waits, the process killed by the `simulator` fixture whatever the test did.
 """
 import os
 import socket
@@ -44,6 +44,49 @@ class NoBallFrontend:
         return SimpleNamespace(measurement=None, tracked=None)
 
 
+class SimulatorProcesses:
+    """Starts ``sim.executor_process`` on free ports in SONIC's deploy role and owns what must be torn down."""
+
+    def __init__(self) -> None:
+        self._procs: list[subprocess.Popen] = []
+        self._runtimes: list[Runtime] = []
+
+    def start(self, *args: str) -> tuple[subprocess.Popen, SimpleNamespace]:
+        """The process with ``args`` after its ports; returns it and its ports (planner, state, camera)."""
+        ports = SimpleNamespace(planner=_free_port(), state=_free_port(), camera=_free_port())
+        env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "sim.executor_process", "--zmq-host", "127.0.0.1", "--zmq-port", str(ports.planner),
+             "--state-port", str(ports.state), "--camera-port", str(ports.camera), *args],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        )  # fmt: skip
+        self._procs.append(proc)
+        return proc, ports
+
+    def own(self, runtime: Runtime) -> Runtime:
+        """Close ``runtime`` at teardown, before the processes are killed."""
+        self._runtimes.append(runtime)
+        return runtime
+
+    def close(self) -> None:
+        for runtime in self._runtimes:
+            runtime.close()
+        for proc in self._procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
+
+
+@pytest.fixture
+def simulator():
+    """The simulator process(es) of a test, killed (and the runtimes on them closed) whatever the test did."""
+    procs = SimulatorProcesses()
+    try:
+        yield procs
+    finally:
+        procs.close()
+
+
 def _wait(predicate, timeout_s):
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:
@@ -53,79 +96,66 @@ def _wait(predicate, timeout_s):
     return False
 
 
-def test_g1_backend_against_the_simulator_process(tmp_path):
-    planner, state, camera = _free_port(), _free_port(), _free_port()
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sim.executor_process", "--zmq-host", "127.0.0.1", "--zmq-port", str(planner),
-         "--state-port", str(state), "--camera-port", str(camera), "--launch-period", "0", "--duration", "60",
-         "--executor", "ideal"],  # the data path is under test: the ideal base settles at its ready pose in ~1 s
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )  # fmt: skip
-    runtime = None
-    try:
-        backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state, camera="zmq",
-                                            camera_endpoint=f"tcp://127.0.0.1:{camera}"))  # fmt: skip
-        frontend = NoBallFrontend()
-        # The simulator renders its camera in software on a shared CI core that may be loaded (load averages
-        # of 10+ on 2 cores were seen): a starved process pauses for seconds. This test is about the data
-        # path, not speed, so the staleness limits are generous and every wait is bounded, never timed.
-        config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=10.0, bridge_stale_s=10.0, camera_stale_s=2.0))
-        core = PipelineCore.for_kinematics(backend.kinematics, config, frontend=frontend)
-        runtime = Runtime(backend, config, realtime=True, core=core, record_path=tmp_path / "g1.mcap")
-        assert _wait(lambda: backend.robot_state() is not None, 60.0), "no g1_debug state from the simulator process"
-        runtime.submit(C.Start())
-        runtime.start_background()
-        assert _wait(lambda: len(frontend.frames) >= 5, 60.0), "no camera frames arrived"
+def test_g1_backend_against_the_simulator_process(tmp_path, simulator):
+    proc, ports = simulator.start("--launch-period", "0", "--duration", "60", "--executor", "ideal")
+    # (the data path is under test: the ideal base settles at its ready pose in ~1 s)
+    planner, state, camera = ports.planner, ports.state, ports.camera
+    backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state, camera="zmq",
+                                        camera_endpoint=f"tcp://127.0.0.1:{camera}"))  # fmt: skip
+    frontend = NoBallFrontend()
+    # The simulator renders its camera in software on a shared CI core that may be loaded (load averages
+    # of 10+ on 2 cores were seen): a starved process pauses for seconds. This test is about the data
+    # path, not speed, so the staleness limits are generous and every wait is bounded, never timed.
+    config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=10.0, bridge_stale_s=10.0, camera_stale_s=2.0))
+    core = PipelineCore.for_kinematics(backend.kinematics, config, frontend=frontend)
+    runtime = simulator.own(Runtime(backend, config, realtime=True, core=core, record_path=tmp_path / "g1.mcap"))
+    assert _wait(lambda: backend.robot_state() is not None, 60.0), "no g1_debug state from the simulator process"
+    runtime.submit(C.Start())
+    runtime.start_background()
+    assert _wait(lambda: len(frontend.frames) >= 5, 60.0), "no camera frames arrived"
 
-        # The command loop keeps publishing to the robot on its clock (counted, not timed: the rate on a
-        # quiet machine is a benchmark figure) and the bridge streams them without a send error.
-        def published() -> int:
-            return runtime.snapshot().metrics.counters.get("published", 0)
+    # The command loop keeps publishing to the robot on its clock (counted, not timed: the rate on a
+    # quiet machine is a benchmark figure) and the bridge streams them without a send error.
+    def published() -> int:
+        return runtime.snapshot().metrics.counters.get("published", 0)
 
-        published_0, sent_0 = published(), backend.bridge.stats().sent
-        assert _wait(lambda: published() >= published_0 + 50, 60.0), "the command loop stopped publishing"
-        assert _wait(lambda: backend.bridge.stats().sent >= sent_0 + 25, 60.0), "the bridge stopped streaming"
-        snap = runtime.snapshot()
-        assert snap.state == SessionState.RUNNING, snap.errors
-        assert snap.metrics.counters.get("publish_errors", 0) == 0 and backend.bridge.stats().errors == 0
+    published_0, sent_0 = published(), backend.bridge.stats().sent
+    assert _wait(lambda: published() >= published_0 + 50, 60.0), "the command loop stopped publishing"
+    assert _wait(lambda: backend.bridge.stats().sent >= sent_0 + 25, 60.0), "the bridge stopped streaming"
+    snap = runtime.snapshot()
+    assert snap.state == SessionState.RUNNING, snap.errors
+    assert snap.metrics.counters.get("publish_errors", 0) == 0 and backend.bridge.stats().errors == 0
 
-        # Pinocchio FK of the measured joints puts the camera where the simulator rendered it from.
-        # Compared once the robot stands (it first walks to its ready position): while it walks,
-        # state and frame timestamps from two sockets cannot be matched to better than ~50 ms.
-        def settled() -> bool:
-            recent = frontend.frames[-8:]
-            if len(recent) < 8:
-                return False
-            p = np.array([f.metadata["T_world_camera_sim"][:3, 3] for f, _ in recent])
-            p_fk = np.array([T[:3, 3] for _, T in recent])
-            return bool(np.ptp(p, axis=0).max() < 0.003 and np.ptp(p_fk, axis=0).max() < 0.003)
+    # Pinocchio FK of the measured joints puts the camera where the simulator rendered it from.
+    # Compared once the robot stands (it first walks to its ready position): while it walks,
+    # state and frame timestamps from two sockets cannot be matched to better than ~50 ms.
+    def settled() -> bool:
+        recent = frontend.frames[-8:]
+        if len(recent) < 8:
+            return False
+        p = np.array([f.metadata["T_world_camera_sim"][:3, 3] for f, _ in recent])
+        p_fk = np.array([T[:3, 3] for _, T in recent])
+        return bool(np.ptp(p, axis=0).max() < 0.003 and np.ptp(p_fk, axis=0).max() < 0.003)
 
-        assert _wait(settled, 60.0), "the simulated robot never stood still"
-        frame, T_fk = frontend.frames[-1]
-        T_sim = frame.metadata["T_world_camera_sim"]
-        np.testing.assert_allclose(T_fk[:3, 3], T_sim[:3, 3], atol=0.03)
-        np.testing.assert_allclose(T_fk[:3, :3], T_sim[:3, :3], atol=0.05)
+    assert _wait(settled, 60.0), "the simulated robot never stood still"
+    frame, T_fk = frontend.frames[-1]
+    T_sim = frame.metadata["T_world_camera_sim"]
+    np.testing.assert_allclose(T_fk[:3, 3], T_sim[:3, 3], atol=0.03)
+    np.testing.assert_allclose(T_fk[:3, :3], T_sim[:3, :3], atol=0.05)
 
-        # Our planner bytes reached the deploy: it reports the VR targets we stream.
-        sent = backend.bridge.target.vr_position
-        assert _wait(lambda: len(backend.state.latest().raw.get("vr_3point_position", [])) == 9, 30.0)
-        np.testing.assert_allclose(backend.state.latest().raw["vr_3point_position"], sent, atol=0.05)
+    # Our planner bytes reached the deploy: it reports the VR targets we stream.
+    sent = backend.bridge.target.vr_position
+    assert _wait(lambda: len(backend.state.latest().raw.get("vr_3point_position", [])) == 9, 30.0)
+    np.testing.assert_allclose(backend.state.latest().raw["vr_3point_position"], sent, atol=0.05)
 
-        # Losing the robot: the state goes stale and the runtime safe-stops into FAULT, visibly.
-        proc.kill()
-        proc.wait(60)  # a loaded machine took over 10 s to reap the killed simulator (its renderer's memory)
-        assert _wait(lambda: runtime.snapshot().state == SessionState.FAULT, 60.0)  # state_stale_s after the kill
-        assert any("robot state stale" in e for e in runtime.snapshot().errors)
-    finally:
-        if runtime is not None:
-            runtime.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
+    # Losing the robot: the state goes stale and the runtime safe-stops into FAULT, visibly.
+    proc.kill()
+    proc.wait(60)  # a loaded machine took over 10 s to reap the killed simulator (its renderer's memory)
+    assert _wait(lambda: runtime.snapshot().state == SessionState.FAULT, 60.0)  # state_stale_s after the kill
+    assert any("robot state stale" in e for e in runtime.snapshot().errors)
 
 
-def test_the_console_runtime_plans_from_the_g1_cameras_rendered_frames(tmp_path):
+def test_the_console_runtime_plans_from_the_g1_cameras_rendered_frames(tmp_path, simulator):
     """The console as commands/console.py builds it (--backend g1 --camera zmq), against the simulator
     process with its camera on: Start through the API, a ball from the process's machine, and a plan
     in /api/state made from rendered frames through the core's perception front end."""
@@ -135,52 +165,39 @@ def test_the_console_runtime_plans_from_the_g1_cameras_rendered_frames(tmp_path)
     from cyboracket_console.cli import build_parser
     from cyboracket_console.commands.console import _build_runtime
 
-    planner, state, camera = _free_port(), _free_port(), _free_port()
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sim.executor_process", "--zmq-host", "127.0.0.1", "--zmq-port", str(planner),
-         "--state-port", str(state), "--camera-port", str(camera), "--launch-period", "2.5", "--duration", "90"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )  # fmt: skip
+    _, ports = simulator.start("--launch-period", "2.5", "--duration", "90")
+    planner, state, camera = ports.planner, ports.state, ports.camera
     args = build_parser().parse_args(
         ["console", "--backend", "g1", "--camera", "zmq", "--sonic-host", "127.0.0.1", "--planner-port", str(planner),
          "--state-port", str(state), "--camera-port", str(camera), "--no-record", "--no-open"])  # fmt: skip
-    runtime = None
-    try:
-        # The simulator renders its camera in software and the detector runs beside it on shared CI cores
-        # (load averages of 15 on 2 cores were seen): allow pauses of seconds, this test is about the data path.
-        config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=5.0, bridge_stale_s=5.0, camera_stale_s=2.0))
-        runtime = _build_runtime(args, config)
-        runtime.start_background()
-        client = TestClient(create_app(runtime, ApiConfig(sessions_dir=tmp_path)), base_url="http://127.0.0.1:8000",
-                            headers={"Content-Type": "application/json"})  # fmt: skip
-        assert _wait(lambda: runtime.backend.robot_state() is not None, 30.0), "no g1_debug state from the simulator"
-        r = client.post("/api/start")
-        assert r.status_code == 200, r.text
+    # The simulator renders its camera in software and the detector runs beside it on shared CI cores
+    # (load averages of 15 on 2 cores were seen): allow pauses of seconds, this test is about the data path.
+    config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=5.0, bridge_stale_s=5.0, camera_stale_s=2.0))
+    runtime = simulator.own(_build_runtime(args, config))
+    runtime.start_background()
+    client = TestClient(create_app(runtime, ApiConfig(sessions_dir=tmp_path)), base_url="http://127.0.0.1:8000",
+                        headers={"Content-Type": "application/json"})  # fmt: skip
+    assert _wait(lambda: runtime.backend.robot_state() is not None, 30.0), "no g1_debug state from the simulator"
+    r = client.post("/api/start")
+    assert r.status_code == 200, r.text
 
-        seen = {}
+    seen = {}
 
-        def planned() -> bool:
-            # A ball estimate (its only source here is the frames), its prediction and the plan made on it.
-            s = client.get("/api/state").json()
-            if s["state"] == "fault":  # the simulator starved of CPU for seconds: start again, as an operator would
-                client.post("/api/start")
-                return False
-            if s["state"] == "running" and s["ball"] is not None and s["prediction"] is not None \
-                    and s["plan"]["t_plan_s"] is not None:  # a planning cycle ran on it (plan is always an object)
-                seen.update(s)
-                return True
+    def planned() -> bool:
+        # A ball estimate (its only source here is the frames), its prediction and the plan made on it.
+        s = client.get("/api/state").json()
+        if s["state"] == "fault":  # the simulator starved of CPU for seconds: start again, as an operator would
+            client.post("/api/start")
             return False
+        if s["state"] == "running" and s["ball"] is not None and s["prediction"] is not None \
+                and s["plan"]["t_plan_s"] is not None:  # a planning cycle ran on it (plan is always an object)
+            seen.update(s)
+            return True
+        return False
 
-        assert _wait(planned, 60.0), (runtime.snapshot().errors, runtime.metrics().counters)
-        assert seen["plan"]["t_plan_s"] > 0 and len(seen["prediction"]["trajectory_world"]) > 1
-        assert 0.0 < seen["ball"]["p_world"][0] < 30.0  # a ball in front of the robot, on the court
-        c = runtime.metrics().counters
-        assert c.get("ekf_initialised", 0) >= 1 and c["frames"] > c.get("frames_without_measurement", 0)
-        assert not any("front end" in e for e in runtime.snapshot().errors)
-    finally:
-        if runtime is not None:
-            runtime.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
+    assert _wait(planned, 60.0), (runtime.snapshot().errors, runtime.metrics().counters)
+    assert seen["plan"]["t_plan_s"] > 0 and len(seen["prediction"]["trajectory_world"]) > 1
+    assert 0.0 < seen["ball"]["p_world"][0] < 30.0  # a ball in front of the robot, on the court
+    c = runtime.metrics().counters
+    assert c.get("ekf_initialised", 0) >= 1 and c["frames"] > c.get("frames_without_measurement", 0)
+    assert not any("front end" in e for e in runtime.snapshot().errors)

@@ -3,10 +3,12 @@ import time
 
 import pytest
 
+from cyboracket_console.api.serialize import snapshot_to_telemetry
 from cyboracket_console.runtime import commands as C
 from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
 from cyboracket_console.runtime.loops import Runtime
 from cyboracket_console.runtime.metrics import LoopClock, MetricsTracker
+from cyboracket_console.viser_app.panels import StatsPanel
 
 
 def _run_clock(clock: LoopClock, n: int, sim_period_s: float, wall_period_s: float, *, paced: bool) -> None:
@@ -62,10 +64,16 @@ def test_a_slowed_command_loop_is_marked_in_real_time_while_its_sim_rate_reads_o
         while not rt.metrics().missed_period.get("command") and time.monotonic() < deadline:
             time.sleep(0.05)
         rt.stop_background()
-        m = rt.metrics()
+        snap = rt.snapshot()
+    m = snap.metrics
     assert m.paced and m.missed_period["command"]
     assert m.wall_rates_hz["command"] < 0.9 * 100.0
     assert m.rates_hz["command"] == pytest.approx(100.0, rel=0.05)  # the simulated clock keeps its grid
+    # What the operator sees: /api/telemetry's frame and the console's loop line mark it.
+    frame = snapshot_to_telemetry(snap)
+    assert frame["missed"]["command"] is True and frame["paced"] is True
+    assert frame["wall_rates"]["command"] < 90.0 and frame["compute_p99"]["command"] >= 30.0
+    assert "Hz wall, **misses its period**" in StatsPanel.render(snap)
 
 
 def test_lockstep_metrics_are_not_paced_and_mark_nothing(reach):

@@ -30,14 +30,6 @@ BODYLESS_CONTROL_ROUTES = ("/api/start", "/api/stop", "/api/pause", "/api/resume
 
 
 @pytest.fixture
-def runtime():
-    rt = FakeRuntime(rate_hz=100.0)
-    rt.start()
-    yield rt
-    rt.close()
-
-
-@pytest.fixture
 def client(runtime, tmp_path):
     with TestClient(create_app(runtime, ApiConfig(sessions_dir=tmp_path)), base_url=LOOPBACK) as c:
         yield c

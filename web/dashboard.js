@@ -75,12 +75,17 @@ function setPill(id, text, cls) {
 function renderTables(f) {
   const tbody = document.querySelector("#rates tbody");
   tbody.innerHTML = "";
+  const fmt = (x, digits) => (x === null || x === undefined ? "-" : x.toFixed(digits));
   for (const [name, hz] of Object.entries(f.rates || {})) {
     const target = (f.targets || {})[name];
-    const off = target ? Math.abs(hz - target) / target : 0;
+    const wall = (f.wall_rates || {})[name];
+    // The runtime clock's rate equals its target in simulation; the wall clock's shows what the machine ran.
+    const missed = Boolean((f.missed || {})[name]);
     const row = document.createElement("tr");
-    row.innerHTML = `<td>${name}</td><td class="${off > 0.1 ? "warn" : ""}">${hz === null ? "-" : hz.toFixed(1)}</td>` +
-      `<td>${target === undefined || target === null ? "-" : target.toFixed(0)}</td><td>${off > 0.1 ? "off target" : ""}</td>`;
+    row.innerHTML = `<td>${name}</td><td>${fmt(hz, 1)}</td>` +
+      `<td class="${missed ? "warn" : ""}">${f.paced ? fmt(wall, 1) : "-"}</td>` +
+      `<td>${fmt(target, 0)}</td><td>${fmt((f.compute_p99 || {})[name], 2)}</td>` +
+      `<td>${missed ? "misses its wall-clock period" : ""}</td>`;
     tbody.appendChild(row);
   }
   const s = f.stats || {};

@@ -105,7 +105,10 @@ def snapshot_to_state(snap: Snapshot) -> dict[str, Any]:
 
 
 def snapshot_to_telemetry(snap: Snapshot) -> dict[str, Any]:
-    """A compact frame for the dashboard: timing, ball, plan, phase, Mahalanobis distances, rates, stats."""
+    """A compact frame for the dashboard: timing, ball, plan, phase, Mahalanobis distances, rates, stats.
+
+    rates are on the runtime clock, wall_rates on the wall clock; missed marks a loop paced to the
+    wall clock that runs more than 10 % below its target there; compute_p99 is per loop [ms]."""
     b, m = snap.ball, snap.metrics
     plan = snap.plans.current
     d2 = None if b is None or len(np.asarray(b.mahalanobis_sq)) == 0 else np.asarray(b.mahalanobis_sq)[-1]
@@ -119,6 +122,8 @@ def snapshot_to_telemetry(snap: Snapshot) -> dict[str, Any]:
             "t_hit": to_jsonable(plan.t_hit_s, 3), "p_hit": to_jsonable(plan.p_world_hit, 3)},
         "lat_med": to_jsonable(m.latency_ms_median, 2), "lat_p99": to_jsonable(m.latency_ms_p99, 2),
         "rates": to_jsonable(m.rates_hz, 1), "targets": to_jsonable(m.targets_hz, 1), "rtf": to_jsonable(m.real_time_factor, 3),
+        "wall_rates": to_jsonable(m.wall_rates_hz, 1), "compute_p99": to_jsonable(m.compute_ms_p99, 2),
+        "missed": dict(m.missed_period), "paced": bool(m.paced),
         "stats": stats_dict(snap.stats),
     }  # fmt: skip
 

@@ -354,7 +354,11 @@ class StatsPanel:
                  f"| hits | {s.hits} | {pct(s.hits)} |", f"| returns | {s.returns} | {pct(s.returns)} |"]  # fmt: skip
         for reason, n in sorted(s.misses.items()):
             lines.append(f"| miss: {reason} | {n} | {pct(n)} |")
-        rates = ", ".join(f"{k} {v:.0f}/{m.targets_hz.get(k, float('nan')):.0f} Hz" for k, v in m.rates_hz.items())
+        # Sim-clock rates equal their targets by construction; paced to the wall clock, its rates say what ran.
+        rates = ", ".join(f"{k} {v:.0f}/{m.targets_hz.get(k, float('nan')):.0f} Hz"
+                          + (f" ({m.wall_rates_hz.get(k, 0.0):.0f} Hz wall"
+                             + (", **misses its period**)" if m.missed_period.get(k) else ")") if m.paced else "")
+                          for k, v in m.rates_hz.items())  # fmt: skip
         lat = "-" if m.latency_ms_median is None else f"{m.latency_ms_median:.1f} ms median, {m.latency_ms_p99 or float('nan'):.1f} ms p99"
         return "\n".join(lines) + f"\n\n**Loops:** {rates or '-'}\n\n**Latency:** {lat}"
 
