@@ -49,9 +49,12 @@ def robot_payload(robot) -> dict[str, Any]:
 
 
 def metrics_payload(metrics) -> dict[str, Any]:
-    """/metrics: loop rates [Hz], jitter [ms], counters and frame-to-command latency [ms]."""
-    return {"rates_hz": metrics.rates_hz, "jitter_ms": metrics.jitter_ms, "counters": metrics.counters,
-            "latency_ms_median": metrics.latency_ms_median, "latency_ms_p99": metrics.latency_ms_p99}  # fmt: skip
+    """/metrics: loop rates on the runtime and the wall clock [Hz], jitter [ms], compute p99 per loop [ms], the
+    missed-period flags, counters and frame-to-command latency [ms]."""
+    return {"rates_hz": metrics.rates_hz, "wall_rates_hz": metrics.wall_rates_hz, "jitter_ms": metrics.jitter_ms,
+            "compute_ms_p99": metrics.compute_ms_p99, "missed_period": metrics.missed_period, "paced": metrics.paced,
+            "counters": metrics.counters, "latency_ms_median": metrics.latency_ms_median,
+            "latency_ms_p99": metrics.latency_ms_p99}  # fmt: skip
 
 
 def swing_event_payload(event) -> dict[str, Any]:
