@@ -44,7 +44,7 @@ def _report(label: str, rt: Runtime, wall_s: float) -> None:
           f"{c.get('plans_skipped_busy', 0)}, published {c.get('published', 0)}")  # fmt: skip
     clock = "wall clock" if m.paced else "sim clock"
     print(f"frame->command latency ({clock}): median {_ms(m.latency_ms_median)} ms, p99 {_ms(m.latency_ms_p99)} ms; "
-          f"of which compute median {_ms(m.compute_latency_ms_median)} ms, p99 {_ms(m.compute_latency_ms_p99)} ms "
+          f"of which poll to publish median {_ms(m.compute_latency_ms_median)} ms, p99 {_ms(m.compute_latency_ms_p99)} ms "
           f"(targets 10 / 20 ms)")  # fmt: skip
 
 

@@ -127,7 +127,8 @@ class LoopMetrics:
     on the wall clock; paced: the loops were paced to the wall clock (real time).
     latency_ms_*: frame arrival to the SONIC message that used it [ms], on the wall clock when paced
     (the wait for the command tick, its lateness and the compute), on the runtime clock in lockstep;
-    compute_latency_ms_*: the compute part alone, polling the frame to publishing (wall clock).
+    compute_latency_ms_*: wall time from polling the frame to publishing: the compute, plus the wait
+    for the command tick when the frame was polled at a tick without one.
     real_time_factor: runtime seconds per wall second.
     """
 
