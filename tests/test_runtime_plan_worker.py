@@ -154,3 +154,22 @@ def test_lockstep_plans_inside_the_tick_on_the_core_itself(reach):
         rt.run_for(0.3)
         assert rt.core.last_plan.t_s == pytest.approx(0.3)  # planned at its own due time, not one later
         assert "plans_handed_over" not in rt.metrics().counters and not rt.steps.plan_worker.busy
+
+
+class _FailingCore(PipelineCore):
+    def plan(self, t_s, T_world_pelvis, *, invalid_reason=None):
+        raise FloatingPointError("planner blew up")
+
+
+def test_an_exception_in_the_workers_plan_is_a_planning_fault_with_a_safe_stop(reach):
+    config = PipelineConfig()
+    backend = SimBackend(SimBackendConfig(perception="truth", seed=0))
+    with Runtime(backend, config, core=_FailingCore(config, reach), realtime=True) as rt:
+        rt.submit(C.Start())
+        rt.start_background()
+        assert _wait(lambda: rt.snapshot().state == SessionState.FAULT)
+        rt.stop_background()
+        snap = rt.snapshot()
+    assert any("planning loop" in e and "planner blew up" in e for e in snap.errors)
+    assert snap.metrics.counters["planning_errors"] >= 1
+    assert rt.background_running is False
