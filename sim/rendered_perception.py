@@ -84,6 +84,11 @@ class RenderedPerception:
         self._pending.clear()
         self.last_result = None
 
+    def reseed(self, seed) -> None:
+        """Restart the camera's noise streams from ``seed`` (see HeadRgbdCamera.reseed): parallel evaluation
+        reseeds from (seed, trial index) so that a trial's frames do not depend on the trials before it."""
+        self.camera.reseed(seed)
+
     def measure(self, t_s: float) -> tuple[float, np.ndarray, np.ndarray] | None:
         """Call every control tick with the world's time ``t_s`` [s]: captures a due frame, and returns
         the newest measurement whose frame has become available (capture time + latency <= t_s), or None."""

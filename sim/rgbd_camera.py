@@ -376,6 +376,12 @@ class HeadRgbdCamera:
         self._frame_id += 1
         return frame
 
+    def reseed(self, seed) -> None:
+        """Restart the noise streams from ``seed`` (an int or a sequence of ints, as numpy's default_rng takes):
+        a trial whose camera is reseeded from its own (seed, index) gets the same noise whatever ran before it."""
+        self._rng = np.random.default_rng(seed)
+        self._noise = GaussianField(self.config.height, self.config.width, self._rng)
+
     def reset(self) -> None:
         """Forget the capture schedule and frames in flight (a new episode starts at the next ``step``)."""
         self._next_capture_s = None

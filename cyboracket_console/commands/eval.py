@@ -31,49 +31,95 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="SONIC-faithful executor (default) or the ideal one (the planner's own model, an upper bound)")
     p.add_argument("--executor-params", default=None, metavar="FILE", help="sonic executor parameters (calibrate-executor)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: the cores available; 1 runs in this process); with --ray: actors (default: the cluster's CPUs)")  # fmt: skip
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run the trials as Ray actors: on a local Ray this command starts (no ADDRESS), or on a cluster ('auto', 'ray://HOST:10001'); needs the [scale] extra")  # fmt: skip
+    p.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                   help="complete an interrupted run in DIR (its run.json gives the settings; finished trials are kept)")  # fmt: skip
+    p.add_argument("--max-trial-s", type=float, default=6.0, help="cut-off of one trial [s] of simulated time (default 6)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.ball_machine import PRESETS
-    from pipeline.core import PipelineCore
-    from sim.evaluation import EvalConfig, EvaluationError, PerceptionConfig, run_evaluation, write_outputs
-    from sim.executor_params import ExecutorParamsError, make_executor
-    from sim.scene import SceneConfig
-    from sim.world import SimWorld
+    from tqdm import tqdm
 
-    if args.preset not in PRESETS:
-        print(f"error: unknown preset {args.preset!r}; choose one of {sorted(PRESETS)}", file=sys.stderr)
-        return 2
+    from sim.ball_machine import PRESETS
+    from sim.evaluation import EvaluationError, summarize, write_outputs
+    from sim.parallel import (EvalStore, ParallelEvalError, WorkerSetup, eval_config_from_meta, make_backend, make_tasks,
+                              run_tasks, sample_launches, trial_result_from_dict)  # fmt: skip
+
+    if args.resume is not None:
+        run_json = args.resume / "run.json"
+        try:
+            meta = json.loads(run_json.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            print(f"error: cannot resume {args.resume}: {exc}", file=sys.stderr)
+            return 2
+        out_dir = args.resume
+    else:
+        if args.preset not in PRESETS:
+            print(f"error: unknown preset {args.preset!r}; choose one of {sorted(PRESETS)}", file=sys.stderr)
+            return 2
+        meta = {"format": "cyboracket.eval-run/1", "trials": args.trials, "seed": args.seed, "preset": args.preset,
+                "perception": args.perception, "executor": args.executor, "g1_model": args.g1_model,
+                "executor_params": args.executor_params, "max_trial_s": args.max_trial_s}  # fmt: skip
+        out_dir = args.out
     try:
-        config = EvalConfig(trials=args.trials, seed=args.seed, preset=args.preset,
-                            perception=PerceptionConfig(mode=args.perception), executor=args.executor)  # fmt: skip
-        world = SimWorld(SceneConfig(g1_mjcf=args.g1_model))
-        executor = make_executor(args.executor, world, args.executor_params)
-    except (EvaluationError, ExecutorParamsError) as exc:
+        config = eval_config_from_meta(meta)
+        setup = WorkerSetup(g1_model=meta["g1_model"], executor=meta["executor"], executor_params=meta["executor_params"],
+                            perception=meta["perception"], seed=config.seed)  # fmt: skip
+        backend = make_backend(args.workers, args.ray or None, args.ray is not None)
+        store = EvalStore.create(out_dir, meta, resume=args.resume is not None) if out_dir is not None else None
+    except (EvaluationError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    pipeline = PipelineCore.for_kinematics(executor.kin)
-    source = None
-    if args.perception == "rendered":
-        from sim.rendered_perception import RenderedPerception
+    tasks = make_tasks(sample_launches(config.preset, config.seed, config.trials), [()])
+    rows = dict(store.done) if store is not None else {}
+    bar = tqdm(total=config.trials, initial=len(rows), desc=f"eval {config.preset}/{config.perception.mode}")
 
-        # The core's own front end: what is evaluated is what the console runs on frames.
-        source = RenderedPerception(world, frontend=pipeline.frontend, seed=args.seed)
+    def on_result(row: dict) -> None:
+        rows[(0, row["index"])] = row
+        bar.update(1)
+        n = len(rows)
+        bar.set_postfix(hit=f"{sum(r['hit'] for r in rows.values()) / n:.2f}",
+                        ret=f"{sum(r['returned'] for r in rows.values()) / n:.2f}")  # fmt: skip
+
     try:
-        results, summary = run_evaluation(world, executor, pipeline, config, progress=True, source=source)
-    finally:
-        if source is not None:
-            source.close()
-    if args.out is not None:
-        write_outputs(args.out, results, summary, config)
+        new_rows, wall_s = run_tasks(backend, setup, config, tasks, store, on_result)
+    except ParallelEvalError as exc:
+        bar.close()
+        kept = f"; the finished trials are in {out_dir}: --resume {out_dir}" if out_dir is not None else ""
+        print(f"error: {exc}{kept}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        bar.close()
+        if out_dir is not None:
+            print(f"interrupted: {len(rows)}/{config.trials} trials kept in {out_dir}; --resume {out_dir} completes it", file=sys.stderr)
+        return 130
+    bar.close()
+    results = [trial_result_from_dict(rows[k]) for k in sorted(rows)]
+    summary = summarize(results)
+    sim_new = sum(r["sim_time_s"] for r in new_rows)
+    summary["real_time_factor"] = sim_new / wall_s if new_rows and wall_s > 0 else summary["real_time_factor"]
+    summary["real_time_factor_per_worker"] = sim_new / max(1e-9, sum(r["wall_time_s"] for r in new_rows)) if new_rows else None
+    summary["workers"] = "ray" if args.ray is not None else (args.workers or _default_workers())
+    summary["executor"] = config.executor
+    if out_dir is not None:
+        write_outputs(out_dir, results, summary, config)
     lo, hi = summary["hit_rate_ci95"]
     rlo, rhi = summary["return_rate_ci95"]
     print(f"executor    {summary['executor']}", file=sys.stderr)
     print(f"hit rate    {summary['hit_rate']:.1%}  (95% CI {lo:.1%}-{hi:.1%})  {summary['hits']}/{summary['trials']}", file=sys.stderr)
     print(f"return rate {summary['return_rate']:.1%}  (95% CI {rlo:.1%}-{rhi:.1%})  {summary['returns']}/{summary['trials']}", file=sys.stderr)
     print(f"misses      {summary['miss_reasons']}", file=sys.stderr)
-    print(f"real-time factor {summary['real_time_factor']:.2f}x", file=sys.stderr)
+    print(f"real-time factor {summary['real_time_factor']:.2f}x ({summary['workers']} workers)", file=sys.stderr)
     if args.json:
         print(json.dumps(summary))
     return 0
+
+
+def _default_workers() -> int:
+    from sim.parallel import default_workers
+
+    return default_workers()
