@@ -2,7 +2,7 @@
 # Set up CyboRacket on a fresh Debian/Ubuntu machine: system packages, a project virtual
 # environment, a CPU PyTorch, the project.
 #   bash scripts/setup.sh          # runtime (console, simulation)
-#   bash scripts/setup.sh --test   # plus the test extras and the browser for UI tests
+#   bash scripts/setup.sh --test   # plus the test extras (and Ray, the [scale] extra) and the browser for UI tests
 #
 # Where it installs: into the active virtual environment if there is one ($VIRTUAL_ENV, or a
 # conda env), else into ./.venv, created with the system python3 (Debian's own Python refuses
@@ -76,7 +76,7 @@ fi
 # Pin the CPU build first: an unpinned torch pulls a multi-GB CUDA build.
 "$py" -m pip install -q "torch==2.13.0"
 if [ "$want_test" = 1 ]; then
-    "$py" -m pip install -q -e ".[test]"
+    "$py" -m pip install -q -e ".[test,scale]"  # scale: Ray, for the --ray evaluation's test
 else
     "$py" -m pip install -q -e .
 fi
