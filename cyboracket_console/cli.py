@@ -13,6 +13,7 @@ COMMAND_MODULES = (
     "console",
     "run",
     "eval",
+    "sweep",
     "estimate",
     "detect",
     "train_detector",
