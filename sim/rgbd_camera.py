@@ -76,6 +76,13 @@ class RgbdCameraConfig:
     (EGL/llvmpipe) render time and a D455 colour stream gains nothing the detector needs from them;
     msaa_samples: multisample anti-aliasing of the offscreen buffer [-]; 0 by default, as 4x MSAA
     costs 2-3x the render time in software and the detector is trained on the same setting.
+
+    A capture may render only a region of interest (``capture(..., roi_px=(x0, y0, x1, y1))``): the same
+    camera with an off-centre frustum that is exactly the sub-window of the full projection, so the region's
+    pixels are the full frame's (colour bit-identical under llvmpipe; planar depth within the 24-bit depth
+    buffer's last bits); the D455 model runs on the region plus the margin its stereo shadow and edge
+    tests look at, so the region's depth statistics are the full frame's. Outside the region the frame is
+    black with depth 0 (invalid).
     """
 
     width: int = 848
@@ -222,9 +229,13 @@ class GaussianField:
         self._field = rng.standard_normal((2 * height, 2 * width), dtype=np.float32)
         self.shape = (height, width)
 
-    def window(self) -> np.ndarray:
-        h, w = self.shape
-        y, x = int(self._rng.integers(0, h + 1)), int(self._rng.integers(0, w + 1))
+    def window(self, shape: tuple[int, int] | None = None) -> np.ndarray:
+        """An (h, w) window (default: the full image's shape; at most it) at a uniform random offset."""
+        h, w = self.shape if shape is None else shape
+        if h > self.shape[0] or w > self.shape[1]:
+            raise CameraConfigError(f"noise window {h}x{w} larger than the image {self.shape[0]}x{self.shape[1]}")
+        y = int(self._rng.integers(0, 2 * self.shape[0] - h + 1))
+        x = int(self._rng.integers(0, 2 * self.shape[1] - w + 1))
         return self._field[y : y + h, x : x + w]
 
 
@@ -324,26 +335,65 @@ class HeadRgbdCamera:
         # Reused buffers: the GL read-back targets (rows bottom-up, as OpenGL stores them).
         self._rgb_gl = np.empty((config.height, config.width, 3), np.uint8)
         self._depth_gl = np.empty((config.height, config.width), np.float32)
+        self._roi_gl: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._rng = np.random.default_rng(seed)
         self._noise = GaussianField(config.height, config.width, self._rng)
         self._frame_id = 0
         self._next_capture_s: float | None = None
         self._pending: collections.deque[RgbdFrame] = collections.deque()
 
-    def render_raw(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+    def render_raw(self, data: mujoco.MjData, roi_px: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Perfect rendered colour (H, W, 3) uint8 and planar depth (H, W) float32 [m, inf = no return].
 
         One scene update and one colour pass: the depth comes from the same pass's depth buffer,
         read back reverse-Z (1 at near, 0 at far) together with the colour in one ``mjr_readPixels``.
         Transparent geoms (the net's mesh, racket strings) do not write depth in a colour pass, so
         the depth sees through them, as a stereo pair mostly does through a net.
+
+        roi_px: (x0, y0, x1, y1) full-frame pixel bounds (x1, y1 exclusive): render only that window, as
+        (y1 - y0, x1 - x0) images, through the frustum that is exactly that sub-window of the full one.
         """
         self._gl.make_current()
         mujoco.mjv_updateScene(self.model, data, self._option, None, self._mjv_camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
-        mujoco.mjr_render(self._rect, self._scene, self._context)
-        mujoco.mjr_readPixels(self._rgb_gl, self._depth_gl, self._rect, self._context)
-        rgb = self._rgb_gl[::-1].copy()
-        return rgb, self._linear_depth(self._depth_gl[::-1])
+        if roi_px is None:
+            rect, rgb_gl, depth_gl = self._rect, self._rgb_gl, self._depth_gl
+        else:
+            x0, y0, x1, y1 = self._check_roi(roi_px)
+            self._sub_frustum(x0, y0, x1, y1)
+            rect = mujoco.MjrRect(0, 0, x1 - x0, y1 - y0)
+            rgb_gl, depth_gl = self._roi_buffers(y1 - y0, x1 - x0)
+        mujoco.mjr_render(rect, self._scene, self._context)
+        mujoco.mjr_readPixels(rgb_gl, depth_gl, rect, self._context)
+        rgb = rgb_gl[::-1].copy()
+        return rgb, self._linear_depth(depth_gl[::-1])
+
+    def _check_roi(self, roi_px) -> tuple[int, int, int, int]:
+        x0, y0, x1, y1 = (int(v) for v in roi_px)
+        if not (0 <= x0 < x1 <= self.config.width and 0 <= y0 < y1 <= self.config.height):
+            raise CameraConfigError(f"region {roi_px} not inside the {self.config.width}x{self.config.height} image")
+        return x0, y0, x1, y1
+
+    def _sub_frustum(self, x0: int, y0: int, x1: int, y1: int) -> None:
+        """Narrow the scene's GL camera frustum (as mjv_updateScene left it for the full image) to the pixel window."""
+        w, h = self.config.width, self.config.height
+        for k in range(2):  # both eyes: mjr_render averages them when not in stereo
+            cam = self._scene.camera[k]
+            top, bottom = float(cam.frustum_top), float(cam.frustum_bottom)
+            half_w = float(cam.frustum_width) or 0.5 * w / h * (top - bottom)  # mjr_render's own rule for width 0
+            centre = float(cam.frustum_center)
+            x_at = lambda u: centre + (2.0 * u / w - 1.0) * half_w  # noqa: E731 - near-plane x of pixel edge u
+            y_at = lambda v: top - (v / h) * (top - bottom)  # noqa: E731 - near-plane y of pixel edge v (down)
+            cam.frustum_center = 0.5 * (x_at(x0) + x_at(x1))
+            cam.frustum_width = 0.5 * (x_at(x1) - x_at(x0))
+            cam.frustum_top, cam.frustum_bottom = y_at(y0), y_at(y1)
+
+    def _roi_buffers(self, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+        buffers = self._roi_gl.get((h, w))
+        if buffers is None:
+            if len(self._roi_gl) > 8:  # regions clipped at the border vary in size: keep a few
+                self._roi_gl.clear()
+            buffers = self._roi_gl[(h, w)] = (np.empty((h, w, 3), np.uint8), np.empty((h, w), np.float32))
+        return buffers
 
     def _linear_depth(self, d_ndc: np.ndarray) -> np.ndarray:
         """Reverse-Z window depth (H, W) -> planar depth [m]; the cleared far plane (sky) -> inf."""
@@ -356,18 +406,28 @@ class HeadRgbdCamera:
         depth[depth >= SKY_FRACTION_OF_ZFAR * far] = np.inf  # skybox (drawn at ~0.5-0.7 zfar) or cleared buffer: no return
         return depth
 
-    def capture(self, data: mujoco.MjData, metadata: dict | None = None) -> RgbdFrame:
-        """Render a frame now (capture time = ``data.time``), with the RGB and depth models applied."""
-        rgb, depth_true = self.render_raw(data)
-        # The shadow is measured in this image's pixels, so it uses this image's focal length.
-        depth = apply_depth_model(depth_true, self.config, self.intrinsics.fx, self._rng, self._noise.window())
-        rgb = apply_rgb_model(rgb, self.config, self._rng)
+    def capture(self, data: mujoco.MjData, metadata: dict | None = None,
+                roi_px: tuple[int, int, int, int] | None = None) -> RgbdFrame:  # fmt: skip
+        """Render a frame now (capture time = ``data.time``), with the RGB and depth models applied.
+
+        roi_px: (x0, y0, x1, y1) [px]: render only that region (class docstring of RgbdCameraConfig); the
+        frame is still full-size, black with depth 0 outside it, and metadata["roi_px"] holds the bounds.
+        """
+        if roi_px is None:
+            rgb, depth_true = self.render_raw(data)
+            # The shadow is measured in this image's pixels, so it uses this image's focal length.
+            depth = apply_depth_model(depth_true, self.config, self.intrinsics.fx, self._rng, self._noise.window())
+            rgb = apply_rgb_model(rgb, self.config, self._rng)
+        else:
+            rgb, depth = self._capture_region(data, self._check_roi(roi_px))
         meta = {
             "source": "mujoco",
             "camera": self.camera_name,
             "T_world_camera": camera_pose_world(data, self.camera_id),
             "available_at_s": float(data.time) + self.config.latency_s,
         }
+        if roi_px is not None:
+            meta["roi_px"] = tuple(int(v) for v in roi_px)
         if metadata:
             meta.update(metadata)
         frame = RgbdFrame(
@@ -375,6 +435,23 @@ class HeadRgbdCamera:
         )
         self._frame_id += 1
         return frame
+
+    def _capture_region(self, data: mujoco.MjData, roi: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Full-size colour and depth with only ``roi`` rendered; the depth model sees the region plus a margin
+        (1 px around for the edge test, max_shadow_px to the right for the stereo shadow), then is cut to it."""
+        x0, y0, x1, y1 = roi
+        cfg = self.config
+        mx0, my0 = max(0, x0 - 1), max(0, y0 - 1)
+        mx1, my1 = min(cfg.width, x1 + 1 + (cfg.max_shadow_px if cfg.stereo_shadow else 0)), min(cfg.height, y1 + 1)
+        rgb_m, depth_true = self.render_raw(data, (mx0, my0, mx1, my1))
+        noise = self._noise.window(depth_true.shape)
+        depth_m = apply_depth_model(depth_true, cfg, self.intrinsics.fx, self._rng, noise)
+        inner = (slice(y0 - my0, y1 - my0), slice(x0 - mx0, x1 - mx0))
+        rgb = np.zeros((cfg.height, cfg.width, 3), np.uint8)
+        depth = np.zeros((cfg.height, cfg.width), np.float32)
+        rgb[y0:y1, x0:x1] = apply_rgb_model(rgb_m, cfg, self._rng)[inner]
+        depth[y0:y1, x0:x1] = depth_m[inner]
+        return rgb, depth
 
     def reseed(self, seed) -> None:
         """Restart the noise streams from ``seed`` (an int or a sequence of ints, as numpy's default_rng takes):
