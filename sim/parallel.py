@@ -51,7 +51,9 @@ class WorkerSetup:
 
     g1_model: G1 MJCF path (None: env var / mjlab / embedded, as SimWorld resolves it);
     executor: "sonic" or "ideal"; executor_params: sonic executor parameter file (None: defaults);
-    perception: "truth", "noisy" or "rendered"; seed: the evaluation seed (rendered camera noise)
+    perception: "truth", "noisy" or "rendered"; seed: the evaluation seed (rendered camera noise);
+    render_roi_px: side of the region the head camera renders while tracking [px] (0: full frames),
+    sim.rendered_perception.RenderedPerceptionConfig.roi_px
     """
 
     g1_model: str | None = None
@@ -59,10 +61,11 @@ class WorkerSetup:
     executor_params: str | None = None
     perception: str = "noisy"
     seed: int = 0
+    render_roi_px: int = 224
 
     def to_dict(self) -> dict:
         return {"g1_model": self.g1_model, "executor": self.executor, "executor_params": self.executor_params,
-                "perception": self.perception, "seed": self.seed}  # fmt: skip
+                "perception": self.perception, "seed": self.seed, "render_roi_px": self.render_roi_px}  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -127,9 +130,10 @@ class TrialWorker:
         self._cores: dict[tuple, object] = {}
         self.source = None
         if setup.perception == "rendered":
-            from sim.rendered_perception import RenderedPerception
+            from sim.rendered_perception import RenderedPerception, RenderedPerceptionConfig
 
-            self.source = RenderedPerception(self.world, frontend=self._core(()).frontend, seed=setup.seed)
+            self.source = RenderedPerception(self.world, RenderedPerceptionConfig(roi_px=setup.render_roi_px),
+                                             frontend=self._core(()).frontend, seed=setup.seed)  # fmt: skip
 
     def _core(self, params: tuple[tuple[str, float], ...]):
         core = self._cores.get(params)

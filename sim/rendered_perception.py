@@ -36,7 +36,10 @@ log = logging.getLogger(__name__)
 class RenderedPerceptionConfig:
     """camera: head camera render settings (rate_hz [Hz], latency_s [s], resolution, D455 model);
     perception: front-end settings; exposure_s: colour exposure for the ball's motion blur [s];
-    min_blur_px: shortest streak drawn [px]; torch_threads: CPU threads for the detector (None: leave torch's).
+    min_blur_px: shortest streak drawn [px]; torch_threads: CPU threads for the detector (None: leave torch's);
+    roi_px: side of the square region rendered while the front end has a track [px] (0: always the full
+    frame): the detector's crop (128 px) around the track's prediction plus a margin for the prediction's
+    drift over the frames in flight (latency) and the blur streak; without a track the full frame is rendered.
     """
 
     camera: RgbdCameraConfig = field(default_factory=lambda: RgbdCameraConfig(rate_hz=100.0, latency_s=0.02))
@@ -44,8 +47,11 @@ class RenderedPerceptionConfig:
     exposure_s: float = 0.004
     min_blur_px: float = 1.0
     torch_threads: int | None = 1
+    roi_px: int = 224
 
     def __post_init__(self) -> None:
+        if self.roi_px < 0:
+            raise ValueError(f"roi_px must be >= 0, got {self.roi_px}")
         if self.exposure_s < 0 or self.min_blur_px < 0:
             raise ValueError(f"exposure_s and min_blur_px must be >= 0, got {self.exposure_s}, {self.min_blur_px}")
 
@@ -55,6 +61,15 @@ def ball_image_motion(p_camera: np.ndarray, v_camera: np.ndarray, fx: float, fy:
     x, y, z = p_camera
     vx, vy, vz = v_camera
     return fx * (vx * z - x * vz) / (z * z), fy * (vy * z - y * vz) / (z * z)
+
+
+def roi_around(center_uv: tuple[float, float], side_px: int, width: int, height: int) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) [px] of a side_px square centred on center_uv, shifted to lie inside the image
+    (and cut to it when the image is smaller)."""
+    w, h = min(side_px, width), min(side_px, height)
+    x0 = int(np.clip(round(center_uv[0] - w / 2.0), 0, width - w))
+    y0 = int(np.clip(round(center_uv[1] - h / 2.0), 0, height - h))
+    return x0, y0, x0 + w, y0 + h
 
 
 class RenderedPerception:
@@ -75,6 +90,8 @@ class RenderedPerception:
         self._pending: collections.deque = collections.deque()  # (available_at_s, frame)
         self.last_result: PerceptionResult | None = None
         self.frames = 0
+        self.roi_frames = 0
+        self._R_world_camera_processed: np.ndarray | None = None  # camera rotation of the last processed frame
 
     def reset(self) -> None:
         """New trial: no frames in flight, no track, the next ``measure`` captures at once."""
@@ -83,6 +100,7 @@ class RenderedPerception:
         self._next_capture_s = None
         self._pending.clear()
         self.last_result = None
+        self._R_world_camera_processed = None
 
     def reseed(self, seed) -> None:
         """Restart the camera's noise streams from ``seed`` (see HeadRgbdCamera.reseed): parallel evaluation
@@ -102,6 +120,7 @@ class RenderedPerception:
         while self._pending and self._pending[0][0] <= t_s + 1e-9:
             _, frame = self._pending.popleft()
             result = self.frontend.process(frame, frame.metadata["T_world_camera"])
+            self._R_world_camera_processed = np.asarray(frame.metadata["T_world_camera"])[:3, :3].copy()
             self.last_result = result
             if result.measurement is not None:
                 m = result.measurement
@@ -110,13 +129,38 @@ class RenderedPerception:
 
     def _capture(self):
         T_world_camera = self.world.head_camera_pose()
-        frame = self.camera.capture(self.world.data, {"T_world_camera": T_world_camera})
+        roi = self._region(float(self.world.data.time), T_world_camera)
+        frame = self.camera.capture(self.world.data, {"T_world_camera": T_world_camera}, roi_px=roi)
         self.frames += 1
+        self.roi_frames += roi is not None
         blur = self._ball_blur(T_world_camera, frame.intrinsics)
         if blur is not None:
             box, length_px, angle_rad = blur
             frame = dataclasses.replace(frame, rgb=_blur_ball(frame.rgb, box, length_px, angle_rad))
         return frame
+
+    def _region(self, t_s: float, T_world_camera: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The region to render: around the front end's own track prediction for t_s (carried through the camera's
+        rotation since the last processed frame, as the front end will), or None (full frame) without a track.
+        Only what the onboard stack knows is used: its track and the camera's pose, never the true ball."""
+        if self.config.roi_px <= 0:
+            return None
+        tracker = getattr(self.frontend, "tracker", None)
+        centre = tracker.predict(t_s) if tracker is not None else None
+        if centre is None:
+            return None
+        intr = self.camera.intrinsics
+        if self._R_world_camera_processed is not None:
+            K = intr.K
+            H = K @ (T_world_camera[:3, :3].T @ self._R_world_camera_processed) @ np.linalg.inv(K)
+            q = H @ np.array([centre[0], centre[1], 1.0])
+            if q[2] <= 1e-9:
+                return None
+            centre = (float(q[0] / q[2]), float(q[1] / q[2]))
+        if not (-self.config.roi_px < centre[0] < intr.width + self.config.roi_px
+                and -self.config.roi_px < centre[1] < intr.height + self.config.roi_px):  # fmt: skip
+            return None  # the prediction left the image: look at everything
+        return roi_around(centre, self.config.roi_px, intr.width, intr.height)
 
     def _ball_blur(self, T_world_camera: np.ndarray, intr) -> tuple[np.ndarray, float, float] | None:
         """(image box [px], streak length [px], direction [rad]) of the ball's motion blur, or None when slow/unseen."""

@@ -95,3 +95,48 @@ def test_region_outside_the_image_is_refused(scene):
         cam.capture(world.data, roi_px=(800, 10, 900, 100))
     with pytest.raises(CameraConfigError, match="not inside"):
         cam.render_raw(world.data, (50, 50, 50, 80))
+
+
+def test_roi_around_stays_inside_the_image():
+    from sim.rendered_perception import roi_around
+
+    assert roi_around((400.0, 240.0), 224, 848, 480) == (288, 128, 512, 352)
+    assert roi_around((5.0, 470.0), 224, 848, 480) == (0, 256, 224, 480)  # shifted in, same size
+    assert roi_around((100.0, 100.0), 600, 848, 480) == (0, 0, 600, 480)  # cut to the image height
+
+
+class _Tracker:
+    def __init__(self, centre):
+        self.centre = centre
+
+    def predict(self, t_s):
+        return self.centre
+
+
+class _Frontend:
+    """Stands in for PerceptionFrontend: only its track prediction matters to the camera."""
+
+    def __init__(self, centre):
+        self.tracker = _Tracker(centre)
+
+    def reset(self):
+        pass
+
+
+def test_rendered_perception_renders_the_region_of_its_track_and_the_full_frame_without_one(scene):
+    from sim.rendered_perception import RenderedPerception, RenderedPerceptionConfig
+
+    world, _, _, (u, v) = scene
+    frontend = _Frontend((u, v))
+    source = RenderedPerception(world, RenderedPerceptionConfig(roi_px=160, exposure_s=0.0), frontend=frontend, seed=1)
+    try:
+        frame = source._capture()
+        x0, y0, x1, y1 = frame.metadata["roi_px"]
+        assert (x1 - x0, y1 - y0) == (160, 160) and abs((x0 + x1) / 2 - u) <= 1 and abs((y0 + y1) / 2 - v) <= 1
+        assert frame.rgb[int(v), int(u)].any() and not frame.rgb[5, 5].any()  # the ball rendered, the corner not
+        frontend.tracker.centre = None  # acquiring: everything
+        frame = source._capture()
+        assert "roi_px" not in frame.metadata and frame.rgb[5, 5].any()
+        assert (source.frames, source.roi_frames) == (2, 1)
+    finally:
+        source.close()

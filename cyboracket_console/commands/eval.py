@@ -37,6 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="run the trials as Ray actors: on a local Ray this command starts (no ADDRESS), or on a cluster ('auto', 'ray://HOST:10001'); needs the [scale] extra")  # fmt: skip
     p.add_argument("--resume", type=Path, default=None, metavar="DIR",
                    help="complete an interrupted run in DIR (its run.json gives the settings; finished trials are kept)")  # fmt: skip
+    p.add_argument("--render-roi", type=int, default=224, metavar="PX",
+                   help="rendered perception: side of the region the head camera renders while tracking [px]; 0: full frames (default 224)")  # fmt: skip
     p.add_argument("--max-trial-s", type=float, default=6.0, help="cut-off of one trial [s] of simulated time (default 6)")
     p.set_defaults(func=run)
 
@@ -63,12 +65,13 @@ def run(args: argparse.Namespace) -> int:
             return 2
         meta = {"format": "cyboracket.eval-run/1", "trials": args.trials, "seed": args.seed, "preset": args.preset,
                 "perception": args.perception, "executor": args.executor, "g1_model": args.g1_model,
-                "executor_params": args.executor_params, "max_trial_s": args.max_trial_s}  # fmt: skip
+                "executor_params": args.executor_params, "max_trial_s": args.max_trial_s, "render_roi_px": args.render_roi}  # fmt: skip
         out_dir = args.out
     try:
         config = eval_config_from_meta(meta)
         setup = WorkerSetup(g1_model=meta["g1_model"], executor=meta["executor"], executor_params=meta["executor_params"],
-                            perception=meta["perception"], seed=config.seed)  # fmt: skip
+                            perception=meta["perception"], seed=config.seed,
+                            render_roi_px=int(meta.get("render_roi_px", 224)))  # fmt: skip
         backend = make_backend(args.workers, args.ray or None, args.ray is not None)
         store = EvalStore.create(out_dir, meta, resume=args.resume is not None) if out_dir is not None else None
     except (EvaluationError, KeyError) as exc:

@@ -29,6 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--executor", choices=("sonic", "ideal"), default="sonic", help="SONIC-faithful or ideal executor")
     p.add_argument("--executor-params", default=None, metavar="FILE", help="sonic executor parameters (calibrate-executor)")
     p.add_argument("--g1-model", default=None, help="G1 MJCF path (default: resolve env var / mjlab / embedded)")
+    p.add_argument("--render-roi", type=int, default=224, metavar="PX",
+                   help="rendered perception: side of the region the head camera renders while tracking [px]; 0: full frames (default 224)")  # fmt: skip
     p.add_argument("--max-trial-s", type=float, default=6.0, help="cut-off of one trial [s] of simulated time (default 6)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="the sweep's directory (required unless --resume)")
     p.add_argument("--resume", type=Path, default=None, metavar="DIR", help="complete an interrupted sweep in DIR")
@@ -66,12 +68,13 @@ def run(args: argparse.Namespace) -> int:
             cells = grid_cells(parse_sets(args.sets))
             meta = {"format": "cyboracket.sweep-run/1", "trials": args.trials, "seed": args.seed, "preset": args.preset,
                     "perception": args.perception, "executor": args.executor, "g1_model": args.g1_model,
-                    "executor_params": args.executor_params, "max_trial_s": args.max_trial_s,
+                    "executor_params": args.executor_params, "max_trial_s": args.max_trial_s, "render_roi_px": args.render_roi,
                     "cells": [[list(pair) for pair in cell] for cell in cells]}  # fmt: skip
             out_dir = args.out
         config = eval_config_from_meta(meta)
         setup = WorkerSetup(g1_model=meta["g1_model"], executor=meta["executor"], executor_params=meta["executor_params"],
-                            perception=meta["perception"], seed=config.seed)  # fmt: skip
+                            perception=meta["perception"], seed=config.seed,
+                            render_roi_px=int(meta.get("render_roi_px", 224)))  # fmt: skip
         backend = make_backend(args.workers, args.ray or None, args.ray is not None)
         store = EvalStore.create(out_dir, meta, resume=args.resume is not None)
     except (SweepError, EvaluationError, KeyError, TypeError) as exc:
