@@ -68,6 +68,25 @@ class WorkerSetup:
                 "perception": self.perception, "seed": self.seed, "render_roi_px": self.render_roi_px}  # fmt: skip
 
 
+def check_setup(setup: WorkerSetup) -> None:
+    """Refuse, before any worker starts, what every worker would refuse: ParallelEvalError with the reason."""
+    from sim.executor_params import EXECUTOR_KINDS, ExecutorParamsError, load_params
+
+    if setup.executor not in EXECUTOR_KINDS:
+        raise ParallelEvalError(f"unknown executor {setup.executor!r}; choose one of {EXECUTOR_KINDS}")
+    if setup.executor_params is not None:
+        if setup.executor != "sonic":
+            raise ParallelEvalError("--executor-params applies to the sonic executor only")
+        try:
+            load_params(setup.executor_params)
+        except ExecutorParamsError as exc:
+            raise ParallelEvalError(str(exc)) from exc
+    if setup.g1_model is not None and not Path(setup.g1_model).is_file():
+        raise ParallelEvalError(f"G1 model {setup.g1_model} not found")
+    if setup.render_roi_px < 0:
+        raise ParallelEvalError(f"render_roi_px must be >= 0, got {setup.render_roi_px}")
+
+
 @dataclass(frozen=True, kw_only=True)
 class TrialTask:
     """One trial to run: cell: index of the parameter cell (0 for a plain evaluation); params: the

@@ -117,3 +117,13 @@ def test_four_trials_on_a_local_ray_with_two_cpus(reference_rows):
     rows, _ = run_tasks(RayBackend(address=None, num_cpus=2), SETUP, CONFIG, tasks, on_result=seen.append)
     assert len(seen) == TRIALS  # streamed one by one as they completed
     assert _outcomes(rows) == reference_rows
+
+
+def test_settings_every_worker_would_refuse_are_refused_before_any_starts(tmp_path, capsys):
+    from cyboracket_console.cli import main
+
+    assert main(["eval", "--executor", "ideal", "--executor-params", str(tmp_path / "p.json"), "--workers", "2"]) == 2
+    assert "sonic executor only" in capsys.readouterr().err
+    assert main(["eval", "--g1-model", str(tmp_path / "nope.xml"), "--workers", "2"]) == 2
+    assert "not found" in capsys.readouterr().err
+    assert main(["eval", "--resume", str(tmp_path / "never_ran")]) == 2
