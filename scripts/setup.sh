@@ -76,7 +76,8 @@ fi
 # Pin the CPU build first: an unpinned torch pulls a multi-GB CUDA build.
 "$py" -m pip install -q "torch==2.13.0"
 if [ "$want_test" = 1 ]; then
-    "$py" -m pip install -q -e ".[test,scale]"  # scale: Ray, for the --ray evaluation's test
+    "$py" -m pip install -q -e ".[test]"
+    "$py" -m pip install -q -e ".[scale]"  # Ray, for the --ray evaluation's test
 else
     "$py" -m pip install -q -e .
 fi
