@@ -7,6 +7,11 @@ encoded planner bytes). The pipeline sees only what its perception produces, nev
 ball state: ``truth`` hands it the true position (tiny covariance), ``noisy`` makes a D455-like
 RGB-D measurement from the true ball (pixel noise, range-squared depth noise, FOV and minimum
 range checks, latency) through pipeline.perception.geometry.measurement_to_world.
+
+The robot's pose is the pipeline's own estimate where the executor plants its feet (``plants_feet``): a
+pipeline.estimation.robot_state.RobotStateEstimator fed the executor's g1_debug (IMU, encoders) at SONIC's 50 Hz;
+the camera measurement is made from the TRUE camera pose and back-projected with the ESTIMATED one. An
+executor whose feet slide (the ideal upper bound) hands the pipeline the true poses.
 """
 from __future__ import annotations
 
@@ -88,8 +93,10 @@ class PerceptionConfig:
 
 
 def measure_ball(p_world_ball: np.ndarray, T_world_camera: np.ndarray, config: PerceptionConfig,
-                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:  # fmt: skip
-    """One camera measurement (p_world (3,), R_world (3, 3)) of the true ball, or None if not seen."""
+                 rng: np.random.Generator, T_world_camera_estimated: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:  # fmt: skip
+    """One camera measurement (p_world (3,), R_world (3, 3)) of the true ball, or None if not seen: made with the
+    true camera pose ``T_world_camera``, back-projected with the pipeline's ``T_world_camera_estimated`` (None:
+    the true pose)."""
     if config.mode == "truth":
         return np.asarray(p_world_ball, dtype=float).copy(), np.eye(3) * 1e-6
     p_cam = invert_transform(T_world_camera) @ np.append(p_world_ball, 1.0)
@@ -105,7 +112,33 @@ def measure_ball(p_world_ball: np.ndarray, T_world_camera: np.ndarray, config: P
     su = sv = config.pixel_sigma_px
     u_n, v_n = u + rng.normal(0.0, su), v + rng.normal(0.0, sv)
     z_n = max(z + rng.normal(0.0, sz), config.min_range_m)
-    return measurement_to_world(u_n, v_n, z_n, (su, sv, sz), config.intrinsics, T_world_camera)
+    T_back = T_world_camera if T_world_camera_estimated is None else T_world_camera_estimated
+    return measurement_to_world(u_n, v_n, z_n, (su, sv, sz), config.intrinsics, T_back)
+
+
+G1_DEBUG_PERIOD_S = 0.02  # SONIC's deploy publishes g1_debug at its 50 Hz control rate
+_KINEMATICS: dict = {}
+
+
+def robot_state_estimator(world, executor, mount=None):
+    """The pipeline's robot-state estimator for a closed loop on ``executor``, or None where the executor's feet do not
+    plant (the ideal upper bound: true poses). Its kinematics are the pipeline's own model of the G1 (built from the
+    same MJCF, not the executor's instance); ``mount``: the pipeline's camera mount (None: the scene's)."""
+    if not getattr(executor, "plants_feet", False):
+        return None
+    from pipeline.estimation.robot_state import RobotStateEstimator
+    from pipeline.kinematics.g1 import G1Kinematics
+
+    path = str(world.info.g1_path)
+    kin = _KINEMATICS.get(path)
+    if kin is None:
+        kin = _KINEMATICS[path] = G1Kinematics.from_mjcf(path)
+    return RobotStateEstimator(kin, world.config.camera_mount if mount is None else mount)
+
+
+def _pipeline_mount(pipeline):
+    camera = getattr(getattr(pipeline, "config", None), "camera", None)
+    return None if camera is None else camera.mount
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -166,18 +199,28 @@ class MeasurementSource(Protocol):
 
 
 def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: EvalConfig, rng: np.random.Generator,
-              index: int = 0, observer=None, source: MeasurementSource | None = None) -> TrialResult:  # fmt: skip
+              index: int = 0, observer=None, source: MeasurementSource | None = None, robot_state=None) -> TrialResult:  # fmt: skip
     """One launch, closed loop, until the referee has decided (or max_trial_s).
 
     observer: optional ``observer(world, pipeline, inp, out, contacts)`` called after every control tick
     (diagnostics; it must not change the world).
     source: measurement source for "rendered" perception (it keeps its own camera rate and latency);
     None measures the true ball with ``measure_ball`` ("truth", "noisy").
+    robot_state: the pipeline's RobotStateEstimator (None: ``robot_state_estimator`` decides); reset to the start
+    spot each trial (the robot starts there).
     """
+    from sim.sensors import CAMERA_STAMP_DELAY_S
+
     wall0 = time.perf_counter()
     world.reset()
     executor.reset()
     pipeline.reset()
+    robot_state = robot_state or robot_state_estimator(world, executor, _pipeline_mount(pipeline))
+    if robot_state is not None:
+        robot_state.reset()
+        if source is not None and hasattr(source, "camera_pose"):
+            source.camera_pose = robot_state.T_world_camera  # rendered with the true pose, back-projected with this
+    next_state_s = 0.0
     world.set_ball(launch.p_world, launch.v_world)
     if source is not None:
         source.reset()
@@ -191,6 +234,9 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
     plan_valid = swing_active = False
     while world.t_s < config.max_trial_s:
         t = world.t_s
+        if robot_state is not None and t + 1e-9 >= next_state_s:
+            next_state_s += G1_DEBUG_PERIOD_S
+            robot_state.update(executor.g1_debug_state(), t)
         delivered = None
         if source is not None:
             delivered = source.measure(t)
@@ -199,14 +245,23 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
             if t + 1e-9 >= next_frame_s:
                 next_frame_s += camera_period
                 p_ball, _ = world.ball_state()
-                meas = measure_ball(p_ball, world.head_camera_pose(), config.perception, rng)
+                T_est, t_meas = None, t
+                if robot_state is not None:  # the frame's stamp, and the pose the pipeline looks up for it
+                    stamp = t + CAMERA_STAMP_DELAY_S
+                    T_est = robot_state.T_world_camera(stamp)
+                    t_meas = stamp + robot_state.config.odometry.camera_time_offset_s
+                meas = measure_ball(p_ball, world.head_camera_pose(), config.perception, rng, T_est)
                 if meas is not None:
-                    pending.append((t + config.perception.latency_s, t, meas[0], meas[1]))
+                    pending.append((t + config.perception.latency_s, t_meas, meas[0], meas[1]))
             while pending and pending[0][0] <= t + 1e-9:
                 _, t_meas, p, R = pending.pop(0)
                 delivered = (t_meas, p, R)
                 n_meas += 1
-        inp = PipelineInput(t_s=t, measurement=delivered, T_world_pelvis=world.base_pose(), q_joints=world.joint_q())
+        if robot_state is not None:
+            est = robot_state.latest
+            inp = PipelineInput(t_s=t, measurement=delivered, T_world_pelvis=est.T_world_pelvis, q_joints=est.q_joints)
+        else:
+            inp = PipelineInput(t_s=t, measurement=delivered, T_world_pelvis=world.base_pose(), q_joints=world.joint_q())
         out = pipeline.step(inp)
         plan_valid, swing_active = out.plan_valid, out.swing_active
         if out.planner_bytes is not None:
@@ -261,13 +316,16 @@ def run_evaluation(world, executor, pipeline: PipelineStep, config: EvalConfig, 
     results = []
     wall0 = time.perf_counter()
     bar = tqdm(range(config.trials), desc=f"eval {config.preset}/{config.perception.mode}", disable=not progress)
+    robot_state = robot_state_estimator(world, executor, _pipeline_mount(pipeline))
     for i in bar:
         launch = machine.sample()
-        results.append(run_trial(world, executor, pipeline, launch, config, trial_rng(config.seed, i), index=i, source=source))
+        results.append(run_trial(world, executor, pipeline, launch, config, trial_rng(config.seed, i), index=i, source=source,
+                                 robot_state=robot_state))  # fmt: skip
         s = summarize(results)
         bar.set_postfix(hit=f"{s['hit_rate']:.2f}", ret=f"{s['return_rate']:.2f}")
     summary = summarize(results, time.perf_counter() - wall0)
     summary["executor"] = getattr(executor, "kind", config.executor)  # what actually ran
+    summary["robot_pose"] = "estimated" if robot_state is not None else "true"  # what the pipeline was handed
     return results, summary
 
 

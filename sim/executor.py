@@ -24,6 +24,10 @@ the bridge's bytes with pipeline.sonic.protocol) and realises it with simple, do
 - Latency: every message takes effect ``command_latency_s`` after it is received; with no
   message for ``command_timeout_s`` the executor drops to IDLE with the ready arm posture, as
   the deploy does after 1 s.
+- State out (``g1_debug_state``): what SONIC's deploy publishes, measured by the robot's sensors (sim.sensors:
+  the pelvis IMU's attitude and rate, the joint encoders), never the world's pelvis position. The legs of this
+  stand-in slide (``plants_feet`` False), so leg odometry cannot follow it: in-process users (sim.evaluation,
+  the console's SimBackend) hand the pipeline the true poses for it, as befits the upper bound.
 
 To run real SONIC sim-to-sim instead (needs the GEAR-SONIC weights): start SONIC's MuJoCo loop
 ``python gear_sonic/scripts/run_sim_loop.py`` and its deploy ``deploy.sh sim --input-type
@@ -46,6 +50,7 @@ from pipeline.planning.command import LocomotionMode
 from pipeline.planning.intercept import CONTACT_ARM_POSTURE
 from pipeline.sonic.protocol import PlannerMessage, decode_planner
 from sim.scene import UPPER_BODY_JOINTS
+from sim.sensors import G1Sensors, SensorConfig
 
 log = logging.getLogger(__name__)
 
@@ -135,9 +140,12 @@ class WholeBodyExecutor:
     """
 
     kind = "ideal"
+    plants_feet = False  # the legs hold a squat and slide: leg odometry over planted feet does not apply
 
-    def __init__(self, world, config: ExecutorConfig | None = None, kinematics: G1Kinematics | None = None) -> None:
+    def __init__(self, world, config: ExecutorConfig | None = None, kinematics: G1Kinematics | None = None,
+                 sensors: SensorConfig | None = None) -> None:  # fmt: skip
         self.config = config or ExecutorConfig()
+        self.sensors = G1Sensors(sensors)
         self.world = world
         self.kin = kinematics or G1Kinematics.from_mjcf(world.info.g1_path)
         if tuple(self.kin.joint_names) != tuple(world.joint_names):
@@ -161,7 +169,9 @@ class WholeBodyExecutor:
 
     # --- lifecycle ---------------------------------------------------------------------
     def reset(self, p_world_base_xy: np.ndarray | None = None, yaw_rad: float = 0.0) -> None:
-        """Stand in the ready posture at a planar position and heading; forget all commands."""
+        """Stand in the ready posture at a planar position and heading; forget all commands. The sensors restart
+        (a new session: the IMU's bias and heading zero are drawn again)."""
+        self.sensors.reset()
         self._pending.clear()
         self.active: PlannerMessage | None = None
         self._last_receipt_s = -math.inf
@@ -352,28 +362,31 @@ class WholeBodyExecutor:
         return self._yaw
 
     def g1_debug_state(self) -> dict:
-        """The g1_debug map SONIC's deploy publishes (the keys our pipeline reads, MuJoCo joint order)."""
+        """The g1_debug map SONIC's deploy publishes (the keys our pipeline reads, MuJoCo joint order), as the
+        robot's sensors measure it (sim.sensors): IMU attitude and rate, encoder joints; no world position."""
         w = self.world
         T = w.base_pose()
-        v_lin, omega_body = w.base_velocity()
-        T_torso = w.body_pose(w.torso_body_id)
+        _, omega_body = w.base_velocity()
+        imu, body_q, body_dq = self.sensors.sample(w.t_s, T[:3, :3], omega_body, w.joint_q(), w.joint_dq())
+        R_meas = quat_wxyz_to_matrix(imu.base_quat)
+        # The torso's attitude as the robot computes it: the IMU's error carried through the waist.
+        R_torso = R_meas @ T[:3, :3].T @ w.body_pose(w.torso_body_id)[:3, :3]
         msg = self.active
         return {
-            "base_quat": matrix_to_quat_wxyz(T[:3, :3]).tolist(),
-            "base_ang_vel": omega_body.tolist(),
-            "body_torso_quat": matrix_to_quat_wxyz(T_torso[:3, :3]).tolist(),
+            "base_quat": imu.base_quat.tolist(),
+            "base_ang_vel": imu.base_ang_vel.tolist(),
+            "body_torso_quat": matrix_to_quat_wxyz(R_torso).tolist(),
             "body_torso_ang_vel": w.data.cvel[w.torso_body_id, :3].tolist(),
-            "body_q": w.joint_q().tolist(),
-            "body_dq": w.joint_dq().tolist(),
+            "body_q": body_q.tolist(),
+            "body_dq": body_dq.tolist(),
             "body_q_target": self.q_target.tolist(),
             "last_action": self.q_target.tolist(),
             "base_trans_target": [float(self._p_xy[0]), float(self._p_xy[1]), float(self._height)],
             "base_quat_target": matrix_to_quat_wxyz(rot_z(self._yaw)).tolist(),
-            "delta_heading": float(yaw_of_matrix(T[:3, :3])),
+            "delta_heading": float(yaw_of_matrix(R_meas)),
             "vr_3point_position": [] if msg is None or msg.vr_position is None else [float(x) for x in msg.vr_position],
             "vr_3point_orientation": [] if msg is None or msg.vr_orientation is None else [float(x) for x in msg.vr_orientation],
             "vr_3point_compliance": [] if msg is None or msg.vr_compliance is None else [float(x) for x in msg.vr_compliance],
-            "base_pos_world": T[:3, 3].tolist(),  # not in SONIC's map: the sim's true pelvis position
             "sim_time_s": w.t_s,
         }
 

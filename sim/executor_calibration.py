@@ -13,8 +13,9 @@ velocity, which does not accumulate an offset). The lag (pick-up delay + look-ah
 fitted by Nelder-Mead, the planner phase by a grid. Bands the recording never commands beyond cannot
 be identified; they keep their prior values and are reported as such.
 
-Envelope (G1): where the recording also has a measured base path (``base_pos_world`` in simulation; an
-odometry estimate on a real G1), the accelerations and speed it held at a plateau are the envelope's limits.
+Envelope (G1): where the recording also has a measured base path (the pipeline's pose estimate, leg odometry
+over g1_debug, which the runtime records as ``/robot/state``; g1_debug itself has no position), the
+accelerations and speed it held at a plateau are the envelope's limits.
 
 Arm lag: the delay that best aligns ``body_q`` with ``body_q_target`` (cross-correlation of the joint
 velocities, upper-body joints that moved, sub-sample by parabolic interpolation).
@@ -216,8 +217,9 @@ def tracking_lag_s(t_s: np.ndarray, q_target: np.ndarray, q: np.ndarray, max_lag
 
 
 def calibrate(messages: list[tuple[float, PlannerMessage]], debug: list[dict], prior: SonicBaseConfig | None = None,
-              max_iterations: int = 300) -> CalibrationResult:  # fmt: skip
-    """Fit a recording: ``debug`` holds g1_debug dicts with ``t_s`` (or ``sim_time_s``) and the fields above."""
+              max_iterations: int = 300, measured_path: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> CalibrationResult:  # fmt: skip
+    """Fit a recording: ``debug`` holds g1_debug dicts with ``t_s`` (or ``sim_time_s``) and the fields above;
+    ``measured_path``: (t_s (n,) [s], p_xy (n, 2) [m], yaw (n,) [rad]) of the estimated pelvis, for the envelope."""
     prior = prior or SonicBaseConfig()
     rows = [d for d in debug if d.get("base_trans_target")]
     if len(rows) < 20:
@@ -226,13 +228,9 @@ def calibrate(messages: list[tuple[float, PlannerMessage]], debug: list[dict], p
     p = np.array([d["base_trans_target"][:2] for d in rows], dtype=float)
     # The envelope first: its speed cap also clamps the planner's command.
     envelope: dict[str, float] = {}
-    measured = [d for d in rows if d.get("base_pos_world") and d.get("base_quat")]
-    if len(measured) >= 50:
-        tm = np.array([float(d.get("t_s", d.get("sim_time_s"))) for d in measured])
-        pm = np.array([d["base_pos_world"][:2] for d in measured], dtype=float)
-        qw = np.array([d["base_quat"] for d in measured], dtype=float)
-        yaw = np.arctan2(2 * (qw[:, 0] * qw[:, 3] + qw[:, 1] * qw[:, 2]), 1 - 2 * (qw[:, 2] ** 2 + qw[:, 3] ** 2))
-        envelope = fit_envelope(tm, pm, yaw)
+    if measured_path is not None and len(measured_path[0]) >= 50:
+        tm, pm, yaw = (np.asarray(a, dtype=float) for a in measured_path)
+        envelope = fit_envelope(tm, pm[:, :2], yaw)
     prior = dataclasses.replace(prior, **envelope)
     base, rms, identified = fit_base(sorted(messages, key=lambda m: m[0]), BaseSamples(t_s=t, p_xy=p), prior, max_iterations)
     identified = (*identified, *envelope)

@@ -7,9 +7,15 @@ Sockets (the deploy's layout, so the real-robot path can be tested against it):
   (pipeline.sonic.state.StatePublisher);
 - PUB binds tcp://*:5558 and publishes head-camera frames, topic ``head_rgbd``: one
   multipart message [topic, msgpack header, rgb bytes (h, w, 3) u8, depth bytes (h, w) f32 m].
-  The header holds t_s, width, height, fx, fy, cx, cy and T_world_camera (16 floats, row
-  major, OpenCV optical frame). Rendering needs an OpenGL backend (MUJOCO_GL=egl); with
+  The header holds what a RealSense gives: t_s (the frame's stamp, ``sim.sensors.CAMERA_STAMP_DELAY_S``
+  after the exposure, on the g1_debug clock), width, height, fx, fy, cx, cy; no camera pose (the
+  robot side estimates it from g1_debug). Rendering needs an OpenGL backend (MUJOCO_GL=egl); with
   ``--no-camera`` the socket is not opened.
+- with ``--truth-port``, PUB binds tcp://*:PORT and publishes the simulator's truth, topic ``sim_truth``
+  (msgpack t_s, T_world_pelvis and T_world_camera, 16 floats each, row major) for tests and benchmarks
+  to compare the robot side's estimate with; the robot side never subscribes to it (a real G1 has none).
+The robot starts at ``--start-x/--start-y/--start-yaw`` (the session's start spot; the robot side's
+estimator must be told the same spot, G1BackendConfig.robot_state).
 The ball machine launches a ball every ``--launch-period`` seconds (0 disables).
 The executor is SONIC-faithful by default (``--executor ideal``: the planner's own model, an upper bound).
 Run: ``python -m sim.executor_process --preset standard``; stop with Ctrl-C.
@@ -34,6 +40,7 @@ from sim.world import SimWorld
 log = logging.getLogger(__name__)
 
 CAMERA_TOPIC = b"head_rgbd"
+TRUTH_TOPIC = b"sim_truth"
 
 
 class ExecutorProcess:
@@ -42,9 +49,11 @@ class ExecutorProcess:
     def __init__(self, *, zmq_host: str = "localhost", zmq_port: int = 5556, state_port: int = 5557,
                  camera_port: int | None = 5558, control_rate_hz: float = 50.0, camera_rate_hz: float = 30.0,
                  preset: str = "standard", seed: int = 0, launch_period_s: float = 4.0, g1_mjcf: str | None = None,
-                 executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None) -> None:  # fmt: skip
+                 executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None, truth_port: int | None = None,
+                 start_xy_m: tuple[float, float] = (0.0, 0.0), start_yaw_rad: float = 0.0) -> None:  # fmt: skip
         self.world = SimWorld(SceneConfig(g1_mjcf=g1_mjcf))
         self.executor = make_executor(executor, self.world, executor_params)
+        self.executor.reset(np.asarray(start_xy_m, dtype=float), float(start_yaw_rad))
         self._ctx = zmq.Context()
         self._sub = self._ctx.socket(zmq.SUB)
         self._sub.setsockopt(zmq.LINGER, 0)
@@ -52,6 +61,11 @@ class ExecutorProcess:
             self._sub.setsockopt(zmq.SUBSCRIBE, topic)
         self._sub.connect(f"tcp://{zmq_host}:{zmq_port}")
         self.state_pub = StatePublisher(f"tcp://*:{state_port}", context=self._ctx)
+        self._truth_pub = None
+        if truth_port is not None:
+            self._truth_pub = self._ctx.socket(zmq.PUB)
+            self._truth_pub.setsockopt(zmq.LINGER, 0)
+            self._truth_pub.bind(f"tcp://*:{truth_port}")
         self._camera_pub = None
         self._camera = None
         self._renderer = None  # made by the loop's thread: GL contexts are bound to the thread that made them
@@ -107,8 +121,10 @@ class ExecutorProcess:
         depth = r.render().astype(np.float32)
         r.disable_depth_rendering()
         intr = intrinsics_from_fovy(float(self.world.model.cam_fovy[cam]), rgb.shape[1], rgb.shape[0])
-        header = {"t_s": self.world.t_s, "width": rgb.shape[1], "height": rgb.shape[0], "fx": intr.fx, "fy": intr.fy,
-                  "cx": intr.cx, "cy": intr.cy, "T_world_camera": self.world.head_camera_pose().reshape(-1).tolist()}  # fmt: skip
+        from sim.sensors import CAMERA_STAMP_DELAY_S
+
+        header = {"t_s": self.world.t_s + CAMERA_STAMP_DELAY_S, "width": rgb.shape[1], "height": rgb.shape[0],
+                  "fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy}  # fmt: skip
         self._camera_pub.send_multipart([CAMERA_TOPIC, msgpack.packb(header), rgb.tobytes(), depth.tobytes()], copy=False)
 
     def run(self, duration_s: float | None = None) -> None:
@@ -132,6 +148,7 @@ class ExecutorProcess:
                 next_launch += self.launch_period_s
             self.world.step(steps, pre_step=self.executor.pre_step)
             self.state_pub.publish(self.executor.g1_debug_state())
+            self.publish_truth()
             if self.world.t_s >= next_camera:
                 self.publish_camera()
                 next_camera += self.camera_dt
@@ -139,8 +156,19 @@ class ExecutorProcess:
             if lag > 0:
                 time.sleep(lag)
 
+    def publish_truth(self) -> None:
+        """The simulator's true poses on the sim_truth topic (tests and benchmarks only)."""
+        if self._truth_pub is None:
+            return
+        w = self.world
+        body = {"t_s": w.t_s, "T_world_pelvis": w.base_pose().reshape(-1).tolist(),
+                "T_world_camera": w.head_camera_pose().reshape(-1).tolist()}  # fmt: skip
+        self._truth_pub.send(TRUTH_TOPIC + msgpack.packb(body), zmq.NOBLOCK)
+
     def close(self) -> None:
         self.state_pub.close()
+        if self._truth_pub is not None:
+            self._truth_pub.close(0)
         if self._camera_pub is not None:
             self._camera_pub.close(0)
         self._sub.close(0)
@@ -162,12 +190,17 @@ def main() -> None:
     parser.add_argument("--executor", default=DEFAULT_EXECUTOR, choices=EXECUTOR_KINDS,
                         help="sonic (SONIC-faithful, default) or ideal (the planner's own model, an upper bound)")
     parser.add_argument("--executor-params", default=None, help="sonic executor parameter file (calibrate-executor)")
+    parser.add_argument("--truth-port", type=int, default=None, help="publish the simulator's true poses here (tests)")
+    parser.add_argument("--start-x", type=float, default=0.0, help="start spot of the robot, court frame [m]")
+    parser.add_argument("--start-y", type=float, default=0.0, help="start spot of the robot, court frame [m]")
+    parser.add_argument("--start-yaw", type=float, default=0.0, help="heading at the start spot [rad]")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     proc = ExecutorProcess(zmq_host=args.zmq_host, zmq_port=args.zmq_port, state_port=args.state_port,
                            camera_port=None if args.no_camera else args.camera_port, preset=args.preset,
                            seed=args.seed, launch_period_s=args.launch_period, g1_mjcf=args.g1_model,
-                           executor=args.executor, executor_params=args.executor_params)  # fmt: skip
+                           executor=args.executor, executor_params=args.executor_params, truth_port=args.truth_port,
+                           start_xy_m=(args.start_x, args.start_y), start_yaw_rad=args.start_yaw)  # fmt: skip
     try:
         proc.run(args.duration)
     except KeyboardInterrupt:

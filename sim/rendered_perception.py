@@ -75,6 +75,9 @@ class RenderedPerception:
         self._pending: collections.deque = collections.deque()  # (available_at_s, frame)
         self.last_result: PerceptionResult | None = None
         self.frames = 0
+        # The pipeline's camera pose at a frame's stamp (RobotStateEstimator.T_world_camera; None: the world's true
+        # pose at capture). Frames are always rendered from the true pose.
+        self.camera_pose = None
 
     def reset(self) -> None:
         """New trial: no frames in flight, no track, the next ``measure`` captures at once."""
@@ -96,7 +99,13 @@ class RenderedPerception:
         measurement = None
         while self._pending and self._pending[0][0] <= t_s + 1e-9:
             _, frame = self._pending.popleft()
-            result = self.frontend.process(frame, frame.metadata["T_world_camera"])
+            if self.camera_pose is None:
+                T_world_camera = frame.metadata["T_world_camera"]
+            else:
+                from sim.sensors import CAMERA_STAMP_DELAY_S
+
+                T_world_camera = self.camera_pose(frame.t_s + CAMERA_STAMP_DELAY_S)
+            result = self.frontend.process(frame, T_world_camera)
             self.last_result = result
             if result.measurement is not None:
                 m = result.measurement

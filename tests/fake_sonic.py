@@ -21,11 +21,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def standing_state(base_pos_world=(-3.0, 2.0, 0.79)) -> dict:
-    """A plausible g1_debug map: upright, joints at zero, the pelvis away from the ready spot (the
-    planner then walks the robot back: a moving-mode stream to watch)."""
+def standing_state() -> dict:
+    """A plausible g1_debug map: upright, joints at zero, nothing moving. SONIC's map has no position: the
+    backend's estimator puts the robot at its configured start spot (G1BackendConfig.robot_state)."""
     return {"base_quat": [1.0, 0.0, 0.0, 0.0], "base_ang_vel": [0.0, 0.0, 0.0], "body_q": [0.0] * 29,
-            "body_dq": [0.0] * 29, "base_pos_world": list(base_pos_world)}  # fmt: skip
+            "body_dq": [0.0] * 29}  # fmt: skip
 
 
 class FakeSonicState:

@@ -8,7 +8,6 @@ from cyboracket_console.runtime.backends import (
     RobotBackend,
     SimBackend,
     SimBackendConfig,
-    pelvis_pose_from_state,
 )
 from pipeline.frames import matrix_to_quat_wxyz, rot_z
 from pipeline.sonic.safety import safe_hold_message
@@ -75,10 +74,3 @@ def test_clock_sync_recovers_the_offset_from_the_fastest_frame():
     assert t_local - (t_cap + offset) == pytest.approx(0.003, abs=0.002)
 
 
-def test_pelvis_pose_from_g1_debug():
-    q = matrix_to_quat_wxyz(rot_z(0.3))
-    T = pelvis_pose_from_state({"base_pos_world": [1.0, 2.0, 0.78]}, q)
-    np.testing.assert_allclose(T[:3, 3], [1.0, 2.0, 0.78])
-    np.testing.assert_allclose(T[:3, :3], rot_z(0.3), atol=1e-12)
-    T2 = pelvis_pose_from_state({}, q)  # SONIC publishes no position: the start pose
-    assert T2[2, 3] == pytest.approx(0.793)

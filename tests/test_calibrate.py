@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cyboracket_console.cli import main
-from cyboracket_console.commands.calibrate_executor import record_g1_debug, record_planner
+from cyboracket_console.commands.calibrate_executor import record_g1_debug, record_planner, record_pose_estimate
 from cyboracket_console.runtime.recording import SessionRecorder
 from pipeline.sonic.protocol import PlannerMessage, encode_planner
 from sim.executor_calibration import tracking_lag_s
@@ -52,7 +52,14 @@ def recording(tmp_path_factory):
         record_planner(rec, t, msg)
         world.step(10, pre_step=ex.pre_step)
         if k % 2 == 0:
-            record_g1_debug(rec, world.t_s, ex.g1_debug_state())
+            state = ex.g1_debug_state()
+            assert "base_pos_world" not in state  # g1_debug carries no position, as on the robot
+            record_g1_debug(rec, world.t_s, state)
+            # The envelope is fitted from the pose estimate the runtime records (/robot/state). This executor's
+            # legs slide (no planted feet for the leg odometry to follow), so the recording stands in the
+            # simulator's pelvis for a perfect estimate; the estimator's own accuracy is tested in
+            # tests/test_odometry.py and tests/test_robot_state.py.
+            record_pose_estimate(rec, world.t_s, world.base_pose())
         t_fine.append(world.t_s)
         q_fine.append(world.joint_q()[12:])
         qt_fine.append(ex.q_target[12:].copy())

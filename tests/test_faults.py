@@ -100,6 +100,7 @@ import math  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cyboracket_console.runtime.backends import G1Backend, G1BackendConfig  # noqa: E402
+from pipeline.estimation.robot_state import RobotStateConfig  # noqa: E402
 from pipeline.config import PipelineConfig, WatchdogConfig  # noqa: E402
 from tests.fake_sonic import FakeSonicState, PlannerTap, free_port, standing_state, wait_for  # noqa: E402
 
@@ -122,7 +123,8 @@ def g1_session(reach):
     """G1Backend against a fake SONIC state stream, running in real time, with a tap on its planner port."""
     planner, state = free_port(), free_port()
     sonic = FakeSonicState(state)
-    backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state),
+    start = RobotStateConfig(start_x_m=-3.0, start_y_m=2.0)  # the session starts away from the ready spot
+    backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state, robot_state=start),
                         camera_source=NoFramesCamera())  # fmt: skip
     tap = PlannerTap(planner)
     config = PipelineConfig(watchdog=WatchdogConfig(state_stale_s=0.5, camera_stale_s=0.25, grace_s=0.3))
@@ -186,6 +188,14 @@ class BrokenKinematics:
         if self.broken:
             raise ValueError("injected FK failure")
         return self._kin.T_pelvis_camera(q, mount)
+
+    def frame_pose(self, q, frame):
+        if self.broken:
+            raise ValueError("injected FK failure")
+        return self._kin.frame_pose(q, frame)
+
+    def __getattr__(self, name):  # the rest of the model as it is
+        return getattr(self._kin, name)
 
 
 def test_the_stop_path_survives_a_failing_robot_state(reach):

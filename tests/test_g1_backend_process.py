@@ -20,6 +20,7 @@ from cyboracket_console.runtime.loops import Runtime
 from cyboracket_console.runtime.snapshot import SessionState
 from pipeline.config import PipelineConfig, WatchdogConfig
 from pipeline.core import PipelineCore
+from pipeline.estimation.robot_state import RobotStateConfig
 
 pytestmark = pytest.mark.slow
 
@@ -54,18 +55,37 @@ def _wait(predicate, timeout_s):
 
 
 def test_g1_backend_against_the_simulator_process(tmp_path):
-    planner, state, camera = _free_port(), _free_port(), _free_port()
+    import msgpack
+    import zmq
+
+    planner, state, camera, truth = _free_port(), _free_port(), _free_port(), _free_port()
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    # The data path is under test: the robot starts on the ready spot (0, 0.6), which the backend's estimator is
+    # told is the session's start spot, and stands (the ideal executor's feet slide, so leg odometry could not
+    # follow it walking; the walking estimate is tested in tests/test_robot_state.py).
     proc = subprocess.Popen(
         [sys.executable, "-m", "sim.executor_process", "--zmq-host", "127.0.0.1", "--zmq-port", str(planner),
          "--state-port", str(state), "--camera-port", str(camera), "--launch-period", "0", "--duration", "60",
-         "--executor", "ideal"],  # the data path is under test: the ideal base settles at its ready pose in ~1 s
+         "--executor", "ideal", "--start-y", "0.6", "--truth-port", str(truth)],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )  # fmt: skip
     runtime = None
+    ctx = zmq.Context()
+    truth_sub = ctx.socket(zmq.SUB)
+    truth_sub.setsockopt(zmq.LINGER, 0)
+    truth_sub.setsockopt(zmq.SUBSCRIBE, b"sim_truth")
+    truth_sub.connect(f"tcp://127.0.0.1:{truth}")
+    latest_truth = {}
+
+    def poll_truth() -> dict:
+        while truth_sub.poll(0):
+            latest_truth.update(msgpack.unpackb(truth_sub.recv()[len(b"sim_truth"):]))
+        return latest_truth
+
     try:
         backend = G1Backend(G1BackendConfig(sonic_host="127.0.0.1", planner_port=planner, state_port=state, camera="zmq",
-                                            camera_endpoint=f"tcp://127.0.0.1:{camera}"))  # fmt: skip
+                                            camera_endpoint=f"tcp://127.0.0.1:{camera}",
+                                            robot_state=RobotStateConfig(start_y_m=0.6)))  # fmt: skip
         frontend = NoBallFrontend()
         # The simulator renders its camera in software on a shared CI core that may be loaded (load averages
         # of 10+ on 2 cores were seen): a starved process pauses for seconds. This test is about the data
@@ -90,22 +110,22 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
         assert snap.state == SessionState.RUNNING, snap.errors
         assert snap.metrics.counters.get("publish_errors", 0) == 0 and backend.bridge.stats().errors == 0
 
-        # Pinocchio FK of the measured joints puts the camera where the simulator rendered it from.
-        # Compared once the robot stands (it first walks to its ready position): while it walks,
-        # state and frame timestamps from two sockets cannot be matched to better than ~50 ms.
+        # The estimate (IMU attitude, leg kinematics over the flat floor, FK of the measured joints) puts the camera
+        # where the simulator rendered it from; the frame's header carries no pose, the truth comes on a side topic.
+        assert "T_world_camera" not in frontend.frames[-1][0].metadata and "T_world_camera_sim" not in frontend.frames[-1][0].metadata
+
         def settled() -> bool:
             recent = frontend.frames[-8:]
-            if len(recent) < 8:
-                return False
-            p = np.array([f.metadata["T_world_camera_sim"][:3, 3] for f, _ in recent])
             p_fk = np.array([T[:3, 3] for _, T in recent])
-            return bool(np.ptp(p, axis=0).max() < 0.003 and np.ptp(p_fk, axis=0).max() < 0.003)
+            return len(recent) == 8 and bool(np.ptp(p_fk, axis=0).max() < 0.003) and "T_world_camera" in poll_truth()
 
         assert _wait(settled, 60.0), "the simulated robot never stood still"
-        frame, T_fk = frontend.frames[-1]
-        T_sim = frame.metadata["T_world_camera_sim"]
-        np.testing.assert_allclose(T_fk[:3, 3], T_sim[:3, 3], atol=0.03)
-        np.testing.assert_allclose(T_fk[:3, :3], T_sim[:3, :3], atol=0.05)
+        _, T_est = frontend.frames[-1]
+        T_sim = np.asarray(poll_truth()["T_world_camera"]).reshape(4, 4)
+        np.testing.assert_allclose(T_est[:3, 3], T_sim[:3, 3], atol=0.03)
+        angle = np.degrees(np.arccos(np.clip((np.trace(T_est[:3, :3].T @ T_sim[:3, :3]) - 1) / 2, -1, 1)))
+        assert angle <= 0.5, angle
+        assert "base_pos_world" not in backend.state.latest().raw
 
         # Our planner bytes reached the deploy: it reports the VR targets we stream.
         sent = backend.bridge.target.vr_position
@@ -118,11 +138,19 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
         assert _wait(lambda: runtime.snapshot().state == SessionState.FAULT, 60.0)  # state_stale_s after the kill
         assert any("robot state stale" in e for e in runtime.snapshot().errors)
     finally:
+        truth_sub.close(0)
+        ctx.term()
         if runtime is not None:
             runtime.close()
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
+    # The session recording has the g1_debug stream the estimate came from (calibrate-executor reads it).
+    from cyboracket_console.runtime.recording import load_session
+
+    debug = list(load_session(tmp_path / "g1.mcap").messages("/sonic/g1_debug"))
+    assert len(debug) > 20 and {"base_quat", "base_ang_vel", "body_q", "body_dq"} <= set(debug[-1].data)
+    assert "base_pos_world" not in debug[-1].data
 
 
 def test_the_console_runtime_plans_from_the_g1_cameras_rendered_frames(tmp_path):

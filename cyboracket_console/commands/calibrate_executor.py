@@ -1,20 +1,22 @@
 """`cyboracket calibrate-executor LOG.mcap`: fit the sonic executor's base response and arm lag from a recording.
 
 The recording needs the ``/sonic/planner`` channel (the commands our bridge sent) and ``/sonic/g1_debug``
-(SONIC's state map: ``base_trans_target``, ``body_q``, ``body_q_target``; ``base_pos_world`` where a
-measured base path exists). The fitted parameter set is written as JSON that ``--executor-params``
-of eval, run, console and sim.executor_process load.
+(SONIC's state map: ``base_trans_target``, ``body_q``, ``body_q_target``); the G1's envelope is fitted
+where it also has ``/robot/state`` (the pipeline's pelvis estimate: leg odometry over g1_debug, as the
+runtime records it; SONIC publishes no measured position). The fitted parameter set is written as JSON
+that ``--executor-params`` of eval, run, console and sim.executor_process load.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 G1_DEBUG_TOPIC = "/sonic/g1_debug"
 PLANNER_TOPIC = "/sonic/planner"
-G1_DEBUG_FIELDS = ("base_trans_target", "base_quat_target", "base_quat", "body_q", "body_q_target", "base_pos_world")
+ROBOT_STATE_TOPIC = "/robot/state"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,8 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="fit the sonic executor's base response and arm tracking lag from a recording (commands + g1_debug)",
         description=(
             "Replays the recorded planner commands through the SONIC base model and fits its lag, root spring and "
-            "speed bands to g1_debug's base_trans_target; the G1's acceleration envelope and speed cap from a measured "
-            "base path where the recording has one; the arm tracking lag from body_q against body_q_target. Writes "
+            "speed bands to g1_debug's base_trans_target; the G1's acceleration envelope and speed cap from the "
+            "recorded pose estimate (/robot/state) where the recording has one; the arm tracking lag from body_q against body_q_target. Writes "
             "a parameter file for --executor-params."
         ),
     )
@@ -53,9 +55,34 @@ def debug_from_recording(recording) -> list[dict]:
     return [{"t_s": m.t_s, **m.data} for m in recording.messages(G1_DEBUG_TOPIC)]
 
 
+def measured_path_from_recording(recording):
+    """(t_s (n,), p_xy (n, 2), yaw (n,)) of the recorded pelvis estimate (``/robot/state``), or None without one."""
+    import numpy as np
+
+    rows = []
+    for m in recording.messages(ROBOT_STATE_TOPIC):
+        T = np.asarray(m.data.get("T_world_pelvis") or [], dtype=float).reshape(-1)
+        if T.size == 16 and np.all(np.isfinite(T)):
+            T = T.reshape(4, 4)
+            rows.append((m.t_s, T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])))
+    if not rows:
+        return None
+    a = np.array(rows)
+    return a[:, 0], a[:, 1:3], a[:, 3]
+
+
 def record_g1_debug(recorder, t_s: float, state: dict) -> None:
-    """Write the calibration's g1_debug fields of a state map to a SessionRecorder."""
-    recorder.write(G1_DEBUG_TOPIC, t_s, {k: state[k] for k in G1_DEBUG_FIELDS if k in state})
+    """Write the recorded g1_debug fields of a state map to a SessionRecorder (as the runtime does)."""
+    from cyboracket_console.runtime.recording import g1_debug_payload
+
+    recorder.write(G1_DEBUG_TOPIC, t_s, g1_debug_payload(state))
+
+
+def record_pose_estimate(recorder, t_s: float, T_world_pelvis) -> None:
+    """Write a pelvis pose estimate (4, 4) as the runtime's ``/robot/state`` carries it."""
+    import numpy as np
+
+    recorder.write(ROBOT_STATE_TOPIC, t_s, {"T_world_pelvis": np.asarray(T_world_pelvis, dtype=float)})
 
 
 def record_planner(recorder, t_s: float, msg) -> None:
@@ -72,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         recording = load_session(args.log)
         result = calibrate(messages_from_recording(recording), debug_from_recording(recording),
-                           max_iterations=args.max_iterations)  # fmt: skip
+                           max_iterations=args.max_iterations, measured_path=measured_path_from_recording(recording))  # fmt: skip
     except (RecordingError, CalibrationError, KeyError) as exc:
         print(f"error: cannot calibrate from {args.log}: {exc}", file=sys.stderr)
         return 2

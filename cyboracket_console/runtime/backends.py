@@ -4,8 +4,15 @@ The runtime only calls ``RobotBackend`` methods. ``SimBackend`` owns a SimWorld 
 SONIC stand-in executor in this process, advanced by the runtime (lockstep or paced to wall
 time), with the ball machine and the referee. ``G1Backend`` talks to SONIC's deploy exactly as
 on the robot: SonicBridge PUB (planner/command on :5556), StateSubscriber on g1_debug (:5557),
-a CameraSource (RealSense, or the simulator's camera stream), and Pinocchio forward kinematics
-of the measured joints for the head-camera pose.
+a CameraSource (RealSense, or the simulator's camera stream).
+
+Both hand the runtime the pipeline's own estimate of the robot's pose, never the world's truth:
+pipeline.estimation.robot_state.RobotStateEstimator (IMU attitude + leg odometry over the planted feet from
+g1_debug's base_quat, base_ang_vel, body_q and body_dq; the head camera at each frame's stamp from it and the
+forward kinematics of the measured joints), started at the session's start spot (``re_anchor`` moves it).
+The simulation renders or measures the ball from the true camera pose and gives the pipeline the estimated
+one. Only an executor whose feet slide (``--executor ideal``, the upper bound; ``plants_feet`` False) keeps
+the simulation's true poses.
 """
 from __future__ import annotations
 
@@ -19,7 +26,8 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from pipeline.config import PipelineConfig
-from pipeline.frames import make_transform, quat_wxyz_to_matrix
+from pipeline.estimation.robot_state import RobotStateConfig, RobotStateError, RobotStateEstimator
+from pipeline.frames import make_transform
 from pipeline.perception.geometry import CameraIntrinsics
 from pipeline.sonic.protocol import PlannerMessage, encode_planner
 from pipeline.sonic.safety import safe_hold_message
@@ -29,7 +37,6 @@ from pipeline.sources.base import CameraSource, RgbdFrame
 log = logging.getLogger(__name__)
 
 PERCEPTION_MODES = ("truth", "noisy", "rendered")
-NOMINAL_PELVIS_HEIGHT_M = 0.793
 
 
 class BackendError(RuntimeError):
@@ -45,6 +52,7 @@ class RobotSample:
     T_world_pelvis: np.ndarray
     T_world_camera: np.ndarray
     T_world_racket: np.ndarray | None = None
+    g1_debug: dict | None = None  # the g1_debug map the estimate came from (recorded as /sonic/g1_debug)
 
 
 @dataclass(frozen=True)
@@ -184,6 +192,12 @@ class SimBackend:
                                                    camera_intrinsics=cam.intrinsics))  # fmt: skip
         self.executor = executor or make_executor(config.executor, self.world, config.executor_params)
         self.kinematics = self.executor.kin
+        from sim.evaluation import robot_state_estimator
+
+        # The pipeline's pose estimate from the executor's g1_debug (None for an executor whose feet slide).
+        self.estimator: RobotStateEstimator | None = robot_state_estimator(self.world, self.executor, cam.mount)
+        self._next_state_s = 0.0
+        self._last_g1_debug: dict | None = None
         self._meas_config = SimMeasurementConfig(
             mode="truth" if config.perception == "truth" else "noisy", rate_hz=cam.rate_hz,
             latency_s=config.camera_latency_s, pixel_sigma_px=config.pixel_sigma_px, intrinsics=cam.intrinsics,
@@ -211,6 +225,7 @@ class SimBackend:
         self._plan_valid = self._swing_active = False
         self._last_publish_s = -math.inf
         self._started = False
+        self._publish_state_if_due()
 
     # --- clock and control ----------------------------------------------------------------------
     def now_s(self) -> float:
@@ -224,13 +239,51 @@ class SimBackend:
         n = int(round((t_s - w.t_s) / w.timestep_s))
         while n > 0:
             self._fire_due_launches()
-            to_frame = int(math.ceil((self._next_frame_s - w.t_s) / w.timestep_s - 1e-6))
-            chunk = max(1, min(n, to_frame)) if to_frame > 0 else 1
+            due = min(self._next_frame_s, self._next_state_s)
+            to_due = int(math.ceil((due - w.t_s) / w.timestep_s - 1e-6))
+            chunk = max(1, min(n, to_due)) if to_due > 0 else 1
             contacts = w.step(chunk, pre_step=self.executor.pre_step)
             n -= chunk
+            self._publish_state_if_due()
             self._capture_if_due()
             self._referee_observe(contacts)
         self._deliver_ready()
+
+    def _publish_state_if_due(self) -> None:
+        """The executor's g1_debug at SONIC's 50 Hz, into the pipeline's estimator."""
+        from sim.evaluation import G1_DEBUG_PERIOD_S
+
+        t = self.world.t_s
+        if t + 1e-9 < self._next_state_s:
+            return
+        self._next_state_s = t + G1_DEBUG_PERIOD_S
+        self._last_g1_debug = self.executor.g1_debug_state()
+        if self.estimator is not None:
+            self.estimator.update(self._last_g1_debug, t)
+
+    def _sample_if_anchored(self) -> None:
+        """Right after a (re-)anchor the estimator has no sample: take one now rather than wait for the next tick."""
+        if self.estimator is not None and self.estimator.latest is None:
+            self._next_state_s = self.world.t_s
+            self._publish_state_if_due()
+
+    def re_anchor(self, T_world_pelvis: np.ndarray) -> None:
+        """Operator re-anchor: the estimate restarts at ``T_world_pelvis`` (4, 4) from the next g1_debug sample."""
+        if self.estimator is not None:
+            self.estimator.re_anchor(T_world_pelvis)
+            self._sample_if_anchored()
+
+    def _camera_pose_for_pipeline(self, t_s: float, T_world_camera_true: np.ndarray) -> tuple[float, np.ndarray]:
+        """(capture time, T_world_camera) as the pipeline has them for a frame exposed at t_s: the frame's stamp
+        and the estimator's pose there (the truth for an executor whose feet slide)."""
+        if self.estimator is None:
+            return t_s, T_world_camera_true
+        from sim.sensors import CAMERA_STAMP_DELAY_S
+
+        self._sample_if_anchored()
+
+        stamp = t_s + CAMERA_STAMP_DELAY_S
+        return stamp + self.estimator.config.odometry.camera_time_offset_s, self.estimator.T_world_camera(stamp)
 
     def _capture_if_due(self) -> None:
         w = self.world
@@ -239,18 +292,19 @@ class SimBackend:
         self._next_frame_s += self._camera_period
         t = w.t_s
         p_ball, _ = w.ball_state()
-        T_wc = w.head_camera_pose()
+        T_wc = w.head_camera_pose()  # the world renders / measures from the true pose
+        t_cap, T_est = self._camera_pose_for_pipeline(t, T_wc)  # the pipeline back-projects with its estimate
+        arrival = t + self.config.camera_latency_s
         if self._camera is not None:
             frame = self._camera.capture(w.data, {"truth_world": p_ball})
-            sample = CameraSample(t_s=t, t_arrival_s=t + self.config.camera_latency_s, frame_id=frame.frame_id,
-                                  frame=frame, T_world_camera=T_wc, truth_world=p_ball)  # fmt: skip
+            sample = CameraSample(t_s=t_cap, t_arrival_s=arrival, frame_id=frame.frame_id, frame=frame,
+                                  T_world_camera=T_est, truth_world=p_ball)  # fmt: skip
         else:
             from sim.evaluation import measure_ball
 
-            meas = measure_ball(p_ball, T_wc, self._meas_config, self._rng)
-            sample = CameraSample(t_s=t, t_arrival_s=t + self.config.camera_latency_s, frame_id=self._frame_id,
-                                  measurement=meas, T_world_camera=T_wc, truth_world=p_ball,
-                                  visible=meas is not None)  # fmt: skip
+            meas = measure_ball(p_ball, T_wc, self._meas_config, self._rng, T_est)
+            sample = CameraSample(t_s=t_cap, t_arrival_s=arrival, frame_id=self._frame_id, measurement=meas,
+                                  T_world_camera=T_est, truth_world=p_ball, visible=meas is not None)  # fmt: skip
         self._frame_id += 1
         self._pending.append(sample)
 
@@ -267,8 +321,14 @@ class SimBackend:
 
             gid = mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_GEOM, w.info.racket_geoms[0])
             racket = make_transform(w.data.geom_xmat[gid].reshape(3, 3).copy(), w.data.geom_xpos[gid].copy())
-        return RobotSample(t_s=w.t_s, q_joints=w.joint_q(), T_world_pelvis=w.base_pose(),
-                           T_world_camera=w.head_camera_pose(), T_world_racket=racket)  # fmt: skip
+        self._sample_if_anchored()
+        est = None if self.estimator is None else self.estimator.latest
+        if est is None:  # an executor whose feet slide: the simulation's true poses (the upper bound)
+            return RobotSample(t_s=w.t_s, q_joints=w.joint_q(), T_world_pelvis=w.base_pose(),
+                               T_world_camera=w.head_camera_pose(), T_world_racket=racket, g1_debug=self._last_g1_debug)  # fmt: skip
+        return RobotSample(t_s=w.t_s, q_joints=est.q_joints.copy(), T_world_pelvis=est.T_world_pelvis.copy(),
+                           T_world_camera=self.estimator.T_world_camera(est.t_s), T_world_racket=racket,
+                           g1_debug=self._last_g1_debug)  # fmt: skip
 
     @property
     def delivers_frames(self) -> bool:
@@ -284,7 +344,7 @@ class SimBackend:
         self._last_publish_s = self.world.t_s
 
     def safe_stop(self) -> None:
-        facing = self.world.base_pose()[:3, 0]
+        facing = self.robot_state().T_world_pelvis[:3, 0]
         self.executor.receive(encode_planner(safe_hold_message(facing)), self.world.t_s)
         self._last_publish_s = self.world.t_s
         self._started = False
@@ -386,6 +446,9 @@ class SimBackend:
         w = self.world
         if self.config.reset_between_trials:
             self.executor.reset()  # robot back at the start pose; the clock keeps running
+            if self.estimator is not None:  # ... which is the estimator's start spot
+                self.estimator.reset()
+                self._sample_if_anchored()
         w.set_ball(launch.p_world, launch.v_world)
         self._referee = OnlineReferee(w.info.racket_geoms, w.info.net_geoms, w.floor_geom, w.base_pose()[:3, 3],
                                       radius_m=w.config.ball.radius_m)  # fmt: skip
@@ -421,8 +484,8 @@ class SimBackend:
 class ZmqRgbdSource:
     """CameraSource for the simulator's camera stream (sim.executor_process, topic ``head_rgbd``).
 
-    Multipart [topic, msgpack header, rgb (h, w, 3) u8, depth (h, w) f32]; the header holds t_s,
-    width, height, fx, fy, cx, cy and T_world_camera (16 floats, row major).
+    Multipart [topic, msgpack header, rgb (h, w, 3) u8, depth (h, w) f32]; the header holds t_s (the frame's
+    stamp), width, height, fx, fy, cx, cy: what a RealSense gives, no camera pose.
     """
 
     def __init__(self, endpoint: str, topic: bytes = b"head_rgbd", intrinsics: CameraIntrinsics | None = None) -> None:
@@ -471,7 +534,6 @@ class ZmqRgbdSource:
             intr = CameraIntrinsics(fx=h["fx"], fy=h["fy"], cx=h["cx"], cy=h["cy"], width=w, height=ht)
             rgb = np.frombuffer(rgb_b, dtype=np.uint8).reshape(ht, w, 3)
             depth = np.frombuffer(depth_b, dtype=np.float32).reshape(ht, w)
-            T = np.asarray(h.get("T_world_camera", np.eye(4).ravel()), dtype=float).reshape(4, 4)
         except (ValueError, KeyError, TypeError, AttributeError, msgpack.UnpackException) as exc:
             self.decode_errors += 1
             self._log_drop("dropped a malformed camera message (%d so far): %s", self.decode_errors, exc)
@@ -479,7 +541,7 @@ class ZmqRgbdSource:
         self._intrinsics = intr
         self._frame_id += 1
         return RgbdFrame(t_s=t_s, rgb=rgb, depth_m=depth, intrinsics=intr, frame_id=self._frame_id,
-                         metadata={"source": "zmq", "T_world_camera_sim": T})  # fmt: skip
+                         metadata={"source": "zmq"})  # fmt: skip
 
     def stop(self) -> None:
         if self._sock is not None:
@@ -514,6 +576,8 @@ class G1BackendConfig:
     sonic_host: host of SONIC's deploy (its g1_debug PUB); planner_port: port our bridge binds;
     state_port: SONIC's g1_debug port; camera: "realsense" or "zmq" (simulator stream);
     camera_endpoint: ZMQ endpoint of the simulator's camera stream; g1_mjcf: model for FK (None: resolve)
+    robot_state: the pose estimator's settings, with the session's start spot (the robot is put there before
+        Start; ``G1Backend.re_anchor`` moves it) and the camera-to-IMU offset
     """
 
     sonic_host: str = "localhost"
@@ -522,22 +586,11 @@ class G1BackendConfig:
     camera: str = "realsense"
     camera_endpoint: str = "tcp://localhost:5558"
     g1_mjcf: str | None = None
-
-
-def pelvis_pose_from_state(raw: dict, base_quat_wxyz: np.ndarray) -> np.ndarray:
-    """T_world_pelvis from g1_debug: orientation from base_quat; position from the simulator's
-    ``base_pos_world`` when present, else SONIC's ``base_trans_target`` (SONIC publishes no odometry:
-    on the robot, plug a localisation source in here), else the start pose."""
-    R = quat_wxyz_to_matrix(np.asarray(base_quat_wxyz, dtype=float))
-    for key in ("base_pos_world", "base_trans_target"):
-        p = raw.get(key)
-        if p is not None and len(p) == 3 and all(math.isfinite(float(v)) for v in p):
-            return make_transform(R, np.asarray(p, dtype=float))
-    return make_transform(R, np.array([0.0, 0.0, NOMINAL_PELVIS_HEIGHT_M]))
+    robot_state: RobotStateConfig = RobotStateConfig()
 
 
 class G1Backend:
-    """SONIC bridge + g1_debug subscriber + camera source + Pinocchio FK, on time.monotonic()."""
+    """SONIC bridge + g1_debug subscriber + camera source + the robot-state estimator, on time.monotonic()."""
 
     name = "g1"
     simulated = False
@@ -558,6 +611,7 @@ class G1Backend:
 
             kinematics = G1Kinematics.from_mjcf(resolve_g1_mjcf(config.g1_mjcf).path)
         self.kinematics = kinematics
+        self.estimator = RobotStateEstimator(kinematics, self._mount, config.robot_state)
         bridge_cfg = dataclasses.replace(pipeline_config.sonic.bridge, endpoint=f"tcp://*:{config.planner_port}")
         self.bridge = SonicBridge(bridge_cfg)
         self._history: deque[RobotSample] = deque(maxlen=128)  # recent robot states, for frame timing
@@ -606,17 +660,17 @@ class G1Backend:
         if self._last_bad_t_s == st.t_s:
             return self._history[-1] if self._history else None
         try:
-            q = np.asarray(st.body_q, dtype=float)
-            T_wp = pelvis_pose_from_state(st.raw, st.base_quat_wxyz)
-            T_wc = T_wp @ self.kinematics.T_pelvis_camera(q, self._mount)
+            est = self.estimator.update(st.raw, st.t_s)
+            q, T_wp = est.q_joints, est.T_world_pelvis
+            T_wc = self.estimator.T_world_camera(st.t_s)
             if not (np.all(np.isfinite(T_wp)) and np.all(np.isfinite(T_wc))):
-                raise ValueError("forward kinematics gave a non-finite pose")
+                raise ValueError("the pose estimate is not finite")
         except Exception as exc:  # noqa: BLE001  (a bad state must not break the command loop or the stop path)
             self._last_bad_t_s = st.t_s
             self.state_errors += 1
             self._log_state_error("robot state unusable (%d so far): %r", self.state_errors, exc)
             return self._history[-1] if self._history else None
-        sample = RobotSample(t_s=st.t_s, q_joints=q.copy(), T_world_pelvis=T_wp, T_world_camera=T_wc)
+        sample = RobotSample(t_s=st.t_s, q_joints=q.copy(), T_world_pelvis=T_wp, T_world_camera=T_wc, g1_debug=st.raw)
         self._history.append(sample)
         self._facing_world = T_wp[:3, 0].copy()
         return sample
@@ -629,11 +683,18 @@ class G1Backend:
         last = self._history[-1] if self._history else None
         return math.inf if last is None else time.monotonic() - last.t_s
 
-    def _state_near(self, t_s: float) -> RobotSample | None:
-        """The recorded robot state closest in time to t_s (local clock): a frame's camera pose is
-        the one at its capture, not at its processing, or a walking robot smears the measurement."""
+    def re_anchor(self, T_world_pelvis: np.ndarray) -> None:
+        """Operator re-anchor: the robot stands at ``T_world_pelvis`` (4, 4); the estimate restarts there."""
+        self.estimator.re_anchor(T_world_pelvis)
+
+    def _camera_pose_at(self, t_s: float) -> np.ndarray | None:
+        """The estimator's camera pose at a frame's stamp t_s (local clock): the pose at its exposure, not at its
+        processing, or a walking robot smears the measurement. None before the first state."""
         self.robot_state()
-        return min(self._history, key=lambda s: abs(s.t_s - t_s)) if self._history else None
+        try:
+            return self.estimator.T_world_camera(t_s)
+        except RobotStateError:
+            return None
 
     def poll_camera(self) -> list[CameraSample]:
         out = []
@@ -643,8 +704,7 @@ class G1Backend:
                 break
             arrival = time.monotonic()
             t_local = self._clock.to_local(frame.t_s, arrival)
-            robot = self._state_near(t_local)
-            T_wc = robot.T_world_camera if robot is not None else None
+            T_wc = self._camera_pose_at(t_local)
             out.append(CameraSample(t_s=t_local, t_arrival_s=arrival, frame_id=frame.frame_id, frame=frame,
                                     T_world_camera=T_wc))  # fmt: skip
         return out

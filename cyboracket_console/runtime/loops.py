@@ -34,7 +34,7 @@ from cyboracket_console.runtime.backends import BackendError, RobotBackend, Robo
 from cyboracket_console.runtime.faults import FaultInjector
 from cyboracket_console.runtime.metrics import MetricsTracker
 from pipeline.core import PipelineCore
-from cyboracket_console.runtime.recording import SessionRecorder
+from cyboracket_console.runtime.recording import SessionRecorder, g1_debug_payload
 from cyboracket_console.runtime.snapshot import LoopMetrics, SessionState, Snapshot
 from cyboracket_console.runtime.snapshot_builder import SnapshotBuilder
 from cyboracket_console.runtime.watchdog import Watchdog
@@ -103,6 +103,7 @@ class Runtime:
         self._last_fault_reason: str | None = None
         self._robot: RobotSample | None = None
         self._robot_t_s = -math.inf
+        self._recorded_g1_debug = None
         self._last_publish_s = -math.inf
         self._pending_latency: list[tuple[float, float]] = []  # (arrival on clock, perf_counter at poll)
         self.builder = SnapshotBuilder(self)
@@ -360,6 +361,10 @@ class Runtime:
         if self._robot is not None and t >= self._next_record["robot"]:
             self._next_record["robot"] = t + self._record_periods["robot"]
             self._record("/robot/state", t, P.robot_payload(self._robot))
+        debug = getattr(self._robot, "g1_debug", None)
+        if debug is not None and debug is not self._recorded_g1_debug:  # each g1_debug sample once, as it came
+            self._recorded_g1_debug = debug
+            self._record("/sonic/g1_debug", self._robot.t_s, g1_debug_payload(debug))
 
     def _command(self, t: float) -> None:
         self.faults.raise_in("command")

@@ -84,8 +84,8 @@ CHANNELS: dict[str, tuple[str, dict]] = {
         "cyboracket.PlannerMessage", mode={"type": "integer"}, movement=_VEC, facing=_VEC, speed=_NUM, height=_NUM,
         vr_position=_VEC, vr_orientation=_VEC, frame_t_s=_NUM, latency_ms=_NUM)),
     "/sonic/g1_debug": ("cyboracket.G1Debug", _schema(
-        "cyboracket.G1Debug", base_trans_target=_VEC, base_quat_target=_VEC, base_quat=_VEC, body_q=_VEC,
-        body_q_target=_VEC, base_pos_world=_VEC)),
+        "cyboracket.G1Debug", base_trans_target=_VEC, base_quat_target=_VEC, base_quat=_VEC, base_ang_vel=_VEC,
+        body_q=_VEC, body_dq=_VEC, body_q_target=_VEC)),
     "/robot/state": ("cyboracket.RobotState", _schema(
         "cyboracket.RobotState", q_joints=_VEC, T_world_pelvis=_VEC, T_world_camera=_VEC)),
     "/metrics": ("cyboracket.LoopMetrics", _schema(
@@ -96,6 +96,15 @@ CHANNELS: dict[str, tuple[str, dict]] = {
         returned={"type": "boolean"}, reason={"type": ["string", "null"]}, launch=_OBJ)),
     "/session": ("cyboracket.SessionEvent", _schema("cyboracket.SessionEvent", event=_STR, state=_STR, detail=_STR)),
 }  # fmt: skip
+
+
+# The g1_debug fields a session records (SONIC's names): the pose estimator's inputs and what calibrate-executor fits.
+G1_DEBUG_FIELDS = ("base_trans_target", "base_quat_target", "base_quat", "base_ang_vel", "body_q", "body_dq", "body_q_target")
+
+
+def g1_debug_payload(state: dict) -> dict:
+    """The recorded part of a g1_debug map (G1_DEBUG_FIELDS that it has)."""
+    return {k: state[k] for k in G1_DEBUG_FIELDS if k in state}
 
 
 class RecordingError(RuntimeError):

@@ -9,7 +9,9 @@ no position: ``base_trans_measured`` is a constant and ``base_trans_target`` is 
   joints). A foot enters contact when it is (within ``contact_height_m``) the lowest and its world velocity
   implied by the joint rates and the gyro agrees with the other contact's; its anchor is set from the
   current estimate then, so the estimate never jumps. Drift comes only from the IMU's heading error and
-  from the brief slip of a foot around touchdown and lift-off.
+  from the brief slip of a foot around touchdown and lift-off. The court is flat: an anchor's height is the
+  floor's (``ground_height_m``), so the pelvis and camera heights come from the leg kinematics, not from the
+  start pose, and do not drift.
 - Camera: T_world_pelvis at the camera's exposure time (timestamp plus the camera-to-IMU offset),
   interpolated between IMU ticks, times the FK of the measured joints to the camera mount.
 """
@@ -45,6 +47,8 @@ class OdometryConfig:
     camera_time_offset_s: t_exposure = t_camera_stamp + this, on the IMU's clock [s] (a calibrated figure:
         the RealSense's stamp vs the exposure's middle, plus the clock offset to the robot)
     history_s: how much pose history the camera lookup keeps [s]
+    ground_height_m: height of the flat floor the feet stand on [m] (a tennis court: 0 in the court frame);
+        None: anchors keep the height of the estimate (uneven ground)
     """
 
     p_ankle_contact_m: tuple[float, float, float] = (0.035, 0.0, -0.035)
@@ -53,6 +57,7 @@ class OdometryConfig:
     leave_speed_mps: float = 0.12
     camera_time_offset_s: float = 0.0
     history_s: float = 0.5
+    ground_height_m: float | None = 0.0
 
 
 class OdometryEstimate(NamedTuple):
@@ -159,7 +164,10 @@ class LegOdometry:
             if side not in contacts:
                 self._anchors[side] = None
             elif self._anchors[side] is None:
-                self._anchors[side] = self._p + R @ legs[side]
+                anchor = self._p + R @ legs[side]
+                if self.config.ground_height_m is not None:
+                    anchor[2] = self.config.ground_height_m
+                self._anchors[side] = anchor
         self._t = t_s
         self._history.append(_Sample(t_s, R, self._p.copy(), q.copy(), omega.copy(), dq.copy()))
         while self._history and self._history[0].t_s < t_s - self.config.history_s:
