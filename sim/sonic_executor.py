@@ -6,8 +6,14 @@ and differs from it where a G1 under SONIC differs:
 - Base: 10 Hz replanning, 2-frame look-ahead, 160 ms cross-fade, SONIC's root and heading springs,
   SONIC's gamepad speed bands, the G1's 2 m/s cap, acceleration envelope and yaw limits, seeded
   timing jitter. ``height`` counts only in squat/kneel modes; walking and running keep SONIC's
-  standing height. The legs still hold the stand-in's symmetric stance (stepping legs are a
-  separate module).
+  standing height.
+- Legs: SONIC's root reference drives the stepping gait (sim.gait): footsteps, a LIPM/DCM centre of
+  mass, swing feet and leg IK. Each physics step the pelvis pose (bob, sway, lean) and the 12 leg
+  joints are the gait's, written kinematically; a stance foot stays where it landed (world FK of the
+  MuJoCo model), and the head camera rides on that pelvis.
+- Falls: sim.feasibility.FeasibilityMonitor follows the whole-body motion (racket included); when its
+  ZMP stays outside the support polygon too long, ``fell`` latches (the trial ends with outcome
+  ``fell``, sim.referee). The robot is not made to topple: the latch is the outcome.
 - Arms and waist: SONIC's PD gains (armature x (2 pi 10 Hz)^2, damping ratio 2), per-motor
   torque-speed curves, the joint reference limited to the motors' no-load speeds. The policy's
   50 Hz targets lead the joint (SONIC's policy is trained to track with these soft gains); that lead
@@ -25,10 +31,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.frames import matrix_to_quat_wxyz, rot_z
+from pipeline.frames import matrix_to_quat_wxyz, rot_z, so3_log
 from pipeline.kinematics.g1 import G1Kinematics, IkConfig
 from pipeline.sonic.protocol import PlannerMessage
 from sim.executor import ExecutorConfig, WholeBodyExecutor
+from sim.feasibility import FeasibilityConfig, FeasibilityMonitor, FeasibilityState
+from sim.gait import LEG_JOINT_NAMES, BaseReference, GaitConfig, GaitGenerator, GaitState
 from sim.scene import UPPER_BODY_JOINTS
 from sim.sonic_arms import TorqueSpeedLimiter, configure_servos, motor_for_joint
 from sim.sonic_base import SonicBase, SonicBaseConfig
@@ -53,10 +61,16 @@ class SonicExecutorConfig:
     """base: SONIC's base response (sim.sonic_base.SonicBaseConfig, every default sourced there);
     upper_body: IK, reference hold and feed-forward of the waist and arms (sim.executor.ExecutorConfig; its
         latency and base fields are unused here); torque_feedforward on by default: the policy's lead
+    gait: the stepping legs (sim.gait.GaitConfig, every default sourced there)
+    feasibility: the fall criterion (sim.feasibility.FeasibilityConfig, sourced there)
+    feasibility_every: the fall monitor sees every n-th physics step [-] (1: every 1 ms step)
     """
 
     base: SonicBaseConfig = field(default_factory=SonicBaseConfig)
     upper_body: ExecutorConfig = field(default_factory=_upper_body_defaults)
+    gait: GaitConfig = field(default_factory=GaitConfig)
+    feasibility: FeasibilityConfig = field(default_factory=FeasibilityConfig)
+    feasibility_every: int = 2
 
 
 class SonicExecutor(WholeBodyExecutor):
@@ -80,13 +94,46 @@ class SonicExecutor(WholeBodyExecutor):
         m.dof_armature[base_dof : base_dof + 6] = BASE_DOF_ARMATURE
         self.motors = motors
         self._limiter = TorqueSpeedLimiter(jnt, m.jnt_dofadr[jnt], motors)
+        kinematics = kinematics or G1Kinematics.from_mjcf(world.info.g1_path)
+        self.gait = GaitGenerator(kinematics, self.sonic_config.gait)
+        self.monitor = FeasibilityMonitor(kinematics, self.sonic_config.feasibility, self.gait.foot)
+        self._leg_q = np.array([world.joint_names.index(n) for n in LEG_JOINT_NAMES])
+        self.gait_state: GaitState | None = None
+        self.feasibility_state: FeasibilityState | None = None
+        self._gait_reset_pending = True
         super().__init__(world, self.sonic_config.upper_body, kinematics)  # reads the new gains
         self._ref_speed = np.full(len(world.joint_names), np.inf)
         self._ref_speed[self._upper] = [mo.no_load_speed_radps for mo in motors]
 
     def reset(self, p_world_base_xy: np.ndarray | None = None, yaw_rad: float = 0.0) -> None:
         self.base.reset(p_world_base_xy, yaw_rad, t_s=self.world.t_s)
+        self.monitor.reset()
+        self._gait_reset_pending = True  # the gait stands up under the new base at the next write
+        self._monitor_count = 0
         super().reset(p_world_base_xy, yaw_rad)
+
+    @property
+    def fell(self) -> bool:
+        """The fall criterion fired since the last reset (latched)."""
+        return self.monitor.fell
+
+    @property
+    def fall_time_s(self) -> float | None:
+        return self.monitor.fall_time_s
+
+    def footsteps(self) -> dict:
+        """Planted and planned feet for display: ``planted`` [(side, (x, y, z), yaw)], ``planned`` [(side, (x, y, z))],
+        ``swing`` (side or None), world frame [m, rad]."""
+        st = self.gait_state
+        if st is None:
+            return {"planted": [], "planned": [], "swing": None}
+        planted = []
+        for side, T in (("left", st.T_world_left_foot), ("right", st.T_world_right_foot)):
+            if st.stance in ("double", side):
+                planted.append((side, tuple(float(x) for x in T[:3, 3]), float(math.atan2(T[1, 0], T[0, 0]))))
+        planned = [(side, tuple(float(x) for x in p)) for side, p in st.footholds]
+        swing = None if st.stance == "double" else ("right" if st.stance == "left" else "left")
+        return {"planted": planted, "planned": planned, "swing": swing}
 
     def receive_message(self, msg: PlannerMessage, t_s: float) -> None:
         """The planner thread and the policy both read the latest message."""
@@ -121,6 +168,41 @@ class SonicExecutor(WholeBodyExecutor):
             self._t_ik_s = t
         self._limiter.apply(world.model, world.data)
         world.data.ctrl[self._act] = self._servo_targets(world, t, period)
+        self._monitor_count += 1
+        if self._monitor_count >= self.sonic_config.feasibility_every and self.gait_state is not None:
+            self._monitor_count = 0
+            st = self.gait_state
+            if not self.monitor.fell:
+                self.feasibility_state = self.monitor.update(t, st.T_world_pelvis, world.joint_q(), st.planted_feet())
+                if self.monitor.fell:
+                    log.warning("fall at t = %.3f s: the ZMP left the support polygon for %.3f s", t,
+                                self.feasibility_state.outside_s)  # fmt: skip
+
+    def _write_base_and_legs(self, world) -> None:
+        """The gait's pelvis pose and leg joints for SONIC's root reference, with their finite-difference rates."""
+        t = world.t_s
+        ref = BaseReference(p_world_xy=np.array(self._p_xy, dtype=float), yaw_rad=float(self._yaw),
+                            height_m=float(self._height), v_world_xy=np.array(self._v_xy, dtype=float),
+                            yaw_rate_radps=float(self._yaw_rate))  # fmt: skip
+        q_now = world.joint_q()
+        if self._gait_reset_pending:
+            self.gait.reset(ref, t)
+            self._gait_reset_pending = False
+            self._prev_pose = None
+        st = self.gait.update(t, ref, q_joints=q_now)
+        T = st.T_world_pelvis
+        v, omega_body, dq_legs = np.zeros(3), np.zeros(3), np.zeros(12)
+        if self._prev_pose is not None and t > self._prev_pose[0]:
+            t0, T0, q0 = self._prev_pose
+            dt = t - t0
+            v = (T[:3, 3] - T0[:3, 3]) / dt
+            omega_body = so3_log(T0[:3, :3].T @ T[:3, :3]) / dt
+            dq_legs = (st.q_legs - q0) / dt
+        self._prev_pose = (t, T.copy(), st.q_legs.copy())
+        self.gait_state = st
+        world.set_base_state(T[:3, 3], matrix_to_quat_wxyz(T[:3, :3]), v, omega_body)
+        world.data.qpos[world.joint_qadr[self._leg_q]] = st.q_legs
+        world.data.qvel[world.joint_dadr[self._leg_q]] = dq_legs
 
     def g1_debug_state(self) -> dict:
         """The ideal's g1_debug map, with ``base_trans_target`` / ``base_quat_target`` the planner's reference."""
