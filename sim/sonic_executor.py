@@ -81,6 +81,7 @@ class SonicExecutor(WholeBodyExecutor):
     """
 
     kind = "sonic"
+    plants_feet = True  # the gait's stance feet stay where they landed: the pipeline's leg odometry applies
 
     def __init__(self, world, config: SonicExecutorConfig | None = None, kinematics: G1Kinematics | None = None) -> None:
         self.sonic_config = config or SonicExecutorConfig()

@@ -1,6 +1,6 @@
 """The pipeline's robot pose is its own estimate from g1_debug (IMU + leg odometry), tested against the simulator's truth.
 
-An executor with planted feet (tests/gait_executor.py: the sonic executor with sim.gait's stepping legs) walks;
+The sonic executor (sim.sonic_executor: sim.gait's stepping legs, planted stance feet) walks;
 eval (sim.evaluation.run_trial), the console's SimBackend and the real-robot G1Backend must hand the pipeline
 the estimate, never the world's pose: a robot kidnapped by the test (its true pelvis and feet shifted at once,
 which no planted foot or IMU can sense) must not make the pipeline's pose jump, while the distance it walks is
@@ -18,7 +18,7 @@ from pipeline.frames import matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, so3
 from pipeline.perception.geometry import CameraMount
 from pipeline.planning.command import LocomotionMode
 from pipeline.sonic.protocol import PlannerMessage, encode_planner
-from tests.gait_executor import GaitSonicExecutor
+from sim.sonic_executor import SonicExecutor
 
 KIDNAP_AT_S = 1.5
 KIDNAP_OFFSET_M = np.array([0.0, 0.3, 0.0])
@@ -26,13 +26,17 @@ WALK = PlannerMessage(mode=int(LocomotionMode.WALK), movement=np.array([1.0, 0.0
                       speed=1.0, height=-1.0)  # fmt: skip
 
 
-class KidnappedExecutor(GaitSonicExecutor):
+class KidnappedExecutor(SonicExecutor):
     """Walks on planted feet; from KIDNAP_AT_S the whole robot (pelvis and feet) stands 0.3 m to the left of where
     its gait put it: a jump of the truth that nothing on the robot can measure."""
 
+    @property
+    def fell(self) -> bool:  # these tests are about the poses handed to the pipeline, not about balance
+        return False
+
     def _write_base_and_legs(self, world) -> None:
         super()._write_base_and_legs(world)
-        if self._gait is not None and world.t_s >= KIDNAP_AT_S:
+        if world.t_s >= KIDNAP_AT_S:
             T = world.base_pose()
             v, omega = world.base_velocity()
             world.set_base_state(T[:3, 3] + KIDNAP_OFFSET_M, matrix_to_quat_wxyz(T[:3, :3]), v, omega)
@@ -66,6 +70,7 @@ def _check_track(t, T_pipeline, T_true):
     assert abs(p_est[-1, 1] - p_true[-1, 1]) > 0.25  # so it is not the truth either
 
 
+@pytest.mark.slow
 def test_eval_hands_the_pipeline_the_estimate_not_the_truth(world):
     from sim.ball_machine import explicit_launch
     from sim.evaluation import EvalConfig, PipelineOutput, run_trial, trial_rng
@@ -93,6 +98,7 @@ def test_eval_hands_the_pipeline_the_estimate_not_the_truth(world):
     assert np.abs(seen[-1][3] - seen[-1][4]).max() < 0.01
 
 
+@pytest.mark.slow
 def test_sim_backend_hands_the_runtime_the_estimate_and_back_projects_with_it(world):
     from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
     from pipeline.config import PipelineConfig
