@@ -10,6 +10,7 @@ import pytest
 from cyboracket_console.cli import main
 from cyboracket_console.commands.calibrate_executor import record_g1_debug, record_planner, record_pose_estimate
 from cyboracket_console.runtime.recording import SessionRecorder
+from pipeline.frames import make_transform, rot_z
 from pipeline.sonic.protocol import PlannerMessage, encode_planner
 from sim.executor_calibration import tracking_lag_s
 from sim.executor_params import load_params, make_executor
@@ -55,11 +56,13 @@ def recording(tmp_path_factory):
             state = ex.g1_debug_state()
             assert "base_pos_world" not in state  # g1_debug carries no position, as on the robot
             record_g1_debug(rec, world.t_s, state)
-            # The envelope is fitted from the pose estimate the runtime records (/robot/state). This executor's
-            # legs slide (no planted feet for the leg odometry to follow), so the recording stands in the
-            # simulator's pelvis for a perfect estimate; the estimator's own accuracy is tested in
-            # tests/test_odometry.py and tests/test_robot_state.py.
-            record_pose_estimate(rec, world.t_s, world.base_pose())
+            # The envelope is fitted from the pose estimate the runtime records (/robot/state). The stepping
+            # pelvis sways and bobs around SONIC's root at the step frequency (accelerations as large as the
+            # envelope's), which the envelope fit does not filter out yet; the recording stands in the root the
+            # G1's envelope acts on (the executor's realised base) for a stride-filtered, perfect estimate. The
+            # estimator's own accuracy is tested in tests/test_odometry.py and tests/test_robot_state.py.
+            T_root = make_transform(rot_z(ex.base.yaw_rad), np.array([*ex.base.p_xy, ex.base.height_m]))
+            record_pose_estimate(rec, world.t_s, T_root)
         t_fine.append(world.t_s)
         q_fine.append(world.joint_q()[12:])
         qt_fine.append(ex.q_target[12:].copy())
