@@ -227,3 +227,22 @@ def test_robot_state_module_is_pure():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == ""
+
+
+def test_sensor_models_repeat_per_session_and_reject_bad_input():
+    from sim.sensors import EncoderModel, G1Sensors, SensorConfig, SensorError
+
+    def session(sensors):
+        sensors.reset()
+        return [sensors.sample(0.02 * k, np.eye(3), np.zeros(3), np.zeros(29), np.zeros(29))[0].base_quat for k in range(1, 4)]
+
+    a, b = G1Sensors(SensorConfig(seed=3)), G1Sensors(SensorConfig(seed=3))
+    np.testing.assert_array_equal(session(a), session(b))  # same seed and session count: same readings
+    first = session(a)
+    assert not np.allclose(first[0], session(a)[0])  # a new session switches the IMU on again: a new heading zero
+    reading = a.sample(0.06, np.eye(3), np.zeros(3), np.zeros(29), np.zeros(29))
+    assert a.sample(0.06, np.eye(3), np.zeros(3), np.zeros(29), np.zeros(29)) is reading  # one instant, one reading
+    with pytest.raises(SensorError, match="one shape"):
+        EncoderModel().measure(np.zeros(29), np.zeros(12))
+    with pytest.raises(SensorError, match="finite"):
+        EncoderModel().measure(np.full(29, np.nan), np.zeros(29))
