@@ -218,8 +218,8 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
     robot_state = robot_state or robot_state_estimator(world, executor, _pipeline_mount(pipeline))
     if robot_state is not None:
         robot_state.reset()
-        if source is not None and hasattr(source, "camera_pose"):
-            source.camera_pose = robot_state.T_world_camera  # rendered with the true pose, back-projected with this
+    if source is not None and hasattr(source, "camera_pose"):  # rendered with the true pose, back-projected with this
+        source.camera_pose = None if robot_state is None else robot_state.T_world_camera
     next_state_s = 0.0
     world.set_ball(launch.p_world, launch.v_world)
     if source is not None:
