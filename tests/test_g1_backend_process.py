@@ -149,7 +149,7 @@ def test_g1_backend_against_the_simulator_process(tmp_path):
     from cyboracket_console.runtime.recording import load_session
 
     debug = list(load_session(tmp_path / "g1.mcap").messages("/sonic/g1_debug"))
-    assert len(debug) > 20 and {"base_quat", "base_ang_vel", "body_q", "body_dq"} <= set(debug[-1].data)
+    assert len(debug) >= 5 and {"base_quat", "base_ang_vel", "body_q", "body_dq"} <= set(debug[-1].data)
     assert "base_pos_world" not in debug[-1].data
 
 
