@@ -92,6 +92,9 @@ class RenderedPerception:
         self.frames = 0
         self.roi_frames = 0
         self._R_world_camera_processed: np.ndarray | None = None  # camera rotation of the last processed frame
+        # The pipeline's camera pose at a frame's stamp (RobotStateEstimator.T_world_camera; None: the world's true
+        # pose at capture). Frames are always rendered from the true pose.
+        self.camera_pose = None
 
     def reset(self) -> None:
         """New trial: no frames in flight, no track, the next ``measure`` captures at once."""
@@ -119,17 +122,33 @@ class RenderedPerception:
         measurement = None
         while self._pending and self._pending[0][0] <= t_s + 1e-9:
             _, frame = self._pending.popleft()
-            result = self.frontend.process(frame, frame.metadata["T_world_camera"])
-            self._R_world_camera_processed = np.asarray(frame.metadata["T_world_camera"])[:3, :3].copy()
+            T_world_camera = self._pipeline_camera_pose(frame)
+            result = self.frontend.process(frame, T_world_camera)
+            self._R_world_camera_processed = np.asarray(T_world_camera)[:3, :3].copy()
             self.last_result = result
             if result.measurement is not None:
                 m = result.measurement
                 measurement = (m.t_s, m.p_world, m.R_world)
         return measurement
 
+    def _pipeline_camera_pose(self, frame) -> np.ndarray:
+        """The camera pose the onboard stack has for ``frame``: its estimate at the frame's stamp, or the true
+        pose at capture where no estimator is attached (the ideal executor's upper bound)."""
+        if self.camera_pose is None:
+            return frame.metadata["T_world_camera"]
+        from sim.sensors import CAMERA_STAMP_DELAY_S
+
+        return self.camera_pose(frame.t_s + CAMERA_STAMP_DELAY_S)
+
     def _capture(self):
         T_world_camera = self.world.head_camera_pose()
-        roi = self._region(float(self.world.data.time), T_world_camera)
+        # The region is chosen as the onboard stack would: with its own camera rotation, not the truth.
+        T_region = T_world_camera
+        if self.camera_pose is not None and self._R_world_camera_processed is not None:
+            from sim.sensors import CAMERA_STAMP_DELAY_S
+
+            T_region = self.camera_pose(float(self.world.data.time) + CAMERA_STAMP_DELAY_S)
+        roi = self._region(float(self.world.data.time), T_region)
         frame = self.camera.capture(self.world.data, {"T_world_camera": T_world_camera}, roi_px=roi)
         self.frames += 1
         self.roi_frames += roi is not None

@@ -18,6 +18,7 @@ import numpy as np
 from cyboracket_console.runtime import payloads as P
 from cyboracket_console.runtime.backends import BackendError, RobotSample
 from cyboracket_console.runtime.plan_worker import PlanWorker, adopt
+from cyboracket_console.runtime.recording import g1_debug_payload
 from cyboracket_console.runtime.snapshot import SessionState
 from pipeline.planning.base_motion import BasePose
 from pipeline.sonic.safety import safe_hold_message
@@ -38,6 +39,7 @@ class LoopSteps:
         self.plan_worker = PlanWorker()
         self.robot: RobotSample | None = None
         self.robot_t_s = -math.inf
+        self._recorded_g1_debug = None  # the last g1_debug sample recorded (each is recorded once, as it came)
         self.last_publish_s = -math.inf
         # (arrival on the runtime clock [s], perf_counter at poll [s], arrival on the wall clock [s] or None)
         self._pending_latency: list[tuple[float, float, float | None]] = []
@@ -192,6 +194,10 @@ class LoopSteps:
         if self.robot is not None and t >= self._next_record["robot"]:
             self._next_record["robot"] = t + self._record_periods["robot"]
             rt.session.record("/robot/state", t, P.robot_payload(self.robot))
+        debug = getattr(self.robot, "g1_debug", None)
+        if debug is not None and debug is not self._recorded_g1_debug:
+            self._recorded_g1_debug = debug
+            rt.session.record("/sonic/g1_debug", self.robot.t_s, g1_debug_payload(debug))
 
     def command(self, t: float) -> None:
         rt = self._rt
