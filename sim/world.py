@@ -2,7 +2,8 @@
 
 No threads: whoever holds the SimWorld calls :meth:`SimWorld.step`. A controller (the
 executor) is passed as a ``pre_step(world)`` callable that writes controls and kinematic
-base overrides before every physics step; the ball's drag is applied here before each step.
+base overrides before every physics step; the ball's drag, Magnus force and spin decay are applied
+here before each step and its court bounce right after.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import mujoco
 import numpy as np
 
 from pipeline.frames import make_transform, quat_wxyz_to_matrix
-from sim.ball import BALL_BODY, BALL_GEOM, BALL_JOINT, BallDrag, FloorBounce
+from sim.ball import BALL_BODY, BALL_GEOM, BALL_JOINT, BallAero, CourtSurface, FloorBounce
 from sim.scene import FLOOR_GEOM, HEAD_CAMERA, R_MJCAM_OPTICAL, SceneConfig, SceneInfo, build_scene
 
 log = logging.getLogger(__name__)
@@ -46,7 +47,7 @@ class SimWorld:
         self.model, self.info = build_scene(self.config)
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._drag = BallDrag(m, self.config.ball)
+        self._drag = BallAero(m, self.config.ball)
         self._floor = FloorBounce(m, self.config.ball)
         ball_joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, BALL_JOINT)
         self._ball_qadr = int(m.jnt_qposadr[ball_joint])
@@ -81,6 +82,7 @@ class SimWorld:
     def reset(self) -> None:
         """Robot in its model pose at the origin, ball parked off court, time zero."""
         mujoco.mj_resetData(self.model, self.data)
+        self._floor.reset()
         self.park_ball()
         mujoco.mj_forward(self.model, self.data)
 
@@ -88,13 +90,31 @@ class SimWorld:
         """Put the ball at rest off court (beside the robot's baseline)."""
         self.set_ball(np.array(BALL_PARK_POSITION_M), np.zeros(3))
 
-    def set_ball(self, p_world: np.ndarray, v_world: np.ndarray) -> None:
-        """Place the ball at p_world (3,) [m] with velocity v_world (3,) [m/s] and no spin."""
+    def set_ball(self, p_world: np.ndarray, v_world: np.ndarray, omega_world_radps: np.ndarray | None = None) -> None:
+        """Place the ball at p_world (3,) [m] with velocity v_world (3,) [m/s] and spin omega_world_radps (3,)
+        [rad/s] (None: no spin)."""
         q, d = self._ball_qadr, self._ball_dadr
         self.data.qpos[q : q + 3] = p_world
-        self.data.qpos[q + 3 : q + 7] = (1.0, 0.0, 0.0, 0.0)
+        self.data.qpos[q + 3 : q + 7] = (1.0, 0.0, 0.0, 0.0)  # identity: body-frame spin = world-frame spin
         self.data.qvel[d : d + 3] = v_world
-        self.data.qvel[d + 3 : d + 6] = 0.0
+        self.data.qvel[d + 3 : d + 6] = 0.0 if omega_world_radps is None else omega_world_radps
+
+    def set_court_surface(self, surface: CourtSurface | None) -> None:
+        """The court the ball bounces on from now (sim.court_surface.CourtSurface); None: the configured default."""
+        self._floor.surface = self.config.ball.court_surface if surface is None else surface
+
+    @property
+    def court_surface(self) -> CourtSurface:
+        return self._floor.surface
+
+    def launch_ball(self, launch) -> None:
+        """Start a sim.ball_machine.Launch: its position, velocity, spin and drawn court surface."""
+        self.set_ball(launch.p_world, launch.v_world, getattr(launch, "omega_world_radps", None))
+        self.set_court_surface(getattr(launch, "surface", None))
+
+    def ball_spin(self) -> np.ndarray:
+        """True ball spin omega_world (3,) [rad/s] (simulator truth: never handed to the pipeline)."""
+        return self._drag.omega_world(self.data)
 
     def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True ball (p_world (3,) [m], v_world (3,) [m/s]); copies."""

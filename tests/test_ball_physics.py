@@ -1,21 +1,26 @@
-"""MuJoCo ball flight and bounce against the estimator's model (pipeline.estimation.dynamics)."""
+"""MuJoCo ball flight and bounce against the simulator's own ball model (sim.ball), written here from the force laws."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipeline.estimation.dynamics import BallModel, ball_acceleration
-from sim.ball import damping_ratio_for_restitution, drag_force_world
+from sim.ball import BallFlightParams, damping_ratio_for_restitution, drag_force_world
 from sim.scene import SceneConfig
 from sim.world import SimWorld
 
 
-def _rk4_flight(p0: np.ndarray, v0: np.ndarray, t_end_s: float, model: BallModel, dt_s: float = 1e-4) -> np.ndarray:
+def _acceleration(v: np.ndarray) -> np.ndarray:
+    """g + drag -1/2 rho C_D A |v| v / m of a non-spinning ball (rho 1.2, C_D 0.507, r 33.5 mm, m 57 g)."""
+    k = 0.5 * 1.2 * 0.507 * np.pi * 0.0335**2 / 0.057
+    return -k * np.linalg.norm(v) * v + np.array([0.0, 0.0, -9.80665])
+
+
+def _rk4_flight(p0: np.ndarray, v0: np.ndarray, t_end_s: float, dt_s: float = 1e-4) -> np.ndarray:
     """Reference solution of p'' = a(v) by classical RK4 on a fine step."""
     x = np.concatenate([p0, v0]).astype(float)
 
     def f(s: np.ndarray) -> np.ndarray:
-        return np.concatenate([s[3:], ball_acceleration(s[3:], model)])
+        return np.concatenate([s[3:], _acceleration(s[3:])])
 
     for _ in range(int(round(t_end_s / dt_s))):
         k1 = f(x)
@@ -32,11 +37,11 @@ def world() -> SimWorld:
 
 
 def test_drag_force_opposes_velocity_with_quadratic_magnitude() -> None:
-    model = BallModel()
-    f = drag_force_world(np.array([20.0, 0.0, 0.0]), 0.057, model)
-    # REFERENCE_NUMBERS: about 7.4 m/s^2 of drag deceleration at 20 m/s.
+    f = drag_force_world(np.array([20.0, 0.0, 0.0]), 0.057, BallFlightParams())
+    # 1/2 rho C_D A v^2 / m = 0.5 * 1.2 * 0.507 * pi * 0.0335^2 * 400 / 0.057 = 7.53 m/s^2 at 20 m/s
+    # (REFERENCE_NUMBERS quotes about 7.4 for the estimator's k2 = 0.0186 1/m).
     assert f[0] < 0 and abs(f[1]) < 1e-12
-    np.testing.assert_allclose(-f[0] / 0.057, 7.44, atol=0.05)
+    np.testing.assert_allclose(-f[0] / 0.057, 7.53, atol=0.01)
 
 
 def test_damping_ratio_inverts_restitution() -> None:
@@ -45,7 +50,7 @@ def test_damping_ratio_inverts_restitution() -> None:
         np.testing.assert_allclose(np.exp(-np.pi * z / np.sqrt(1 - z * z)), e, rtol=1e-12)
 
 
-def test_free_flight_matches_estimator_model_within_1cm_over_1s(world: SimWorld) -> None:
+def test_free_flight_matches_the_drag_law_within_1cm_over_1s(world: SimWorld) -> None:
     world.reset()
     p0 = np.array([20.0, 1.0, 2.5])
     v0 = np.array([-18.0, -0.8, 3.0])
@@ -53,7 +58,7 @@ def test_free_flight_matches_estimator_model_within_1cm_over_1s(world: SimWorld)
     n = int(round(1.0 / world.timestep_s))
     world.step(n)
     p_sim, v_sim = world.ball_state()
-    ref = _rk4_flight(p0, v0, 1.0, world.config.ball.model)
+    ref = _rk4_flight(p0, v0, 1.0)
     assert not world.contacts, "the ball must fly free (no contact) in this test"
     assert np.linalg.norm(p_sim - ref[:3]) < 0.01
     assert np.linalg.norm(v_sim - ref[3:]) < 0.05
@@ -65,7 +70,7 @@ def test_free_flight_matches_estimator_model_within_1cm_over_1s(world: SimWorld)
 @pytest.mark.parametrize("vz_in", [-3.0, -7.0, -12.0])
 def test_floor_bounce_restitution_matches_configured_e(world: SimWorld, vz_in: float) -> None:
     world.reset()
-    e = world.config.ball.model.restitution
+    e = world.court_surface.restitution
     r = world.config.ball.radius_m
     world.set_ball(np.array([3.0, 0.0, r + 0.003]), np.array([8.0, 0.0, vz_in]))
     touched = False
@@ -100,7 +105,7 @@ def test_dropped_ball_rebound_height_follows_e_squared(world: SimWorld) -> None:
             z_max_after = max(z_max_after, p[2] - r)
             if v[2] < 0:
                 break
-    e = world.config.ball.model.restitution
+    e = world.court_surface.restitution
     # Drag lowers the rebound a little below e^2 h0; expect within a few percent.
     ratio = z_max_after / h0
     assert e**2 * 0.9 < ratio < e**2 * 1.05
