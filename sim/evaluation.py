@@ -23,7 +23,8 @@ import numpy as np
 
 from pipeline.perception.geometry import CameraIntrinsics, camera_point_to_measurement, d455_depth_sigma_m, measurement_to_world
 from pipeline.frames import invert_transform
-from sim.ball_machine import BallMachine, Launch
+from sim.ball_machine import SPIN_MODES, BallMachine, Launch
+from sim.court_surface import COURT_PROFILES
 from sim.executor_params import EXECUTOR_KINDS
 from sim.referee import MISS_REASONS, OnlineReferee, Verdict
 
@@ -111,11 +112,17 @@ def measure_ball(p_world_ball: np.ndarray, T_world_camera: np.ndarray, config: P
 @dataclass(frozen=True, kw_only=True)
 class EvalConfig:
     """trials, seed, preset; perception; control_rate_hz: pipeline/command rate [Hz]; max_trial_s: cut-off [s];
-    executor: which executor ran ("sonic" or "ideal", sim.executor_params), reported in the summary"""
+    executor: which executor ran ("sonic" or "ideal", sim.executor_params), reported in the summary;
+    spin: ball-machine spin mode (sim.ball_machine.SPIN_MODES: flat, topspin, slice, mixed; None: the
+    preset's own mix); court: court profile (sim.court_surface.COURT_PROFILES: hard, clay, grass);
+    surface_spread: draw e and mu per launch inside the court's ranges (False: its middle)"""
 
     trials: int = 20
     seed: int = 0
     preset: str = "standard"
+    spin: str | None = None
+    court: str = "hard"
+    surface_spread: bool = True
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     control_rate_hz: float = 100.0
     max_trial_s: float = 6.0
@@ -128,6 +135,10 @@ class EvalConfig:
             raise EvaluationError(f"perception must be one of {PERCEPTION_MODES}, got {self.perception.mode!r}")
         if self.executor not in EXECUTOR_KINDS:
             raise EvaluationError(f"executor must be one of {EXECUTOR_KINDS}, got {self.executor!r}")
+        if self.spin is not None and self.spin not in SPIN_MODES:
+            raise EvaluationError(f"spin must be one of {SPIN_MODES} (or None: the preset's mix), got {self.spin!r}")
+        if self.court not in COURT_PROFILES:
+            raise EvaluationError(f"court must be one of {sorted(COURT_PROFILES)}, got {self.court!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,6 +153,7 @@ class TrialResult:
 
     def to_dict(self) -> dict:
         return {"index": self.index, "launch": self.launch.to_dict(), "speed_mps": self.launch.speed_mps,
+                "spin_class": self.launch.spin_class, "court": self.launch.court,
                 "lateral_offset_m": self.lateral_offset_m, **self.verdict.to_dict(),
                 "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s, "measurements": self.measurements}  # fmt: skip
 
@@ -178,7 +190,7 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
     world.reset()
     executor.reset()
     pipeline.reset()
-    world.set_ball(launch.p_world, launch.v_world)
+    world.launch_ball(launch)  # position, velocity, spin and the drawn court surface
     if source is not None:
         source.reset()
     referee = OnlineReferee(world.info.racket_geoms, world.info.net_geoms, world.floor_geom,
@@ -224,8 +236,22 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
                        wall_time_s=time.perf_counter() - wall0, measurements=n_meas, lateral_offset_m=lateral)  # fmt: skip
 
 
+def _rates_by(results: list[TrialResult], key) -> dict:
+    """{group: {trials, hits, returns, hit_rate, return_rate}} over the groups key(result) names."""
+    groups: dict[str, list[TrialResult]] = {}
+    for r in results:
+        groups.setdefault(key(r), []).append(r)
+    out = {}
+    for name in sorted(groups):
+        rs = groups[name]
+        hits, returns = sum(r.verdict.hit for r in rs), sum(r.verdict.returned for r in rs)
+        out[name] = {"trials": len(rs), "hits": hits, "returns": returns, "hit_rate": hits / len(rs),
+                     "return_rate": returns / len(rs)}  # fmt: skip
+    return out
+
+
 def summarize(results: list[TrialResult], wall_time_s: float | None = None) -> dict:
-    """Summary dict: rates, Wilson intervals, miss reasons, real-time factor."""
+    """Summary dict: rates, Wilson intervals, miss reasons, real-time factor, rates per spin class and per court."""
     n = len(results)
     hits = sum(r.verdict.hit for r in results)
     returns = sum(r.verdict.returned for r in results)
@@ -238,6 +264,8 @@ def summarize(results: list[TrialResult], wall_time_s: float | None = None) -> d
         "hit_rate_ci95": list(wilson_interval(hits, n)), "return_rate_ci95": list(wilson_interval(returns, n)),
         "miss_reasons": {k: reasons.get(k, 0) for k in MISS_REASONS},
         "real_time_factor": sim_s / wall if wall > 0 else float("inf"),
+        "by_spin_class": _rates_by(results, lambda r: r.launch.spin_class),
+        "by_court": _rates_by(results, lambda r: r.launch.court),
     }  # fmt: skip
 
 
@@ -257,7 +285,8 @@ def run_evaluation(world, executor, pipeline: PipelineStep, config: EvalConfig, 
         raise EvaluationError("'rendered' perception needs a measurement source (sim.rendered_perception), and only it takes one")
     from tqdm import tqdm
 
-    machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court)
+    machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court,
+                          spin=config.spin, court_surface=config.court, surface_spread=config.surface_spread)  # fmt: skip
     results = []
     wall0 = time.perf_counter()
     bar = tqdm(range(config.trials), desc=f"eval {config.preset}/{config.perception.mode}", disable=not progress)
@@ -278,6 +307,7 @@ def write_outputs(out_dir: Path, results: list[TrialResult], summary: dict, conf
         for r in results:
             f.write(json.dumps(r.to_dict()) + "\n")
     meta = {"preset": config.preset, "seed": config.seed, "perception": config.perception.mode,
+            "spin": config.spin or "preset mix", "court": config.court, "surface_spread": config.surface_spread,
             "executor": summary.get("executor", config.executor)}
     (out_dir / "summary.json").write_text(json.dumps({**summary, "config": meta}, indent=2))
     import matplotlib

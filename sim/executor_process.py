@@ -128,7 +128,7 @@ class ExecutorProcess:
             self.poll_commands()
             if self.machine is not None and self.world.t_s >= next_launch:
                 launch = self.machine.sample()
-                self.world.set_ball(launch.p_world, launch.v_world)
+                self.world.launch_ball(launch)
                 next_launch += self.launch_period_s
             self.world.step(steps, pre_step=self.executor.pre_step)
             self.state_pub.publish(self.executor.g1_debug_state())

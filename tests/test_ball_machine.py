@@ -1,6 +1,8 @@
 """Ball machine: seeded presets that land where they aim, inside the bands they promise."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -132,3 +134,29 @@ def test_launch_record_carries_spin_court_and_drawn_surface():
     assert explicit.spin_class == "custom" and explicit.court == "grass"
     with pytest.raises(BallMachineError, match="court"):
         explicit_launch(np.array([20.0, 0, 1]), np.array([-15.0, 0, 2]), court="ice")
+
+
+def test_evaluation_summary_reports_hit_and_return_per_spin_class_and_court():
+    from sim.evaluation import EvalConfig, EvaluationError, TrialResult, summarize
+    from sim.referee import Verdict
+
+    def trial(i, spin_class, court, hit, returned):
+        launch = explicit_launch(np.array([20.0, 0, 1]), np.array([-15.0, 0, 2]), index=i, court=court)
+        launch = dataclasses.replace(launch, spin_class=spin_class)
+        verdict = Verdict(hit=hit, returned=returned, reason=None if returned else "no_contact", t_hit_s=None,
+                          p_landing_world=None)  # fmt: skip
+        return TrialResult(index=i, launch=launch, verdict=verdict, sim_time_s=1.0, wall_time_s=1.0, measurements=10,
+                           lateral_offset_m=0.0)  # fmt: skip
+
+    results = [trial(0, "topspin", "hard", True, True), trial(1, "topspin", "clay", True, False),
+               trial(2, "slice", "clay", False, False), trial(3, "flat", "hard", True, True)]  # fmt: skip
+    s = summarize(results)
+    assert s["by_spin_class"]["topspin"] == {"trials": 2, "hits": 2, "returns": 1, "hit_rate": 1.0, "return_rate": 0.5}
+    assert s["by_spin_class"]["slice"]["hit_rate"] == 0.0 and s["by_spin_class"]["flat"]["return_rate"] == 1.0
+    assert s["by_court"]["clay"] == {"trials": 2, "hits": 1, "returns": 0, "hit_rate": 0.5, "return_rate": 0.0}
+    row = results[1].to_dict()
+    assert row["spin_class"] == "topspin" and row["court"] == "clay" and row["launch"]["surface"] is not None
+    with pytest.raises(EvaluationError, match="spin"):
+        EvalConfig(spin="knuckle")
+    with pytest.raises(EvaluationError, match="court"):
+        EvalConfig(court="ice")

@@ -47,6 +47,20 @@ class LaunchRequest(_Strict):
     preset: Literal["easy", "standard", "hard"] | None = None
     count: Annotated[int, Field(ge=1, le=50)] = 1
     interval_s: Annotated[float, Field(ge=0.5, le=60.0, allow_inf_nan=False)] = 2.5
+    # Spin (simulation truth, never handed to the estimator): a preset's spin mode, or one ball's spin as
+    # topspin/sidespin components [rev/s] (topspin < 0: backspin/slice) or a world-frame vector [rad/s].
+    spin: Literal["flat", "topspin", "slice", "mixed"] | None = None
+    topspin_rps: Annotated[float, Field(ge=-100.0, le=100.0, allow_inf_nan=False)] | None = None
+    sidespin_rps: Annotated[float, Field(ge=-100.0, le=100.0, allow_inf_nan=False)] | None = None
+    omega_world_radps: Vec3 | None = None
+    court: Literal["hard", "clay", "grass"] | None = None
+
+    @field_validator("omega_world_radps")
+    @classmethod
+    def _spin_bounded(cls, w: Vec3 | None) -> Vec3 | None:
+        if w is not None and sum(c * c for c in w) > (2.0 * 3.141592653589793 * 100.0) ** 2:
+            raise ValueError("launch spin |omega_world_radps| must be at most 100 rev/s (628 rad/s)")
+        return w
 
     @field_validator("v_world")
     @classmethod
@@ -68,6 +82,13 @@ class LaunchRequest(_Strict):
             return "p_world and v_world go together"
         if self.p_world is None and self.preset is None and self.speed_mps is None:
             return "give p_world + v_world, or speed_mps (with elevation_deg, azimuth_deg, origin_world), or a preset"
+        one_ball_spin = self.topspin_rps is not None or self.sidespin_rps is not None or self.omega_world_radps is not None
+        if self.omega_world_radps is not None and (self.topspin_rps is not None or self.sidespin_rps is not None):
+            return "give the spin either as omega_world_radps or as topspin_rps/sidespin_rps, not both"
+        if self.preset is not None and one_ball_spin:
+            return "a preset draws its own spin: choose it with spin (flat, topspin, slice, mixed)"
+        if self.spin is not None and self.preset is None:
+            return "spin (a ball-machine mode) goes with a preset; give one ball topspin_rps/sidespin_rps or omega_world_radps"
         return None
 
 

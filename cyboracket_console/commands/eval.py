@@ -22,6 +22,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--trials", type=int, default=20, help="number of trials (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the ball machine and the perception noise")
     p.add_argument("--preset", default="standard", help="ball-machine preset: easy, standard, hard")
+    p.add_argument("--spin", default=None, choices=("flat", "topspin", "slice", "mixed"),
+                   help="ball-machine spin: flat, topspin, slice (20-60 rev/s) or mixed (thirds); default: the preset's mix")
+    p.add_argument("--court", default="hard", choices=("hard", "clay", "grass"),
+                   help="court the balls bounce on; each launch draws e and mu inside its range (default hard)")
+    p.add_argument("--no-surface-spread", action="store_true", help="bounce on the court's middle e and mu, no per-launch draw")
     p.add_argument("--perception", default="noisy", choices=("truth", "noisy", "rendered"),
                    help="what the pipeline sees: the true ball, a D455-like measurement of it, or rendered frames through the detector")  # fmt: skip
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -47,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         config = EvalConfig(trials=args.trials, seed=args.seed, preset=args.preset,
-                            perception=PerceptionConfig(mode=args.perception), executor=args.executor)  # fmt: skip
+                            perception=PerceptionConfig(mode=args.perception), executor=args.executor,
+                            spin=args.spin, court=args.court, surface_spread=not args.no_surface_spread)  # fmt: skip
         world = SimWorld(SceneConfig(g1_mjcf=args.g1_model))
         executor = make_executor(args.executor, world, args.executor_params)
     except (EvaluationError, ExecutorParamsError) as exc:
@@ -74,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"return rate {summary['return_rate']:.1%}  (95% CI {rlo:.1%}-{rhi:.1%})  {summary['returns']}/{summary['trials']}", file=sys.stderr)
     print(f"misses      {summary['miss_reasons']}", file=sys.stderr)
     print(f"real-time factor {summary['real_time_factor']:.2f}x", file=sys.stderr)
+    for group in ("by_spin_class", "by_court"):
+        for name, g in summary[group].items():
+            print(f"  {group[3:]:10s} {name:8s} hit {g['hit_rate']:.1%}  return {g['return_rate']:.1%}  ({g['trials']} trials)",
+                  file=sys.stderr)  # fmt: skip
     if args.json:
         print(json.dumps(summary))
     return 0

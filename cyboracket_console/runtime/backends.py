@@ -333,10 +333,23 @@ class SimBackend:
 
     def check_launch(self, cmd) -> None:
         """Raise BackendError unless ``cmd`` (runtime.commands.Launch) describes launches this machine can make."""
-        from sim.ball_machine import PRESETS
+        from sim.ball_machine import PRESETS, SPIN_MODES
+        from sim.court_surface import COURT_PROFILES
 
         if cmd.count < 1:
             raise BackendError(f"Launch.count must be >= 1, got {cmd.count}")
+        spin, court = getattr(cmd, "spin", None), getattr(cmd, "court", None)
+        if spin is not None and spin not in SPIN_MODES:
+            raise BackendError(f"unknown spin mode {spin!r}; modes: {', '.join(SPIN_MODES)}")
+        if court is not None and court not in COURT_PROFILES:
+            raise BackendError(f"unknown court {court!r}; courts: {', '.join(sorted(COURT_PROFILES))}")
+        w = getattr(cmd, "omega_world_radps", None)
+        if w is not None and (len(w) != 3 or not all(math.isfinite(float(x)) for x in w)):
+            raise BackendError(f"Launch.omega_world_radps must be three finite numbers, got {w!r}")
+        for name in ("topspin_rps", "sidespin_rps"):
+            x = getattr(cmd, name, None)
+            if x is not None and not math.isfinite(float(x)):
+                raise BackendError(f"Launch.{name} must be finite, got {x!r}")
         if cmd.preset is not None:
             if cmd.preset not in PRESETS:
                 raise BackendError(f"unknown preset {cmd.preset!r}; presets: {', '.join(sorted(PRESETS))}")
@@ -350,26 +363,38 @@ class SimBackend:
     def launches_for(self, cmd) -> list:
         """The sim.ball_machine.Launch list of a Launch command: drawn from a preset, explicit, or by speed
         [m/s], elevation and azimuth [deg] (default 5 and 180: towards the robot) from an origin [m]."""
+        from sim.ball import spin_to_omega_world
         from sim.ball_machine import explicit_launch
 
+        spin, court = getattr(cmd, "spin", None), getattr(cmd, "court", None)
         if cmd.preset is not None or (cmd.p_world is None and cmd.speed_mps is None):
-            return self.launches_from(cmd.preset, cmd.count)
+            return self.launches_from(cmd.preset, cmd.count, spin=spin, court=court)
         if cmd.p_world is not None:
-            return [explicit_launch(np.array(cmd.p_world), np.array(cmd.v_world)) for _ in range(cmd.count)]
-        el = math.radians(5.0 if cmd.elevation_deg is None else cmd.elevation_deg)
-        az = math.radians(180.0 if cmd.azimuth_deg is None else cmd.azimuth_deg)
-        v = cmd.speed_mps * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-        origin = np.array(cmd.origin_world or (23.5, 0.0, 1.0))
-        return [explicit_launch(origin, v) for _ in range(cmd.count)]
+            p, v = np.array(cmd.p_world, dtype=float), np.array(cmd.v_world, dtype=float)
+        else:
+            el = math.radians(5.0 if cmd.elevation_deg is None else cmd.elevation_deg)
+            az = math.radians(180.0 if cmd.azimuth_deg is None else cmd.azimuth_deg)
+            v = cmd.speed_mps * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+            p = np.array(cmd.origin_world or (23.5, 0.0, 1.0))
+        w = getattr(cmd, "omega_world_radps", None)
+        if w is None:
+            top, side = getattr(cmd, "topspin_rps", None) or 0.0, getattr(cmd, "sidespin_rps", None) or 0.0
+            w = spin_to_omega_world(v, top, side) if (top or side) else None
+        return [explicit_launch(p, v, omega_world_radps=None if w is None else np.array(w, dtype=float), court=court)
+                for _ in range(cmd.count)]  # fmt: skip
 
-    def launches_from(self, preset: str | None, count: int, seed: int | None = None) -> list:
+    def launches_from(self, preset: str | None, count: int, seed: int | None = None, *, spin: str | None = None,
+                      court: str | None = None) -> list:  # fmt: skip
+        """Draw from the ball machine of (preset, seed, spin mode, court): each keeps its own stream."""
         from sim.ball_machine import BallMachine
+        from sim.court_surface import DEFAULT_COURT
 
-        key = (preset or self.config.preset, self.config.seed if seed is None else seed)
+        key = (preset or self.config.preset, self.config.seed if seed is None else seed, spin, court or DEFAULT_COURT)
         machine = self._machines.get(key)
         if machine is None:
             machine = self._machines[key] = BallMachine(key[0], key[1], model=self.world.config.ball.model,
-                                                        court=self.world.config.court)  # fmt: skip
+                                                        court=self.world.config.court, spin=spin,
+                                                        court_surface=key[3])  # fmt: skip
         return [machine.sample() for _ in range(count)]
 
     @property
@@ -386,7 +411,7 @@ class SimBackend:
         w = self.world
         if self.config.reset_between_trials:
             self.executor.reset()  # robot back at the start pose; the clock keeps running
-        w.set_ball(launch.p_world, launch.v_world)
+        w.launch_ball(launch)  # position, velocity, spin and the drawn court surface
         self._referee = OnlineReferee(w.info.racket_geoms, w.info.net_geoms, w.floor_geom, w.base_pose()[:3, 3],
                                       radius_m=w.config.ball.radius_m)  # fmt: skip
         self._trial = {"index": self._trial_index, "t_launch_s": w.t_s, "launch": launch}

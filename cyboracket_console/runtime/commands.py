@@ -60,6 +60,9 @@ class Launch:
 
     Either explicit (p_world [m], v_world [m/s]), or by speed [m/s], elevation and azimuth
     [deg] from an origin [m], or `preset` to draw `count` balls from a ball-machine preset.
+    Spin: `spin` is a preset's spin mode (flat, topspin, slice, mixed; None: the preset's mix); one
+    ball's spin is topspin_rps/sidespin_rps [rev/s] (topspin < 0: slice) or omega_world_radps [rad/s].
+    court: the court profile the balls bounce on (hard, clay, grass; None: the simulator's default).
     """
 
     p_world: tuple[float, float, float] | None = None
@@ -71,6 +74,11 @@ class Launch:
     preset: str | None = None
     count: int = 1
     interval_s: float = 2.5
+    spin: str | None = None
+    topspin_rps: float | None = None
+    sidespin_rps: float | None = None
+    omega_world_radps: tuple[float, float, float] | None = None
+    court: str | None = None
 
 
 @dataclass(frozen=True, kw_only=True)

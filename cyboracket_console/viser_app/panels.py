@@ -318,20 +318,29 @@ class LaunchPanel:
                                           hint="180 = straight at the robot's baseline (-x)")  # fmt: skip
             self.origin = gui.add_vector3("Origin [m]", origin, step=0.1,
                                           hint="default: the standard preset's middle ball")  # fmt: skip
+            self.topspin = gui.add_slider("Topspin [rev/s]", min=-60.0, max=60.0, step=1.0, initial_value=0.0,
+                                          hint="spin of the Launch ball: > 0 topspin, < 0 slice (backspin)")  # fmt: skip
+            self.court = gui.add_dropdown("Court", ("hard", "clay", "grass"), initial_value="hard")
             self.launch = gui.add_button("Launch", color="orange", icon="ball-tennis")
             self.preset = gui.add_dropdown("Preset", LAUNCH_PRESETS, initial_value="standard")
+            self.spin = gui.add_dropdown("Preset spin", ("preset mix", "flat", "topspin", "slice", "mixed"),
+                                         initial_value="preset mix")  # fmt: skip
             self.random = gui.add_button("Random from preset", icon="dice-5")
             self.count = gui.add_number("Burst size N", 5, min=1, max=50, step=1)
             self.interval = gui.add_slider("Burst interval [s]", min=1.0, max=10.0, step=0.5, initial_value=3.0)
             self.burst = gui.add_button("Launch burst", icon="repeat")
         self.launch.on_click(lambda _: self._submit(self.manual_launch()))
-        self.random.on_click(lambda _: self._submit(cmd.Launch(preset=self.preset.value, count=1)))
-        self.burst.on_click(lambda _: self._submit(cmd.Launch(preset=self.preset.value, count=int(self.count.value),
-                                                              interval_s=float(self.interval.value))))  # fmt: skip
+        self.random.on_click(lambda _: self._submit(self.preset_launch(1)))
+        self.burst.on_click(lambda _: self._submit(self.preset_launch(int(self.count.value), float(self.interval.value))))
+
+    def preset_launch(self, count: int, interval_s: float = 2.5) -> cmd.Launch:
+        spin = None if self.spin.value == "preset mix" else self.spin.value
+        return cmd.Launch(preset=self.preset.value, count=count, interval_s=interval_s, spin=spin, court=self.court.value)
 
     def manual_launch(self) -> cmd.Launch:
         return cmd.Launch(speed_mps=float(self.speed.value), elevation_deg=float(self.elevation.value),
-                          azimuth_deg=float(self.azimuth.value), origin_world=tuple(float(c) for c in self.origin.value))  # fmt: skip
+                          azimuth_deg=float(self.azimuth.value), origin_world=tuple(float(c) for c in self.origin.value),
+                          topspin_rps=float(self.topspin.value) or None, court=self.court.value)  # fmt: skip
 
     def update(self, snap: Snapshot) -> None:
         simulated = snap.backend != "g1"  # launches need the simulated ball machine
