@@ -79,3 +79,18 @@ def test_sim_backend_launches_the_commanded_spin_and_court(backend):
     backend.world.launch_ball(one)
     np.testing.assert_allclose(backend.world.ball_spin(), one.omega_world_radps, atol=1e-9)
     assert backend.world.court_surface == one.surface
+
+
+def test_eval_command_takes_spin_and_court():
+    import argparse
+
+    from cyboracket_console.commands import eval as eval_command
+
+    parser = argparse.ArgumentParser()
+    eval_command.register(parser.add_subparsers())
+    args = parser.parse_args(["eval", "--spin", "slice", "--court", "grass", "--no-surface-spread"])
+    assert (args.spin, args.court, args.no_surface_spread) == ("slice", "grass", True)
+    default = parser.parse_args(["eval"])
+    assert default.spin is None and default.court == "hard" and not default.no_surface_spread  # the preset's mix
+    with pytest.raises(SystemExit):
+        parser.parse_args(["eval", "--court", "carpet"])
