@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.court import Court
-from sim.ball import BallFlightParams, _aero_scalar, spin_to_omega_world
+from sim.ball import BallFlightParams, spin_to_omega_world
 from sim.court_surface import DEFAULT_COURT, CourtSurface, court_profile, draw_surface
 
 
@@ -174,9 +174,19 @@ def first_bounce(p0: np.ndarray, v0: np.ndarray, model, court: Court, dt_s: floa
     vx, vy, vz = (float(c) for c in v0)
     wx, wy, wz = (0.0, 0.0, 0.0) if omega_world_radps is None else (float(c) for c in omega_world_radps)
     if isinstance(model, BallFlightParams):
+        # sim.ball._aero_scalar with the constants hoisted (this loop runs ~10^4 times per launch).
+        kd, kl, rr, la, lb = model.k_drag_per_m, model.k_lift_per_m, model.radius_m, model.lift_a, model.lift_b
+
         def accel(vx: float, vy: float, vz: float) -> tuple[float, float, float]:
-            ax, ay, az = _aero_scalar(vx, vy, vz, wx, wy, wz, model)
-            return ax, ay, az - g
+            v2 = vx * vx + vy * vy + vz * vz
+            c_d = kd * math.sqrt(v2)
+            ax, ay, az = -c_d * vx, -c_d * vy, -c_d * vz - g
+            cx, cy, cz = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx
+            c = math.sqrt(cx * cx + cy * cy + cz * cz)
+            if c > 0.0 and v2 > 1e-18:
+                k = kl * rr / (la * rr * c / v2 + lb)
+                ax, ay, az = ax + k * cx, ay + k * cy, az + k * cz
+            return ax, ay, az
 
         decay = math.exp(-dt_s / model.spin_decay_time_s)
     else:
