@@ -37,7 +37,7 @@ def throughput(perception: str, trials: int, seed: int, backends: list[str]) -> 
 
     config = EvalConfig(trials=trials, seed=seed, perception=PerceptionConfig(mode=perception))
     setup = WorkerSetup(perception=perception, seed=seed)
-    tasks = make_tasks(sample_launches("standard", seed, trials), [()])
+    tasks = make_tasks(sample_launches(config), [()])
     out = []
     for name in backends:
         if name == "ray":

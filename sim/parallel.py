@@ -98,20 +98,29 @@ class TrialTask:
     launch: Launch
 
 
-def sample_launches(preset: str, seed: int, trials: int) -> list[Launch]:
-    """The launches of trials 0..trials-1: the ball machine's stream in index order, as run_evaluation draws it."""
+def sample_launches(config: EvalConfig) -> list[Launch]:
+    """The launches of trials 0..config.trials-1: the ball machine's stream in index order, as run_evaluation draws
+    it (preset, seed, spin mode, court and surface spread from ``config``)."""
     from sim.scene import SceneConfig
 
     scene = SceneConfig()
-    machine = BallMachine(preset, seed, model=scene.ball.model, court=scene.court)
-    return [machine.sample() for _ in range(trials)]
+    machine = BallMachine(config.preset, config.seed, model=scene.ball.model, court=scene.court, spin=config.spin,
+                          court_surface=config.court, surface_spread=config.surface_spread)  # fmt: skip
+    return [machine.sample() for _ in range(config.trials)]
 
 
 def launch_from_dict(d: dict) -> Launch:
+    """The Launch a ``Launch.to_dict()`` describes."""
+    from sim.court_surface import CourtSurface
+
     target = d.get("p_bounce_target")
+    surface = d.get("surface")
     return Launch(p_world=np.asarray(d["p_world"], float), v_world=np.asarray(d["v_world"], float), preset=d["preset"],
                   seed=int(d["seed"]), index=int(d["index"]),
-                  p_bounce_target=None if target is None else np.asarray(target, float))  # fmt: skip
+                  p_bounce_target=None if target is None else np.asarray(target, float),
+                  omega_world_radps=np.asarray(d.get("omega_world_radps", (0.0, 0.0, 0.0)), float),
+                  spin_class=d.get("spin_class", "flat"), spin_rps=float(d.get("spin_rps", 0.0)),
+                  court=d.get("court", "hard"), surface=None if surface is None else CourtSurface(**surface))  # fmt: skip
 
 
 def trial_result_from_dict(d: dict) -> TrialResult:
@@ -396,7 +405,8 @@ def run_tasks(backend, setup: WorkerSetup, eval_config: EvalConfig, tasks: list[
 def eval_config_from_meta(meta: dict) -> EvalConfig:
     return EvalConfig(trials=int(meta["trials"]), seed=int(meta["seed"]), preset=meta["preset"],
                       perception=PerceptionConfig(mode=meta["perception"]), executor=meta["executor"],
-                      max_trial_s=float(meta.get("max_trial_s", 6.0)))  # fmt: skip
+                      max_trial_s=float(meta.get("max_trial_s", 6.0)), spin=meta.get("spin"),
+                      court=meta.get("court", "hard"), surface_spread=bool(meta.get("surface_spread", True)))  # fmt: skip
 
 
 def make_tasks(launches: list[Launch], cells: Iterable[tuple[tuple[str, float], ...]]) -> list[TrialTask]:

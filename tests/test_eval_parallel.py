@@ -33,7 +33,7 @@ def _outcomes(rows: list[dict]) -> dict[int, dict]:
 @pytest.fixture(scope="module")
 def reference_rows() -> dict[int, dict]:
     """The 4 trials in index order in one in-process worker (one world, executor and core for all)."""
-    tasks = make_tasks(sample_launches(CONFIG.preset, SEED, TRIALS), [()])
+    tasks = make_tasks(sample_launches(CONFIG), [()])
     rows, _ = run_tasks(InProcessBackend(), SETUP, CONFIG, tasks)
     return _outcomes(rows)
 
@@ -43,7 +43,7 @@ def test_one_and_two_workers_give_the_same_trials_in_any_order(reference_rows):
     # Two spawned workers, the trials submitted in reverse order: each worker's history differs from the
     # reference's (trial 2 follows trial 3 or nothing instead of trial 1), so any state a worker carried
     # from one trial to the next would change an outcome.
-    tasks = make_tasks(sample_launches(CONFIG.preset, SEED, TRIALS), [()])[::-1]
+    tasks = make_tasks(sample_launches(CONFIG), [()])[::-1]
     rows, _ = run_tasks(ProcessBackend(2), SETUP, CONFIG, tasks)
     assert sorted(r["index"] for r in rows) == list(range(TRIALS))
     assert _outcomes(rows) == reference_rows
@@ -102,7 +102,7 @@ def test_a_run_directory_is_not_overwritten_nor_resumed_with_other_settings(tmp_
 @pytest.mark.slow
 def test_a_worker_that_cannot_start_is_an_error_not_a_hang(tmp_path):
     setup = WorkerSetup(g1_model=str(tmp_path / "missing_g1.xml"), perception="noisy")
-    tasks = make_tasks(sample_launches("standard", 0, 2), [()])
+    tasks = make_tasks(sample_launches(EvalConfig(trials=2, seed=0)), [()])
     with pytest.raises(ParallelEvalError, match="worker"):
         run_tasks(ProcessBackend(2), setup, CONFIG, tasks)
 
@@ -112,7 +112,7 @@ def test_four_trials_on_a_local_ray_with_two_cpus(reference_rows):
     pytest.importorskip("ray")
     from sim.parallel import RayBackend
 
-    tasks = make_tasks(sample_launches(CONFIG.preset, SEED, TRIALS), [()])
+    tasks = make_tasks(sample_launches(CONFIG), [()])
     seen = []
     rows, _ = run_tasks(RayBackend(address=None, num_cpus=2), SETUP, CONFIG, tasks, on_result=seen.append)
     assert len(seen) == TRIALS  # streamed one by one as they completed

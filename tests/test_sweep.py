@@ -80,7 +80,7 @@ def test_sweep_cli_runs_every_cell_on_the_same_trials_and_saves_the_best(tmp_pat
         assert [r["launch"] for r in rows if r["index"] == i][0] == [r["launch"] for r in rows if r["index"] == i][1]
     # The reference cell is the default configuration: its trials are `eval`'s trials of the same seed.
     config = EvalConfig(trials=2, seed=5, perception=PerceptionConfig(mode="noisy"))
-    ref, _ = run_tasks(InProcessBackend(), WorkerSetup(seed=5), config, make_tasks(sample_launches("standard", 5, 2), [()]))
+    ref, _ = run_tasks(InProcessBackend(), WorkerSetup(seed=5), config, make_tasks(sample_launches(config), [()]))
     keys = ("hit", "returned", "reason", "sim_time_s", "measurements")
     assert {r["index"]: [r[k] for k in keys] for r in rows if r["cell"] == 0} == {r["index"]: [r[k] for k in keys] for r in ref}
     with open(out / "sweep.csv") as f:

@@ -22,6 +22,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--trials", type=int, default=20, help="number of trials (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the ball machine and the perception noise")
     p.add_argument("--preset", default="standard", help="ball-machine preset: easy, standard, hard")
+    p.add_argument("--spin", default=None, choices=("flat", "topspin", "slice", "mixed"),
+                   help="ball-machine spin: flat, topspin, slice (20-60 rev/s) or mixed (thirds); default: the preset's mix")
+    p.add_argument("--court", default="hard", choices=("hard", "clay", "grass"),
+                   help="court the balls bounce on; each launch draws e and mu inside its range (default hard)")
+    p.add_argument("--no-surface-spread", action="store_true", help="bounce on the court's middle e and mu, no per-launch draw")
     p.add_argument("--perception", default="noisy", choices=("truth", "noisy", "rendered"),
                    help="what the pipeline sees: the true ball, a D455-like measurement of it, or rendered frames through the detector")  # fmt: skip
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -65,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
             return 2
         meta = {"format": "cyboracket.eval-run/1", "trials": args.trials, "seed": args.seed, "preset": args.preset,
                 "perception": args.perception, "executor": args.executor, "g1_model": args.g1_model,
-                "executor_params": args.executor_params, "max_trial_s": args.max_trial_s, "render_roi_px": args.render_roi}  # fmt: skip
+                "executor_params": args.executor_params, "max_trial_s": args.max_trial_s, "render_roi_px": args.render_roi,
+                "spin": args.spin, "court": args.court, "surface_spread": not args.no_surface_spread}  # fmt: skip
         out_dir = args.out
     try:
         config = eval_config_from_meta(meta)
@@ -78,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     except (EvaluationError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    tasks = make_tasks(sample_launches(config.preset, config.seed, config.trials), [()])
+    tasks = make_tasks(sample_launches(config), [()])
     rows = dict(store.done) if store is not None else {}
     bar = tqdm(total=config.trials, initial=len(rows), desc=f"eval {config.preset}/{config.perception.mode}")
 
@@ -118,6 +124,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"return rate {summary['return_rate']:.1%}  (95% CI {rlo:.1%}-{rhi:.1%})  {summary['returns']}/{summary['trials']}", file=sys.stderr)
     print(f"misses      {summary['miss_reasons']}", file=sys.stderr)
     print(f"real-time factor {summary['real_time_factor']:.2f}x ({summary['workers']} workers)", file=sys.stderr)
+    for group in ("by_spin_class", "by_court"):
+        for name, g in summary[group].items():
+            print(f"  {group[3:]:10s} {name:8s} hit {g['hit_rate']:.1%}  return {g['return_rate']:.1%}  ({g['trials']} trials)",
+                  file=sys.stderr)  # fmt: skip
     if args.json:
         print(json.dumps(summary))
     return 0

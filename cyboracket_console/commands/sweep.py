@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     except (SweepError, EvaluationError, KeyError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    tasks = make_tasks(sample_launches(config.preset, config.seed, config.trials), cells)
+    tasks = make_tasks(sample_launches(config), cells)
     bar = tqdm(total=len(tasks), initial=len(store.done), desc=f"sweep {len(cells)} cells x {config.trials} trials")
 
     def on_result(row: dict) -> None:
