@@ -150,11 +150,13 @@ class TrialWorker:
         self.world = SimWorld(SceneConfig(g1_mjcf=setup.g1_model))
         self.executor = make_executor(setup.executor, self.world, setup.executor_params)
         self.reach = racket_reach_region(self.executor.kin)
-        # SONIC's planner phase and jitter stream are drawn per reset from (seed, n-th reset) (sim.sonic_base):
-        # the sequential evaluation's trial i is the executor's reset number resets0 + i + 1, so before each
-        # trial the count is set to what it is there, and a trial's timing depends on its index, not its worker.
-        self._base = getattr(self.executor, "base", None)
-        self._resets0 = getattr(self._base, "resets", None)
+        # Streams drawn per executor reset from (seed, n-th reset): SONIC's planner phase and jitter (sim.sonic_base)
+        # and the robot's sensor noise (sim.sensors). The sequential evaluation's trial i is reset number
+        # resets0 + i + 1, so before each trial each count is set to what it is there, and a trial depends on its
+        # index, not on its worker or the order.
+        self._reset_counters = [(obj, obj.resets) for obj in (getattr(self.executor, "base", None),
+                                                              getattr(self.executor, "sensors", None))
+                                if obj is not None and hasattr(obj, "resets")]  # fmt: skip
         self._cores: dict[tuple, object] = {}
         self.source = None
         if setup.perception == "rendered":
@@ -181,8 +183,8 @@ class TrialWorker:
         if self.source is not None:
             self.source.frontend = core.frontend  # what is evaluated is the cell's own front end
             self.source.reseed([int(seed), CAMERA_SEED_TAG, int(task.index)])
-        if self._resets0 is not None:
-            self._base.resets = self._resets0 + task.index
+        for obj, resets0 in self._reset_counters:
+            obj.resets = resets0 + task.index
         result = run_trial(self.world, self.executor, core, task.launch, self.eval_config, trial_rng(seed, task.index),
                            index=task.index, source=self.source)  # fmt: skip
         return {"cell": task.cell, **result.to_dict()}

@@ -79,13 +79,13 @@ class G1Sensors:
 
     def __init__(self, config: SensorConfig | None = None) -> None:
         self.config = config or SensorConfig()
-        self._resets = 0
+        self.resets = 0  # sessions started so far: the next reset's noise stream is (seed, resets)
         self.reset()
 
     def reset(self) -> None:
         """A new session: the IMU is switched on again (new bias, new heading zero), readings restart."""
-        rng = np.random.default_rng([int(self.config.seed), 7_919, self._resets])
-        self._resets += 1
+        rng = np.random.default_rng([int(self.config.seed), 7_919, self.resets])
+        self.resets += 1
         self.imu = ImuModel(self.config.imu, rng)
         self.encoders = EncoderModel(self.config.encoders, rng)
         self._t_s: float | None = None
