@@ -1,31 +1,22 @@
-"""Stepping legs for the simulated G1: footsteps from the base reference, LIPM/DCM CoM, swing feet, leg IK.
+"""Stepping legs for the simulated G1: footsteps, a LIPM/DCM centre of mass through double support, swing feet, leg IK.
 
-Each physics step the executor calls ``GaitGenerator.update(t, base_ref)`` with SONIC's root reference
-(where its kinematic planner puts the pelvis) and gets the realised pelvis pose, the 12 leg joints and the
-two feet. What it models, and from where:
+Each physics step the executor calls ``GaitGenerator.update(t, base_ref, q_joints)`` with SONIC's root reference
+(where its kinematic planner puts the pelvis) and gets the realised pelvis pose, the 12 leg joints and the feet.
+The stages, one module each:
 
-- Footsteps: the swing foot lands where the base will be at touchdown plus half a step along the velocity
-  (Raibert's neutral point, M. Raibert, "Legged robots that balance", MIT Press 1986), beside the base by
-  half the stance width; the step time shortens with speed and then with the step-length limit.
-- A stance foot never moves: it is fixed in the world from touchdown to lift-off.
-- Swing feet follow a minimum-jerk path (Flash & Hogan 1985) to a target updated until 80 % of the swing,
-  with a smooth apex of ``swing_height_m``.
-- Centre of mass: the linear inverted pendulum (Kajita et al. 2003, "Biped walking pattern generation by
-  using preview control of zero-moment point", ICRA) with the divergent component of motion
-  xi = c + c_dot / omega planned backwards over the next footsteps with the ZMP at each stance sole's centre
-  (Englsberger, Ott & Albu-Schaeffer 2015, "Three-dimensional bipedal walking control based on divergent
-  component of motion", IEEE T-RO 31(2)); the CoM follows it (c_dot = -omega (c - xi)). From standing, the
-  DCM first moves over the first stance foot while both feet stay planted. The pelvis is placed so that the
-  whole-body CoM (legs, arms and racket, Pinocchio) lands on the LIPM CoM: lateral sway towards the stance
-  foot, and roll/pitch leaning a fraction of the way into the CoM's acceleration. This is a kinematic
-  pattern, as SONIC's planner output is: its whole-body dynamic consistency is what sim/feasibility.py
-  checks (and, with the swing leg's momentum and the step-to-step transition left out, does not get yet:
-  docs/BENCHMARKS.md).
-- Vertical bob: each leg is at most ``leg_extension_max`` of its hip-to-ankle length (compass gait; Kuo
-  2007, "The six determinants of gait and the inverted pendulum analogy", Human Movement Science 26): at
-  touchdown the hip comes down for both legs to reach their feet, by a drop set by the step and the G1's
-  leg length (from the model), and rises again over mid-stance.
-- Leg joints: damped Newton IK of each 6-DoF leg to its foot pose with Pinocchio.
+- sim/gait_footsteps.py: step timing and footholds from the base reference (Raibert's neutral point).
+- sim/gait_com.py: the CoM as a linear inverted pendulum whose ZMP follows a continuous piecewise-linear reference
+  through the footholds (constant over the stance sole, moving sole to sole in double support) under a DCM tracking
+  law, the applied ZMP clipped into the support polygon (Kajita 2003; Englsberger 2014, 2015).
+- sim/gait_swing.py: minimum-jerk swing feet.
+- sim/gait_legs.py: leg IK (Pinocchio).
+
+Each step is a double-support phase (both feet planted, the weight moves to the stance foot) followed by the swing.
+A stance foot never moves from touchdown to lift-off. The pelvis is placed so that the whole-body CoM (legs, arms and
+the racket, Pinocchio) lands on the pendulum's CoM: lateral sway towards the stance foot, and a small roll/pitch lean
+into the CoM's acceleration. The pendulum assumes a constant CoM height, so the pelvis height is a smooth function of
+the gait (bent knees for longer steps, a critically damped filter between speeds), capped where a leg could not reach
+its foot; sim/feasibility.py checks the whole-body result.
 """
 from __future__ import annotations
 
@@ -36,17 +27,18 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from pipeline.frames import GRAVITY_MPS2, invert_transform, make_transform, rot_z, wrap_angle
+from pipeline.frames import GRAVITY_MPS2, make_transform, rot_z
 from pipeline.kinematics.g1 import G1Kinematics
-from sim.feasibility import FootGeometry, whole_body_model
+from sim.feasibility import FootGeometry, convex_hull, pinocchio_configuration, whole_body_model, zmp_from_centroidal
+from sim.gait_com import LipmState, dcm_reference
+from sim.gait_footsteps import FootstepPlanner, other_side
+from sim.gait_legs import BENT_KNEE_SEED, LEG_JOINT_NAMES, SIDES, LegIk, Side, rot_x, rot_y
+from sim.gait_swing import FootState, foot_pose, minimum_jerk, swing_foot_pose
 
-Side = Literal["left", "right"]
+__all__ = ["BaseReference", "FootState", "GaitConfig", "GaitError", "GaitGenerator", "GaitState", "LEG_JOINT_NAMES",
+           "SIDES", "minimum_jerk"]  # fmt: skip
+
 Stance = Literal["double", "left", "right"]
-SIDES: tuple[Side, Side] = ("left", "right")
-LEG_JOINT_NAMES: tuple[str, ...] = tuple(
-    f"{side}_{j}_joint" for side in SIDES
-    for j in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
-)  # fmt: skip
 
 
 class GaitError(ValueError):
@@ -75,43 +67,58 @@ class BaseReference:
 class GaitConfig:
     """Stepping parameters.
 
-    step_time_slow_s: step (half gait cycle) duration at rest speed [s]; unitree_rl_gym's G1 walking policy
-        uses a 0.8 s gait period, i.e. 0.4 s steps
-    step_time_fast_s: step duration at ``fast_speed_mps`` and above [s]; human running cadence is about
-        3 steps/s (Cavanagh & Kram 1989, Med. Sci. Sports Exerc. 21(4)), i.e. 0.33 s; 0.3 s
+    step_time_slow_s: step (half gait cycle, double support included) at rest speed [s]; unitree_rl_gym's G1 walking
+        policy uses a 0.8 s gait period, i.e. 0.4 s steps
+    step_time_fast_s: step duration at ``fast_speed_mps`` and above [s]; human running cadence is about 3 steps/s
+        (Cavanagh & Kram 1989, Med. Sci. Sports Exerc. 21(4)), i.e. 0.33 s; 0.3 s
     fast_speed_mps: speed at which the step time reaches its fast value [m/s] (Unitree's G1 top speed, 2)
     min_step_time_s: the step time never goes below this, even when the step-length limit asks for it [s]
+    double_support_fraction: part of each step with both feet planted [-]; human walking spends 2 x 10 % of the gait
+        cycle, i.e. 20 % of each step, in double support (Perry & Burnfield, "Gait Analysis", 2nd ed. 2010)
     max_step_length_m: largest distance between successive footholds of opposite feet along the motion [m]
         (humans: step length about 0.45 body heights at fast walking; the G1 is 1.32 m tall: 0.6)
-    max_lateral_step_m: largest sideways widening of the stance in one step [m]: the ankle roll's +/-0.26 rad
-        range (Unitree's MJCF) keeps a flat foot only while the leg's abduction stays under about 15 deg,
-        i.e. about 0.16 m per leg at walking height
+    max_lateral_step_m: largest sideways widening of the stance in one step [m]: the ankle roll's +/-0.26 rad range
+        (Unitree's MJCF) keeps a flat foot only while the leg's abduction stays under about 15 deg
     stance_width_m: lateral distance between the ankles at rest [m]; None: the hips' spacing from the model
-        (0.237 for Unitree's G1: feet under the hip-roll joints)
     min_foot_separation_m: the feet never come laterally closer than this (ankle to ankle) [m]
     max_step_yaw_rad: largest heading change of a foot in one step [rad] (hip yaw)
     swing_height_m: apex of the swing foot above the ground [m] (unitree_rl_gym's G1 feet_swing_height 0.08)
-    leg_extension_max: fraction of the full hip-to-ankle length the stance leg uses at mid-stance [-]
-        (0.98: knee bent about 23 deg; a straight knee is a singularity of the leg, and the hip's roll and yaw
-        offsets make the reach vary by a few mm with the hip angles)
+    leg_extension_max: fraction of the full hip-to-ankle length a leg may use [-] (0.98: a straight knee is a
+        singularity of the leg)
+    walking_reach_margin_m: the walking pelvis height lets a leg reach a foot this much further than half a step
+        from under its hip [m] (the CoM is not exactly midway in double support)
+    height_natural_freq_radps: natural frequency of the critically damped filter of the pelvis height [rad/s]
+        (5: a 5 cm height change peaks at 1.8 m/s^2 vertically, the pendulum's constant-height assumption holds
+        to 20 %)
     start_speed_mps: base speed above which the robot steps [m/s]
-    start_shift_s: from standing, both feet stay planted this long while the DCM moves over the first stance
-        foot before the swing foot lifts, and after the last step it moves back between the feet over this
-        time [s] (a LIPM cannot lift a foot with its DCM outside the other foot);
-        human gait initiation takes 0.3-0.5 s to lift-off (Jian, Winter et al. 1993, "Trajectory of the body
-        COG and COP during initiation and termination of gait", Gait & Posture 1(1))
+    start_shift_s: the first step's double support from standing: the ZMP moves over the first stance foot before
+        the swing foot lifts [s]; human gait initiation takes 0.3-0.5 s to lift-off (Jian, Winter et al. 1993,
+        "Trajectory of the body COG and COP during initiation and termination of gait", Gait & Posture 1(1))
     restep_position_m, restep_yaw_rad: standing still, a foot this far from its place under the base steps [m, rad]
     dcm_horizon_steps: footsteps in the DCM plan, the current one included [-] (each later step's influence
         shrinks by exp(-omega T) = 0.23 at 0.4 s)
-    tilt_gain: fraction of the lean angle atan(a / g) into the CoM acceleration the pelvis takes [-]; the
-        policy holds the trunk nearly upright: 0.1 gives about 1 deg of roll and pitch in walking at 1 m/s (human
-        pelvic obliquity is about +/-4 deg and tilt +/-2 deg, Perry & Burnfield, "Gait Analysis", 2010)
-    tilt_time_constant_s: first-order lag of that lean [s]: the weight moves between the feet over the
-        double-support phase, 10-20 % of the step time in human walking (Perry & Burnfield), which this
-        model's instantaneous support exchange leaves out (the ZMP jumps between the feet)
+    dcm_gain_per_s: DCM tracking gain k [1/s]: the DCM error decays as exp(-k t) (Englsberger 2015 Sec. IV; 5: a
+        time constant of 0.2 s, half a step)
+    zmp_inner_margin_m: the pendulum's ZMP is clipped into the support polygon shrunk by this much [m], leaving room
+        for what the pendulum leaves out (swing-leg and arm momentum) inside the fall criterion's polygon
+    max_dcm_error_m: the DCM is kept this close to its reference [m] (sim/gait_com.py LipmState.bound_error: a
+        pattern that would diverge stays finite; the jump is judged by the fall monitor)
+    zmp_feedback: the whole-body ZMP's deviation from the pendulum's (swing-leg, arm and trunk momentum, measured on
+        the last configurations with Pinocchio's centroidal dynamics) is fed back into the pendulum: its ZMP is
+        clipped so that pendulum ZMP + deviation stays in the support polygon (the multibody ZMP error correction of
+        Kajita et al. 2003 Sec. IV, applied causally as a support constraint instead of a second preview pass); off:
+        measured worse (docs/BENCHMARKS.md), the deviation (+/-20-40 cm at 1 m/s) exceeds what a 17 cm sole absorbs
+    zmp_feedback_time_constant_s: first-order filter of that deviation [s] (finite differences at 1 kHz)
+    com_correction_time_constant_s: the pelvis shift that puts the whole-body CoM on the pendulum's follows its
+        target with this lag [s]; 0: at once (one physics step late). A lag leaves the swing leg's fast motion
+        uncompensated (less pitch moment from a pelvis counter-motion high above the ground, more linear term):
+        measured no better at 1 m/s (docs/BENCHMARKS.md)
+    tilt_gain: fraction of the lean angle atan(a / g) into the CoM acceleration the pelvis takes [-]; the policy
+        holds the trunk nearly upright: 0.1 gives about 1 deg of roll and pitch in walking at 1 m/s (human pelvic
+        obliquity is about +/-4 deg and tilt +/-2 deg, Perry & Burnfield 2010)
+    tilt_time_constant_s: first-order lag of that lean [s] (the double-support time of a 0.4 s step)
     swing_knee_slack_m: in mid-swing the pelvis may be this much higher than the swing leg could reach with its
-        foot on the ground [m] (the knee folds, the foot rises above its profile as needed); the bound is exact
-        at lift-off and touchdown
+        foot on the ground [m] (the knee folds, the foot rises above its profile as needed)
     ik_max_iterations: Newton iterations per leg and update [-]
     ik_tolerance_m: a leg's IK stops below this pose error (position + 0.1 m x rotation) [m]
     """
@@ -120,6 +127,7 @@ class GaitConfig:
     step_time_fast_s: float = 0.30
     fast_speed_mps: float = 2.0
     min_step_time_s: float = 0.25
+    double_support_fraction: float = 0.2
     max_step_length_m: float = 0.60
     max_lateral_step_m: float = 0.30
     stance_width_m: float | None = None
@@ -127,23 +135,33 @@ class GaitConfig:
     max_step_yaw_rad: float = 0.8
     swing_height_m: float = 0.08
     leg_extension_max: float = 0.98
+    walking_reach_margin_m: float = 0.03
+    height_natural_freq_radps: float = 5.0
     start_speed_mps: float = 0.05
     start_shift_s: float = 0.35
     restep_position_m: float = 0.04
     restep_yaw_rad: float = 0.15
     dcm_horizon_steps: int = 4
+    dcm_gain_per_s: float = 5.0
+    zmp_inner_margin_m: float = 0.01
+    max_dcm_error_m: float = 0.15
+    zmp_feedback: bool = False
+    zmp_feedback_time_constant_s: float = 0.01
+    com_correction_time_constant_s: float = 0.0
     tilt_gain: float = 0.1
-    tilt_time_constant_s: float = 0.1
+    tilt_time_constant_s: float = 0.08
     swing_knee_slack_m: float = 0.03
     ik_max_iterations: int = 8
     ik_tolerance_m: float = 1e-7
 
-
-class FootState(NamedTuple):
-    """A foot on the ground plane: ankle position (2,) [m] and heading [rad]."""
-
-    p_xy: np.ndarray
-    yaw: float
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.double_support_fraction < 0.8:
+            raise GaitError(f"double_support_fraction must be in [0, 0.8), got {self.double_support_fraction}")
+        positive = ("step_time_slow_s", "step_time_fast_s", "min_step_time_s", "max_step_length_m", "start_shift_s",
+                    "height_natural_freq_radps", "dcm_gain_per_s", "tilt_time_constant_s")  # fmt: skip
+        for name in positive:
+            if not getattr(self, name) > 0.0:
+                raise GaitError(f"{name} must be positive, got {getattr(self, name)}")
 
 
 class GaitState(NamedTuple):
@@ -154,9 +172,9 @@ class GaitState(NamedTuple):
     T_world_pelvis: realised pelvis pose (4, 4)
     T_world_left_foot, T_world_right_foot: ankle-roll link poses (4, 4)
     stance: which feet are planted: "double", or the planted foot in single support
-    swing_phase: progress of the current step in [0, 1] (0 while standing) [-]
-    p_world_com: LIPM centre of mass (3,) [m]
-    p_world_zmp: LIPM zero-moment point on the ground (2,) [m]
+    swing_phase: progress of the current swing in [0, 1] (0 while both feet are planted) [-]
+    p_world_com: pendulum centre of mass (3,) [m]
+    p_world_zmp: pendulum zero-moment point on the ground (2,) [m]
     p_world_dcm: divergent component of motion (2,) [m]
     footholds: the next planned footholds, ankle positions (k, 3) [m] and their sides
     ik_error_m: largest remaining leg IK error (position + 0.1 m/rad x rotation) [m]
@@ -184,45 +202,36 @@ class GaitState(NamedTuple):
         return (self.T_world_left_foot,) if self.stance == "left" else (self.T_world_right_foot,)
 
 
-def minimum_jerk(s: float) -> float:
-    """Minimum-jerk blend 10 s^3 - 15 s^4 + 6 s^5 of s in [0, 1] (zero velocity and acceleration at the ends)."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
-
-
 class GaitGenerator:
-    """Footstep planner, LIPM/DCM CoM, swing feet and leg IK for Unitree's G1 (see the module docstring)."""
+    """Footsteps, LIPM/DCM CoM, swing feet and leg IK for Unitree's G1 (see the module docstring)."""
 
     def __init__(self, kin: G1Kinematics, config: GaitConfig | None = None, foot: FootGeometry | None = None) -> None:
         self.config = cfg = config or GaitConfig()
         self.foot = foot or FootGeometry()
         self.kin = kin
-        self.model = kin.model
-        self.data = kin.model.createData()
-        self._leg_idx = np.array([kin.joint_index(n) for n in LEG_JOINT_NAMES])  # (12,) in the 29-vector
-        joints = [self.model.joints[self.model.getJointId(n)] for n in LEG_JOINT_NAMES]
-        self._leg_idx_q = np.array([j.idx_q for j in joints])
-        self._leg_idx_v = np.array([j.idx_v for j in joints])
-        self._q_lo = self.model.lowerPositionLimit[self._leg_idx_q]
-        self._q_hi = self.model.upperPositionLimit[self._leg_idx_q]
-        self._ankle_fid = {s: self.model.getFrameId(f"{s}_ankle_roll_link") for s in SIDES}
-        # Leg geometry from the model at the zero pose (pelvis frame).
+        self.legs = LegIk(kin, cfg.ik_max_iterations, cfg.ik_tolerance_m)
+        self._q_lo, self._q_hi = self.legs._q_lo, self.legs._q_hi
         zero = kin.forward(np.zeros(29), frames=("left_hip_pitch_link", "left_ankle_roll_link"))
         p_hip, p_ankle = zero["left_hip_pitch_link"][:3, 3], zero["left_ankle_roll_link"][:3, 3]
         self.leg_length_m = float(np.linalg.norm(p_ankle - p_hip))  # hip pitch to ankle roll (0.656 m)
         self._hip_z = float(-p_hip[2])  # hip pitch joint below the pelvis origin [m]
         self._p_pelvis_hip = {s: p_hip * np.array([1.0, 1.0 if s == "left" else -1.0, 1.0]) for s in SIDES}
-        self._hip_to_ankle_dy = float(abs(p_ankle[1] - p_hip[1]))  # lateral offset of the leg [m]
+        self._hip_to_ankle_dy = float(abs(p_ankle[1] - p_hip[1]))
         self.stance_width_m = cfg.stance_width_m if cfg.stance_width_m is not None else float(2 * abs(p_ankle[1]))
         q_ready = kin.ready_q()
         self._q_body = q_ready.copy()
         self._wb_model = whole_body_model(kin)  # with the racket, for the CoM
         self._wb_data = self._wb_model.createData()
-        com = pin.centerOfMass(self._wb_model, self._wb_data, kin.to_pinocchio_q(q_ready))
-        self._p_pelvis_com = np.asarray(com).copy()  # CoM in the pelvis frame at the ready pose (3,)
+        self._p_pelvis_com = np.asarray(pin.centerOfMass(self._wb_model, self._wb_data, kin.to_pinocchio_q(q_ready))).copy()
         self.mass_kg = float(pin.computeTotalMass(self.model))
-        self._sole_centre_x = float(self.foot.p_ankle_sole_centre[0])
+        self.mass_kg_whole = float(pin.computeTotalMass(self._wb_model))  # with the racket
+        self.planner = FootstepPlanner(cfg, self._p_pelvis_com, float(self.foot.p_ankle_sole_centre[0]), self.stance_width_m)
+        self._lipm = LipmState(np.zeros(2))
         self.reset(BaseReference(p_world_xy=np.zeros(2), yaw_rad=0.0))
+
+    @property
+    def model(self) -> pin.Model:
+        return self.kin.model
 
     # --- geometry helpers ---------------------------------------------------------------------------
     def pelvis_height_cap_m(self, horizontal_offset_m: float = 0.0, lateral_extra_m: float = 0.0) -> float:
@@ -233,58 +242,69 @@ class GaitGenerator:
         return self.foot.sole_depth_m + self._hip_z + math.sqrt(max(h2, 0.0))
 
     def step_time_s(self, speed_mps: float) -> float:
-        """Step duration [s] at a planar speed: slower to faster cadence, then shortened by the length limit."""
-        cfg = self.config
-        blend = min(max(speed_mps / cfg.fast_speed_mps, 0.0), 1.0)
-        t = cfg.step_time_slow_s + (cfg.step_time_fast_s - cfg.step_time_slow_s) * blend
-        if speed_mps > 1e-6:
-            t = min(t, cfg.max_step_length_m / speed_mps)
-        return max(t, cfg.min_step_time_s)
+        """Step duration [s] at a planar speed (sim/gait_footsteps.py)."""
+        return self.planner.step_time_s(speed_mps)
 
-    def _nominal_foot(self, side: Side, p_base_xy: np.ndarray, yaw: float, lead_xy: np.ndarray) -> np.ndarray:
-        """Ankle position (2,) of a foot placed under the CoM of a base pose, half the width to its side."""
-        sign = 1.0 if side == "left" else -1.0
-        R = rot_z(yaw)[:2, :2]
-        offset = np.array([self._p_pelvis_com[0] - self._sole_centre_x, self._p_pelvis_com[1] + sign * 0.5 * self.stance_width_m])
-        return p_base_xy + R @ offset + lead_xy
+    def walking_height_m(self, ref: BaseReference) -> float:
+        """Pelvis height [m] the gait settles at under a reference: the reference's, lowered (knees bent) so that in
+        double support a leg reaches a foot half a step (plus a margin) from under its hip."""
+        v = np.asarray(ref.v_world_xy, dtype=float)
+        speed = float(np.linalg.norm(v))
+        if speed <= self.config.start_speed_mps and not self._stepping:
+            return min(ref.height_m, self.pelvis_height_cap_m())
+        T = self.planner.step_time_s(speed)
+        v_base = rot_z(ref.yaw_rad)[:2, :2].T @ v
+        forward = min(abs(float(v_base[0])) * T, self.config.max_step_length_m)
+        lateral = abs(float(v_base[1])) * T
+        cap = self.pelvis_height_cap_m(0.5 * forward + self.config.walking_reach_margin_m, 0.5 * lateral)
+        return min(ref.height_m, cap)
+
+    def apply_legs(self, q_joints: np.ndarray, q_legs: np.ndarray) -> np.ndarray:
+        """A copy of the 29-vector with the 12 leg joints replaced."""
+        return self.legs.apply(q_joints, q_legs)
 
     # --- lifecycle ----------------------------------------------------------------------------------
     def reset(self, base_ref: BaseReference, t_s: float = 0.0) -> None:
         """Stand with both feet planted under the base reference; forget all motion."""
         p, yaw = self._check_ref(base_ref)
-        self._feet = {s: FootState(self._nominal_foot(s, p, yaw, np.zeros(2)), yaw) for s in SIDES}
+        self._feet = {s: FootState(self.planner.nominal_foot(s, p, yaw), yaw) for s in SIDES}
         self._t = t_s
         self._stepping = False
         self._swing: Side = "left"
         self._t0 = t_s
-        self._T = self.config.step_time_slow_s
+        self._T_ds = self.config.start_shift_s
+        self._T_ss = self.config.step_time_slow_s
         self._lift = self._feet["left"]
         self._target = self._feet["left"]
         self._frozen = False
+        self._p_ds_start = np.zeros(2)
         c = p + rot_z(yaw)[:2, :2] @ self._p_pelvis_com[:2]
-        self._com = c.copy()
-        self._dcm = c.copy()
-        self._zmp = c.copy()
+        self._lipm.reset(c)
+        self._xi_ref = c.copy()
         self._tilt = np.zeros(2)  # pitch, roll [rad]
-        self._xi_stop = c.copy()
         self._com_correction = np.zeros(2)
-        self._com_z = float(base_ref.height_m + self._p_pelvis_com[2])
-        self._t_stop = -math.inf
-        # Cold-start seed with bent knees (hip pitch -0.2, knee 0.4, ankle pitch -0.2): away from the
-        # straight-knee singularity, on the knee-forward branch.
-        self._q_legs = np.tile([-0.2, 0.0, 0.0, 0.4, -0.2, 0.0], 2)
+        self._zmp_deviation = np.zeros(2)
+        self._t_correction = t_s
+        self._fd_prev: tuple[float, np.ndarray, np.ndarray | None] | None = None
+        self._stepping = False
+        self._z = self.walking_height_m(base_ref)
+        self._vz = 0.0
+        self._com_z = float(self._z + self._p_pelvis_com[2])
+        self._q_legs = BENT_KNEE_SEED.copy()
         self._steps = 0
+        self.dcm_bound_hits = 0  # steps where the DCM error had to be bounded (see LipmState.bound_error)
+        self._footholds: tuple[tuple[Side, np.ndarray], ...] = ()
         for _ in range(5):
             T_pelvis = self._pelvis_pose(base_ref, 0.0)
-            self._q_legs = self._solve_legs(T_pelvis, self._foot_poses(0.0))[0]
+            self._q_legs = self.legs.solve(T_pelvis, self._foot_poses(0.0), self._q_legs)[0]
             self._correct_com(T_pelvis)
 
     # --- per step -----------------------------------------------------------------------------------
     def update(self, t_s: float, base_ref: BaseReference, q_joints: np.ndarray | None = None) -> GaitState:
         """Advance to time ``t_s`` [s] under the base reference and return the legs, pelvis and feet.
 
-        q_joints: the current 29 joints (waist and arms matter, the legs are ignored), so that the pelvis is
-            placed where the whole-body CoM, racket included, follows the LIPM; None: the ready posture
+        q_joints: the current 29 joints (waist and arms matter, the legs are ignored), so that the pelvis is placed
+            where the whole-body CoM, racket included, follows the pendulum; None: the last given (ready posture)
         """
         p, yaw = self._check_ref(base_ref)
         if q_joints is not None:
@@ -301,201 +321,224 @@ class GaitGenerator:
         self._schedule(t_s, base_ref, p, yaw, v, speed)
         phase = self._phase(t_s)
         if self._stepping and not self._frozen:
-            self._target = self._plan_foothold(self._swing, t_s, base_ref, p, yaw, v)
+            T = self._T_ds + self._T_ss
+            self._target = self.planner.foothold(self._swing, self._feet[other_side(self._swing)], p, yaw, v,
+                                                 base_ref.yaw_rate_radps, max(self._t0 + T - t_s, 0.0), T)  # fmt: skip
             if phase >= 0.8:
                 self._frozen = True
-        footholds = self._advance_com(t_s, dt, base_ref, p, yaw, v)
+        self._advance_height(base_ref, dt)
+        self._advance_com(t_s, dt, base_ref, p, yaw, v, speed)
         T_pelvis = self._pelvis_pose(base_ref, phase)
         feet = self._foot_poses(phase)
         self._lift_swing_foot(T_pelvis, feet)
-        self._q_legs, ik_err = self._solve_legs(T_pelvis, feet)
+        self._q_legs, ik_err = self.legs.solve(T_pelvis, feet, self._q_legs)
         self._correct_com(T_pelvis)
-        stance: Stance = "double" if not self._lifted(t_s) else self._other(self._swing)
-        com3 = np.array([self._com[0], self._com[1], self._com_z])
-        return GaitState(t_s, self._q_legs.copy(), T_pelvis, feet["left"], feet["right"], stance,
-                         phase if self._stepping else 0.0, com3, self._zmp.copy(), self._dcm.copy(),
-                         footholds, ik_err, self._steps)  # fmt: skip
-
-    def apply_legs(self, q_joints: np.ndarray, q_legs: np.ndarray) -> np.ndarray:
-        """A copy of the 29-vector with the 12 leg joints replaced."""
-        q = np.array(q_joints, dtype=float, copy=True)
-        q[self._leg_idx] = q_legs
-        return q
-
-    def _correct_com(self, T_world_pelvis: np.ndarray) -> None:
-        """Move the pelvis correction by the gap between the LIPM CoM and the whole-body CoM (racket included)
-        of this step's configuration; the next step's pelvis uses it (a 1-step lag of a slowly varying shift)."""
-        q_pin = self.kin.to_pinocchio_q(self.apply_legs(self._q_body, self._q_legs))
-        c_pelvis = np.asarray(pin.centerOfMass(self._wb_model, self._wb_data, q_pin))
-        c_world = T_world_pelvis[:3, :3] @ c_pelvis + T_world_pelvis[:3, 3]
-        # Half-gain update (the legs move with the pelvis, so the full gap would overshoot), bounded.
-        correction = self._com_correction + 0.5 * (self._com - c_world[:2])
-        n = float(np.linalg.norm(correction))
-        self._com_correction = correction if n < 0.1 else correction * (0.1 / n)
-        self._com_z = float(c_world[2])
+        stance: Stance = other_side(self._swing) if self._lifted(t_s) else "double"
+        lipm = self._lipm
+        com3 = np.array([lipm.c[0], lipm.c[1], self._com_z])
+        return GaitState(t_s, self._q_legs.copy(), T_pelvis, feet["left"], feet["right"], stance, phase,
+                         com3, lipm.p.copy(), lipm.xi.copy(), self._footholds, ik_err, self._steps)  # fmt: skip
 
     # --- step scheduling ----------------------------------------------------------------------------
-    @staticmethod
-    def _other(side: Side) -> Side:
-        return "right" if side == "left" else "left"
-
     def _lifted(self, t_s: float) -> bool:
-        """A swing foot is off the ground (single support)."""
-        return self._stepping and t_s > self._t0
+        """The swing foot is off the ground (single support)."""
+        return self._stepping and t_s > self._t0 + self._T_ds
 
     def _phase(self, t_s: float) -> float:
-        return min(max((t_s - self._t0) / self._T, 0.0), 1.0) if self._stepping else 0.0
-
-    def _needs_step(self, p: np.ndarray, yaw: float, speed: float, yaw_rate: float) -> Side | None:
-        """Which foot should step now (None: stand)."""
-        cfg = self.config
-        worst, worst_err = None, 0.0
-        for side in SIDES:
-            nominal = self._nominal_foot(side, p, yaw, np.zeros(2))
-            err = float(np.linalg.norm(self._feet[side].p_xy - nominal))
-            yaw_err = abs(wrap_angle(self._feet[side].yaw - yaw))
-            score = max(err / cfg.restep_position_m, yaw_err / cfg.restep_yaw_rad)
-            if score > worst_err:
-                worst, worst_err = side, score
-        if speed > cfg.start_speed_mps or abs(yaw_rate) > 0.2 or worst_err > 1.0:
-            return worst or "left"
-        return None
+        """Swing phase in [0, 1] (0 in double support)."""
+        if not self._stepping:
+            return 0.0
+        return min(max((t_s - self._t0 - self._T_ds) / self._T_ss, 0.0), 1.0)
 
     def _schedule(self, t_s: float, ref: BaseReference, p: np.ndarray, yaw: float, v: np.ndarray, speed: float) -> None:
-        while self._stepping and t_s >= self._t0 + self._T - 1e-12:
+        while self._stepping and t_s >= self._t0 + self._T_ds + self._T_ss - 1e-12:
             self._feet[self._swing] = self._target  # touchdown: the foot is fixed from here on
             self._steps += 1
-            t_land = self._t0 + self._T
-            nxt = self._needs_step(p, yaw, speed, ref.yaw_rate_radps)
+            t_land = self._t0 + self._T_ds + self._T_ss
+            nxt = self.planner.needs_step(self._feet, p, yaw, speed, ref.yaw_rate_radps)
             if nxt is None:
                 self._stepping = False
                 break
-            self._start_step(self._other(self._swing), t_land, speed)
+            T = self.planner.step_time_s(speed)
+            self._start_step(other_side(self._swing), t_land, self.config.double_support_fraction * T, T)
         if not self._stepping:
-            side = self._needs_step(p, yaw, speed, ref.yaw_rate_radps)
+            side = self.planner.needs_step(self._feet, p, yaw, speed, ref.yaw_rate_radps)
             if side is not None:
                 # The first step goes with the foot on the side of the motion (sideways: the leading foot).
                 if speed > self.config.start_speed_mps:
                     lateral = float((rot_z(yaw)[:2, :2].T @ v)[1])
                     side = "left" if lateral > 0.02 else ("right" if lateral < -0.02 else side)
-                self._start_step(side, t_s + self.config.start_shift_s, speed)
+                T = self.planner.step_time_s(speed)
+                self._start_step(side, t_s, self.config.start_shift_s, T)
 
-    def _start_step(self, side: Side, t0: float, speed: float) -> None:
+    def _start_step(self, side: Side, t0: float, t_ds: float, T: float) -> None:
+        """A step of ``side``: double support for t_ds, then the swing over the single-support part of T [s]."""
         self._stepping = True
         self._swing = side
         self._t0 = t0
-        self._T = self.step_time_s(speed)
+        self._T_ds = t_ds
+        self._T_ss = (1.0 - self.config.double_support_fraction) * T
         self._lift = self._feet[side]
         self._target = self._lift
         self._frozen = False
-
-    def _step_width(self, yaw: float, v: np.ndarray) -> float:
-        """Lateral distance between the ankles at touchdown [m]: the stance width, widened by the sideways
-        distance of one step, so that stepping sideways the trailing foot's closing step still leaves a full
-        stance width (the leading foot steps out by w + 2 v_y T, the trailing one closes to w)."""
-        v_lateral = float(rot_z(yaw)[:2, 1] @ v)
-        return self.stance_width_m + abs(v_lateral) * self._T
-
-    def _plan_foothold(self, side: Side, t_s: float, ref: BaseReference, p: np.ndarray, yaw: float,
-                       v: np.ndarray, t_land: float | None = None, stance: FootState | None = None) -> FootState:  # fmt: skip
-        """Foothold of ``side`` landing at ``t_land`` (default: the current step's end): beside where the base
-        will be then, half a step ahead along its velocity (Raibert's neutral point), within the step limits."""
-        cfg = self.config
-        t_land = self._t0 + self._T if t_land is None else t_land
-        remaining = max(t_land - t_s, 0.0)
-        yaw_land = yaw + ref.yaw_rate_radps * remaining
-        stance = stance or self._feet[self._other(side)]
-        foot_yaw = stance.yaw + float(np.clip(wrap_angle(yaw_land - stance.yaw), -cfg.max_step_yaw_rad, cfg.max_step_yaw_rad))
-        sign = 1.0 if side == "left" else -1.0
-        p_land = p + v * remaining
-        R_land = rot_z(yaw_land)[:2, :2]
-        c_land = p_land + R_land @ self._p_pelvis_com[:2] + v * (0.5 * self._T)  # CoM at mid-stance
-        sole = c_land + R_land[:, 1] * (sign * 0.5 * self._step_width(yaw_land, v))
-        target = sole - rot_z(foot_yaw)[:2, :2] @ np.array([self._sole_centre_x, 0.0])
-        # Limits in the stance foot's frame: length, sideways reach, no crossing.
-        R = rot_z(stance.yaw)[:2, :2]
-        rel = R.T @ (target - stance.p_xy)
-        rel[0] = float(np.clip(rel[0], -cfg.max_step_length_m, cfg.max_step_length_m))
-        lateral_dist = float(np.clip(sign * rel[1], cfg.min_foot_separation_m, self.stance_width_m + cfg.max_lateral_step_m))
-        rel[1] = sign * lateral_dist
-        return FootState(stance.p_xy + R @ rel, foot_yaw)
+        self._p_ds_start = self._lipm.p.copy()  # the weight moves from where it is onto the stance foot
 
     # --- centre of mass -----------------------------------------------------------------------------
-    def _omega(self, ref: BaseReference) -> float:
-        z_com = min(self.pelvis_height_cap_m(), ref.height_m) + self._p_pelvis_com[2]
-        return math.sqrt(GRAVITY_MPS2 / max(z_com, 0.2))
+    def _omega(self) -> float:
+        return math.sqrt(GRAVITY_MPS2 / max(self._z + self._p_pelvis_com[2], 0.2))
 
-    def _sole_centre(self, foot: FootState) -> np.ndarray:
-        return foot.p_xy + rot_z(foot.yaw)[:2, :2] @ np.array([self._sole_centre_x, 0.0])
+    def _support_hull(self, t_s: float) -> np.ndarray:
+        poses = self._foot_poses(self._phase(t_s))
+        planted = [poses[s] for s in SIDES if not (self._lifted(t_s) and s == self._swing)]
+        pts = np.concatenate([self.foot.contact_points_world(T) for T in planted])
+        return convex_hull(pts[:, :2])
 
-    def _dcm_plan(self, t_s: float, ref: BaseReference, p: np.ndarray, yaw: float, v: np.ndarray,
-                  omega: float) -> tuple[np.ndarray, list[tuple[Side, np.ndarray]]]:  # fmt: skip
-        """DCM reference of the current step and the planned footholds (Englsberger 2015): the ZMP sits at
-        each stance sole's centre; xi_eos of each step follows backwards from the next, ending at rest over
-        the middle of the last two soles."""
+    def _zmp_plan(self, t_s: float, ref: BaseReference, p: np.ndarray, yaw: float, v: np.ndarray,
+                  speed: float) -> tuple[np.ndarray, list]:  # fmt: skip
+        """ZMP segments (a, b, tau) from now through the planned footholds, and the footholds (Englsberger 2014)."""
         cfg = self.config
-        r = [self._sole_centre(self._feet[self._other(self._swing)])]
-        remaining = max(self._t0 + self._T - t_s, 0.0)
-        prev, side, t_land = self._target, self._swing, self._t0 + self._T
-        footholds = [(side, np.array([prev.p_xy[0], prev.p_xy[1], self.foot.sole_depth_m]))]
-        r.append(self._sole_centre(prev))
-        for _ in range(cfg.dcm_horizon_steps - 2):
-            side = self._other(side)
-            t_land += self._T
-            nxt = self._plan_foothold(side, t_s, ref, p, yaw, v, t_land=t_land, stance=prev)
-            footholds.append((side, np.array([nxt.p_xy[0], nxt.p_xy[1], self.foot.sole_depth_m])))
-            r.append(self._sole_centre(nxt))
-            prev = nxt
-        xi_eos = 0.5 * (r[-1] + r[-2])
-        decay = math.exp(-omega * self._T)  # every planned step after the current one lasts T
-        for i in range(len(r) - 1, 0, -1):
-            xi_eos = r[i] + decay * (xi_eos - r[i])
-        return r[0] + math.exp(-omega * remaining) * (xi_eos - r[0]), footholds
-
-    def _advance_com(self, t_s: float, dt: float, ref: BaseReference, p: np.ndarray, yaw: float,
-                     v: np.ndarray) -> tuple[tuple[Side, np.ndarray], ...]:  # fmt: skip
-        """Move the DCM along its plan and the CoM after it (c_dot = -omega (c - xi)); the ZMP is what that
-        motion implies, xi - xi_dot / omega (the stance sole's centre while the plan holds)."""
-        cfg = self.config
-        omega = self._omega(ref)
-        c_ref = p + rot_z(yaw)[:2, :2] @ self._p_pelvis_com[:2]
-        footholds: list[tuple[Side, np.ndarray]] = []
-        if self._stepping:
-            xi, footholds = self._dcm_plan(t_s, ref, p, yaw, v, omega)
-            if t_s < self._t0:  # gait initiation: the weight moves over the first stance foot
-                s = minimum_jerk(1.0 - (self._t0 - t_s) / cfg.start_shift_s)
-                xi = c_ref + s * (xi - c_ref)
-            self._xi_stop = xi
-            self._t_stop = t_s
+        stance = self._feet[other_side(self._swing)]
+        r_st = self.planner.sole_centre(stance)
+        t_ds_end = self._t0 + self._T_ds
+        t_end = t_ds_end + self._T_ss
+        segments = []
+        if t_s < t_ds_end:
+            s = (t_s - self._t0) / max(self._T_ds, 1e-9)
+            segments.append((self._p_ds_start + s * (r_st - self._p_ds_start), r_st, t_ds_end - t_s))
+            segments.append((r_st, r_st, self._T_ss))
         else:
-            s = minimum_jerk((t_s - self._t_stop) / cfg.start_shift_s)
-            xi = self._xi_stop + s * (c_ref - self._xi_stop)
+            segments.append((r_st, r_st, max(t_end - t_s, 0.0)))
+        T = self.planner.step_time_s(speed)
+        t_ds, t_ss = cfg.double_support_fraction * T, (1.0 - cfg.double_support_fraction) * T
+        prev_r, foot, side = r_st, self._target, self._swing
+        footholds = [(side, np.array([foot.p_xy[0], foot.p_xy[1], self.foot.sole_depth_m]))]
+        soles = [r_st]
+        remaining = max(t_end - t_s, 0.0)
+        for j in range(cfg.dcm_horizon_steps - 1):
+            if j > 0:
+                side = other_side(side)
+                remaining += T
+                foot = self.planner.foothold(side, foot, p, yaw, v, ref.yaw_rate_radps, remaining, T)
+                footholds.append((side, np.array([foot.p_xy[0], foot.p_xy[1], self.foot.sole_depth_m])))
+            r = self.planner.sole_centre(foot)
+            segments += [(prev_r, r, t_ds), (r, r, t_ss)]
+            soles.append(r)
+            prev_r = r
+        xi_end = 0.5 * (soles[-1] + soles[-2])
+        return segments, xi_end, footholds
+
+    def _advance_com(self, t_s: float, dt: float, ref: BaseReference, p: np.ndarray, yaw: float, v: np.ndarray,
+                     speed: float) -> None:  # fmt: skip
+        """DCM reference of the plan (or, standing, the CoM over the base), the tracking ZMP clipped into the support,
+        and the pendulum advanced with it."""
+        cfg = self.config
+        omega = self._omega()
+        if self._stepping:
+            segments, xi_end, footholds = self._zmp_plan(t_s, ref, p, yaw, v, speed)
+            xi_ref = dcm_reference(segments, xi_end, omega)
+            p_ref = segments[0][0]
+            self._footholds = tuple(footholds)
+        else:
+            p_ref = xi_ref = p + rot_z(yaw)[:2, :2] @ self._p_pelvis_com[:2]
+            self._footholds = ()
+        self._xi_ref = xi_ref
+        hull = self._support_hull(t_s)
+        d = self._zmp_deviation if cfg.zmp_feedback else np.zeros(2)
+        zmp = self._lipm.control(p_ref, xi_ref, omega, cfg.dcm_gain_per_s, hull - d, cfg.zmp_inner_margin_m)
+        self._lipm.advance(zmp, omega, dt)
+        if self._lipm.bound_error(xi_ref, cfg.max_dcm_error_m):
+            self.dcm_bound_hits += 1
         if dt > 0.0:
-            xi_dot = (xi - self._dcm) / dt
-            self._zmp = xi - xi_dot / omega
-            self._com = xi + (self._com - xi) * math.exp(-omega * dt)
-            a_com = omega * omega * (self._com - self._zmp)
-            a_base = rot_z(yaw)[:2, :2].T @ a_com
+            a_base = rot_z(yaw)[:2, :2].T @ self._lipm.acceleration(omega)
             lean = np.array([math.atan(a_base[0] / GRAVITY_MPS2), -math.atan(a_base[1] / GRAVITY_MPS2)]) * cfg.tilt_gain
             alpha = 1.0 - math.exp(-dt / cfg.tilt_time_constant_s)
             self._tilt = self._tilt + alpha * (lean - self._tilt)
-        self._dcm = xi
-        return tuple(footholds)
+
+    def _advance_height(self, ref: BaseReference, dt: float) -> None:
+        """Critically damped filter of the pelvis height towards the walking height (exact for a held target)."""
+        if dt <= 0.0:
+            return
+        w = self.config.height_natural_freq_radps
+        target = self.walking_height_m(ref)
+        if self._stepping:
+            target = min(target, self._touchdown_height_m(ref))
+        x0, v0 = self._z - target, self._vz
+        e = math.exp(-w * dt)
+        self._z = target + (x0 + (v0 + w * x0) * dt) * e
+        self._vz = (v0 - w * (v0 + w * x0) * dt) * e
+
+    def _touchdown_height_m(self, ref: BaseReference) -> float:
+        """Highest pelvis from which, at this step's touchdown, both legs reach their feet (the landing foot and the
+        one behind), with the hips where the pendulum's CoM will be then (c + c_dot t) [m]."""
+        omega = self._omega()
+        remaining = max(self._t0 + self._T_ds + self._T_ss - self._t, 0.0)
+        c_dot = omega * (self._lipm.xi - self._lipm.c)
+        R = rot_z(ref.yaw_rad)
+        p_pelvis = self._lipm.c + c_dot * remaining - (R @ self._p_pelvis_com)[:2] + self._com_correction
+        margin = self.config.walking_reach_margin_m
+        heights = []
+        for side, foot in ((self._swing, self._target), (other_side(self._swing), self._feet[other_side(self._swing)])):
+            d = p_pelvis + (R @ self._p_pelvis_hip[side])[:2] - foot.p_xy
+            heights.append(self.pelvis_height_cap_m(float(np.linalg.norm(d)) + margin) + 0.0)
+        return min(heights)
+
+    def _correct_com(self, T_world_pelvis: np.ndarray) -> None:
+        """Shift the pelvis by the gap between the pendulum's CoM and the whole-body CoM (racket included) of this
+        step's configuration; the next step's pelvis uses it (a one-step lag of a slowly varying shift)."""
+        q_pin = self.kin.to_pinocchio_q(self.apply_legs(self._q_body, self._q_legs))
+        c_pelvis = np.asarray(pin.centerOfMass(self._wb_model, self._wb_data, q_pin))
+        c_world = T_world_pelvis[:3, :3] @ c_pelvis + T_world_pelvis[:3, 3]
+        dt = self._t - self._t_correction
+        self._t_correction = self._t
+        tc = self.config.com_correction_time_constant_s
+        gain = 1.0 if dt <= 0.0 or tc <= 0.0 else 1.0 - math.exp(-dt / tc)
+        correction = self._com_correction + gain * (self._lipm.c - c_world[:2])
+        n = float(np.linalg.norm(correction))
+        self._com_correction = correction if n < 0.1 else correction * (0.1 / n)
+        self._com_z = float(c_world[2])
+        if self.config.zmp_feedback:
+            self._measure_zmp_deviation(T_world_pelvis)
+
+    def _measure_zmp_deviation(self, T_world_pelvis: np.ndarray) -> None:
+        """Whole-body ZMP (finite-difference velocities and accelerations of the last three configurations) minus the
+        pendulum's, filtered: what the pendulum leaves out."""
+        q = pinocchio_configuration(self.kin, T_world_pelvis, self.apply_legs(self._q_body, self._q_legs))
+        prev = self._fd_prev
+        if prev is None or self._t <= prev[0]:
+            if prev is None:
+                self._fd_prev = (self._t, q, None)
+            return
+        dt = self._t - prev[0]
+        v = pin.difference(self._wb_model, prev[1], q) / dt
+        self._fd_prev = (self._t, q, v)
+        if prev[2] is None:
+            return
+        a = (v - prev[2]) / dt
+        pin.computeCentroidalMomentumTimeVariation(self._wb_model, self._wb_data, q, v, a)
+        dhg = self._wb_data.dhg
+        mass = self.mass_kg_whole
+        zmp = zmp_from_centroidal(self._wb_data.com[0], np.asarray(dhg.linear) / mass, np.asarray(dhg.angular), mass)
+        if not np.all(np.isfinite(zmp)):
+            return
+        dev = zmp - self._lipm.p
+        n = float(np.linalg.norm(dev))
+        if n > 0.3:  # a transient (support exchange, replanning): bounded
+            dev *= 0.3 / n
+        alpha = 1.0 - math.exp(-dt / self.config.zmp_feedback_time_constant_s)
+        self._zmp_deviation = self._zmp_deviation + alpha * (dev - self._zmp_deviation)
 
     # --- pelvis and feet ----------------------------------------------------------------------------
     def _pelvis_pose(self, ref: BaseReference, phase: float) -> np.ndarray:
-        """Pelvis on the LIPM CoM (corrected so the whole-body CoM lands there), leaning into its acceleration,
-        as high as the reference and both legs allow."""
+        """Pelvis on the pendulum's CoM (corrected so the whole-body CoM lands there), leaning into its acceleration,
+        at the filtered walking height unless a leg could not reach its foot from there."""
         pitch, roll = self._tilt
-        R = rot_z(ref.yaw_rad) @ _rot_y(pitch) @ _rot_x(roll)
-        p_xy = self._com - (R @ self._p_pelvis_com)[:2] + self._com_correction
+        R = rot_z(ref.yaw_rad) @ rot_y(pitch) @ rot_x(roll)
+        p_xy = self._lipm.c - (R @ self._p_pelvis_com)[:2] + self._com_correction
         feet = self._foot_poses(phase)
-        # Compass gait: a leg reaches at most leg_extension_max of its length from its hip to its ankle on the
-        # ground. The swing leg shortens by bending its knee: its constraint (for its foot's current place,
-        # on the ground) is relaxed by up to swing_knee_slack_m in mid-swing and is exact at lift-off and
-        # touchdown. A soft minimum (scale 2 cm, always below the true minimum) keeps the height smooth.
+        # A leg reaches at most leg_extension_max of its length; the swing leg's bound is relaxed by up to
+        # swing_knee_slack_m in mid-swing. A soft minimum (scale 1 cm, below the true minimum) keeps the height smooth.
         reach = self.config.leg_extension_max * self.leg_length_m
-        terms = [min(ref.height_m, self.pelvis_height_cap_m())]
+        terms = [self._z]
         for side in SIDES:
             p_hip = R @ self._p_pelvis_hip[side]
             d_xy = p_xy + p_hip[:2] - feet[side][:2, 3]
@@ -503,80 +546,29 @@ class GaitGenerator:
             if self._lifted(self._t) and side == self._swing:
                 h += self.config.swing_knee_slack_m * 4.0 * min(phase, 1.0 - phase) ** 2
             terms.append(h)
-        k = 0.02
+        k = 0.01
         m = min(terms)
         z = m - k * math.log(sum(math.exp(-(t - m) / k) for t in terms))
         return make_transform(R, np.array([p_xy[0], p_xy[1], z]))
 
     def _lift_swing_foot(self, T_world_pelvis: np.ndarray, feet: dict[Side, np.ndarray]) -> None:
-        """Raise the swing foot above its nominal profile where the pelvis is too high for the leg to reach it
-        lower (the knee folds the foot up as the stance leg vaults the pelvis over the stance foot)."""
+        """Raise the swing foot above its profile where the pelvis is too high for the leg to reach it lower."""
         if not self._lifted(self._t):
             return
         foot = feet[self._swing]
         p_hip = T_world_pelvis[:3, :3] @ self._p_pelvis_hip[self._swing] + T_world_pelvis[:3, 3]
         d_xy = p_hip[:2] - foot[:2, 3]
         reach = self.config.leg_extension_max * self.leg_length_m
-        z_needed = p_hip[2] - math.sqrt(max(reach * reach - float(d_xy @ d_xy), 0.0))
-        foot[2, 3] = max(foot[2, 3], z_needed)
+        foot[2, 3] = max(foot[2, 3], p_hip[2] - math.sqrt(max(reach * reach - float(d_xy @ d_xy), 0.0)))
 
     def _foot_poses(self, phase: float) -> dict[Side, np.ndarray]:
         poses = {}
         for side in SIDES:
-            foot = self._feet[side]
-            z = self.foot.sole_depth_m
-            if self._stepping and side == self._swing:
-                s = minimum_jerk(phase)
-                p_xy = self._lift.p_xy + s * (self._target.p_xy - self._lift.p_xy)
-                yaw = self._lift.yaw + s * wrap_angle(self._target.yaw - self._lift.yaw)
-                z += self.config.swing_height_m * 64.0 * (phase * (1.0 - phase)) ** 3
-                foot = FootState(p_xy, yaw)
-            poses[side] = make_transform(rot_z(foot.yaw), np.array([foot.p_xy[0], foot.p_xy[1], z]))
+            if self._stepping and side == self._swing and self._lifted(self._t):
+                poses[side] = swing_foot_pose(self._lift, self._target, phase, self.foot.sole_depth_m, self.config.swing_height_m)
+            else:
+                poses[side] = foot_pose(self._feet[side], self.foot.sole_depth_m)
         return poses
-
-    # --- leg IK -------------------------------------------------------------------------------------
-    def _solve_legs(self, T_world_pelvis: np.ndarray, feet: dict[Side, np.ndarray]) -> tuple[np.ndarray, float]:
-        """Newton IK of both legs (warm-started) to the ankle poses; returns q_legs (12,) and the worst error."""
-        cfg = self.config
-        T_pelvis_world = invert_transform(T_world_pelvis)
-        targets = {s: pin.SE3(T_pelvis_world @ feet[s]) for s in SIDES}
-        q_pin = self.kin.to_pinocchio_q(self.apply_legs(np.zeros(29), self._q_legs))
-        errors = {s: math.inf for s in SIDES}
-        for _ in range(cfg.ik_max_iterations):
-            pin.computeJointJacobians(self.model, self.data, q_pin)
-            pin.updateFramePlacements(self.model, self.data)
-            done = True
-            for k, side in enumerate(SIDES):
-                fid = self._ankle_fid[side]
-                current = self.data.oMf[fid]
-                e_pos = targets[side].translation - current.translation
-                e_rot = pin.log3(targets[side].rotation @ current.rotation.T)
-                errors[side] = float(np.linalg.norm(e_pos) + 0.1 * np.linalg.norm(e_rot))
-                if errors[side] < cfg.ik_tolerance_m:
-                    continue
-                done = False
-                cols = self._leg_idx_v[6 * k : 6 * k + 6]
-                J = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:, cols]
-                # Rotation weighted 0.3 m/rad: where the joint limits make the pose unreachable, the foot's
-                # position (what keeps it from sliding) wins over its flatness.
-                W = _IK_WEIGHTS
-                Jw = W[:, None] * J
-                dq = np.linalg.solve(Jw.T @ Jw + 1e-6 * np.eye(6), Jw.T @ (W * np.concatenate([e_pos, e_rot])))
-                step = float(np.max(np.abs(dq)))
-                if step > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
-                    dq *= 0.3 / step
-                iq = self._leg_idx_q[6 * k : 6 * k + 6]
-                q_pin[iq] = np.clip(q_pin[iq] + dq, self._q_lo[6 * k : 6 * k + 6], self._q_hi[6 * k : 6 * k + 6])
-            if done:
-                break
-        pin.framesForwardKinematics(self.model, self.data, q_pin)
-        worst = 0.0
-        for side in SIDES:
-            current = self.data.oMf[self._ankle_fid[side]]
-            e = float(np.linalg.norm(targets[side].translation - current.translation)
-                      + 0.1 * np.linalg.norm(pin.log3(targets[side].rotation @ current.rotation.T)))  # fmt: skip
-            worst = max(worst, e)
-        return q_pin[self._leg_idx_q].copy(), worst
 
     @staticmethod
     def _check_ref(ref: BaseReference) -> tuple[np.ndarray, float]:
@@ -588,16 +580,3 @@ class GaitGenerator:
         if not 0.2 <= ref.height_m <= 1.0:
             raise GaitError(f"base reference height {ref.height_m} m is outside [0.2, 1.0] m")
         return p, float(ref.yaw_rad)
-
-
-_IK_WEIGHTS = np.array([1.0, 1.0, 1.0, 0.3, 0.3, 0.3])
-
-
-def _rot_x(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rot_y(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
