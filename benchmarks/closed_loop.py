@@ -13,13 +13,14 @@ from sim.world import SimWorld
 
 
 def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None,
-         executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None) -> dict:  # fmt: skip
+         executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None, end_on_fall: bool = False) -> dict:  # fmt: skip
     t0 = time.perf_counter()
     world = SimWorld()
     ex = make_executor(executor, world, executor_params)
     pipeline = PipelineCore.for_kinematics(ex.kin)
     setup_s = time.perf_counter() - t0
-    config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception), executor=executor)
+    config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception), executor=executor,
+                        end_on_fall=end_on_fall)
     results, summary = run_evaluation(world, ex, pipeline, config, progress=True)
     if out:
         from pathlib import Path
@@ -31,7 +32,7 @@ def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", percepti
     print(f"setup {setup_s:.1f} s; {trials} trials, preset {preset}, perception {perception}, seed {seed}, executor {summary['executor']}")
     print(f"hit rate    {summary['hit_rate']:.1%} (95% Wilson {lo:.1%}-{hi:.1%})")
     print(f"return rate {summary['return_rate']:.1%} (95% Wilson {rlo:.1%}-{rhi:.1%})")
-    print(f"miss reasons {summary['miss_reasons']}")
+    print(f"miss reasons {summary['miss_reasons']}; falls {summary['falls']} of {trials} (end on fall: {end_on_fall})")
     print(f"real-time factor {summary['real_time_factor']:.2f}x")
     print(json.dumps(summary))
     return summary
@@ -47,6 +48,7 @@ if __name__ == "__main__":
     parser.add_argument("--executor", default=DEFAULT_EXECUTOR, choices=EXECUTOR_KINDS,
                         help="sonic (SONIC-faithful, default) or ideal (the planner's own model, an upper bound)")
     parser.add_argument("--executor-params", default=None, help="sonic executor parameter file (calibrate-executor)")
+    parser.add_argument("--end-on-fall", action="store_true", help="a fall of the executor ends the trial (outcome fell)")
     a = parser.parse_args()
     main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, executor=a.executor,
-         executor_params=a.executor_params)
+         executor_params=a.executor_params, end_on_fall=a.end_on_fall)

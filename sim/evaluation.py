@@ -111,7 +111,10 @@ def measure_ball(p_world_ball: np.ndarray, T_world_camera: np.ndarray, config: P
 @dataclass(frozen=True, kw_only=True)
 class EvalConfig:
     """trials, seed, preset; perception; control_rate_hz: pipeline/command rate [Hz]; max_trial_s: cut-off [s];
-    executor: which executor ran ("sonic" or "ideal", sim.executor_params), reported in the summary"""
+    executor: which executor ran ("sonic" or "ideal", sim.executor_params), reported in the summary;
+    end_on_fall: a fall of the executor (its ``fell``, sim.feasibility) ends the trial with outcome ``fell``; False:
+        falls are only counted (summary ``falls``). Off by default while the gait is not dynamically consistent
+        (docs/BENCHMARKS.md: nearly every walking trial falls)"""
 
     trials: int = 20
     seed: int = 0
@@ -120,6 +123,7 @@ class EvalConfig:
     control_rate_hz: float = 100.0
     max_trial_s: float = 6.0
     executor: str = "sonic"
+    end_on_fall: bool = False
 
     def __post_init__(self) -> None:
         if self.trials < 1:
@@ -139,11 +143,13 @@ class TrialResult:
     wall_time_s: float
     measurements: int
     lateral_offset_m: float
+    fell: bool = False  # the executor's fall monitor fired during the trial
 
     def to_dict(self) -> dict:
         return {"index": self.index, "launch": self.launch.to_dict(), "speed_mps": self.launch.speed_mps,
                 "lateral_offset_m": self.lateral_offset_m, **self.verdict.to_dict(),
-                "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s, "measurements": self.measurements}  # fmt: skip
+                "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s, "measurements": self.measurements,
+                "fell": self.fell}  # fmt: skip
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -188,6 +194,7 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
     next_frame_s = 0.0
     pending: list[tuple[float, float, np.ndarray, np.ndarray]] = []  # (deliver at, t_meas, p, R)
     n_meas = 0
+    fell = False
     plan_valid = swing_active = False
     while world.t_s < config.max_trial_s:
         t = world.t_s
@@ -216,12 +223,17 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
             observer(world, pipeline, inp, out, contacts)
         p_ball, _ = world.ball_state()
         referee.observe(world.t_s, p_ball, contacts, plan_valid, swing_active)
+        if getattr(executor, "fell", False):
+            fell = True
+            if config.end_on_fall:
+                referee.observe_fall(executor.fall_time_s if executor.fall_time_s is not None else world.t_s)
         if referee.decided():
             break
     p, v = launch.p_world, launch.v_world
     lateral = float(p[1] + (0.0 - p[0]) * v[1] / v[0]) if abs(v[0]) > 1e-9 else float(p[1])
     return TrialResult(index=index, launch=launch, verdict=referee.verdict(), sim_time_s=world.t_s,
-                       wall_time_s=time.perf_counter() - wall0, measurements=n_meas, lateral_offset_m=lateral)  # fmt: skip
+                       wall_time_s=time.perf_counter() - wall0, measurements=n_meas, lateral_offset_m=lateral,
+                       fell=fell)  # fmt: skip
 
 
 def summarize(results: list[TrialResult], wall_time_s: float | None = None) -> dict:
@@ -238,6 +250,7 @@ def summarize(results: list[TrialResult], wall_time_s: float | None = None) -> d
         "hit_rate_ci95": list(wilson_interval(hits, n)), "return_rate_ci95": list(wilson_interval(returns, n)),
         "miss_reasons": {k: reasons.get(k, 0) for k in MISS_REASONS},
         "real_time_factor": sim_s / wall if wall > 0 else float("inf"),
+        "falls": sum(bool(getattr(r, "fell", False)) for r in results),
     }  # fmt: skip
 
 

@@ -6,7 +6,9 @@ singles court (pipeline.court.Court.in_opponent_singles). Misses carry one reaso
 ``no_valid_plan`` (the pipeline never had a valid interception plan), ``late`` (a valid plan
 existed but the swing did not start before the ball passed the robot), ``swung_and_missed``
 (a swing started in time, no racket contact), ``into_net`` (hit, but the ball touched the net
-or came down on the robot's side), ``out`` (hit, cleared the net, landed outside or never landed).
+or came down on the robot's side), ``out`` (hit, cleared the net, landed outside or never landed),
+``fell`` (the executor's fall monitor fired, sim.feasibility: the trial ends there; not a return, whatever
+the ball did before).
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ import numpy as np
 
 from pipeline.court import Court
 
-MISS_REASONS = ("no_valid_plan", "late", "swung_and_missed", "into_net", "out")
+MISS_REASONS = ("no_valid_plan", "late", "swung_and_missed", "into_net", "out", "fell")
 
 
 @dataclass(kw_only=True)
@@ -27,7 +29,7 @@ class TrialRecord:
     racket_contact_t_s: times of ball-racket contacts [s]; net_contact_t_s: ball-net contacts [s];
     floor_contacts: (t_s, p_world (3,)) of court bounces; plan_valid_t_s: first time the
     pipeline had a valid plan (None if never); swing_start_t_s: first swing start (None if never);
-    p_world_robot_start: robot base position at the start (3,) [m]
+    p_world_robot_start: robot base position at the start (3,) [m]; fall_t_s: when the robot fell (None if not)
     """
 
     t_s: list[float] = field(default_factory=list)
@@ -38,6 +40,7 @@ class TrialRecord:
     plan_valid_t_s: float | None = None
     swing_start_t_s: float | None = None
     p_world_robot_start: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    fall_t_s: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,6 +84,9 @@ def _net_crossing_clears(record: TrialRecord, t_from_s: float, court: Court, rad
 def classify_trial(record: TrialRecord, court: Court | None = None, radius_m: float = 0.0335) -> Verdict:
     """Pure classification of a finished trial."""
     court = court or Court()
+    if record.fall_t_s is not None:
+        hits = [t for t in record.racket_contact_t_s if t <= record.fall_t_s]
+        return Verdict(hit=bool(hits), returned=False, reason="fell", t_hit_s=min(hits) if hits else None, p_landing_world=None)
     if record.racket_contact_t_s:
         t_hit = min(record.racket_contact_t_s)
         landing = next(((t, p) for t, p in record.floor_contacts if t > t_hit), None)
@@ -129,9 +135,16 @@ class OnlineReferee:
         if swing_active and rec.swing_start_t_s is None:
             rec.swing_start_t_s = float(t_s)
 
+    def observe_fall(self, t_s: float) -> None:
+        """The robot fell at ``t_s`` [s] (the executor's fall monitor): the trial is decided, outcome ``fell``."""
+        if self.record.fall_t_s is None:
+            self.record.fall_t_s = float(t_s)
+
     def decided(self) -> bool:
-        """True once the outcome cannot change: landed after a hit, or the ball is gone past the robot."""
+        """True once the outcome cannot change: fell, landed after a hit, or the ball is gone past the robot."""
         rec = self.record
+        if rec.fall_t_s is not None:
+            return True
         if not rec.t_s:
             return False
         p = rec.p_world_ball[-1]

@@ -88,3 +88,29 @@ def test_online_referee_decides_after_landing():
     assert ref.decided()
     v = ref.verdict()
     assert v.hit and v.returned and v.t_hit_s == 1.0
+
+
+def test_a_fall_is_a_miss_with_reason_fell_and_ends_the_trial():
+    from sim.referee import MISS_REASONS, OnlineReferee
+
+    assert "fell" in MISS_REASONS
+    ref = OnlineReferee(("racket",), ("net",), "floor", np.zeros(3))
+    ref.observe(0.1, np.array([5.0, 0.0, 1.0]), [], True, False)
+    assert not ref.decided()
+    ref.observe_fall(0.15)
+    assert ref.decided()
+    v = ref.verdict()
+    assert (v.hit, v.returned, v.reason) == (False, False, "fell")
+
+
+def test_falls_are_counted_in_the_summary():
+    from sim.evaluation import TrialResult, summarize
+    from sim.referee import Verdict
+
+    launch = type("L", (), {"to_dict": lambda self: {}, "speed_mps": 10.0})()
+    fell = TrialResult(index=0, launch=launch, verdict=Verdict(hit=False, returned=False, reason="fell", t_hit_s=None,
+                       p_landing_world=None), sim_time_s=1.0, wall_time_s=1.0, measurements=3, lateral_offset_m=0.0, fell=True)  # fmt: skip
+    ok = TrialResult(index=1, launch=launch, verdict=Verdict(hit=False, returned=False, reason="late", t_hit_s=None,
+                     p_landing_world=None), sim_time_s=1.0, wall_time_s=1.0, measurements=3, lateral_offset_m=0.0)  # fmt: skip
+    s = summarize([fell, ok])
+    assert s["falls"] == 1 and s["miss_reasons"]["fell"] == 1 and s["miss_reasons"]["late"] == 1
