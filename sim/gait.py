@@ -109,10 +109,14 @@ class GaitConfig:
         Kajita et al. 2003 Sec. IV, applied causally as a support constraint instead of a second preview pass); off:
         measured worse (docs/BENCHMARKS.md), the deviation (+/-20-40 cm at 1 m/s) exceeds what a 17 cm sole absorbs
     zmp_feedback_time_constant_s: first-order filter of that deviation [s] (finite differences at 1 kHz)
-    com_correction_time_constant_s: the pelvis shift that puts the whole-body CoM on the pendulum's follows its
-        target with this lag [s]; 0: at once (one physics step late). A lag leaves the swing leg's fast motion
-        uncompensated (less pitch moment from a pelvis counter-motion high above the ground, more linear term):
-        measured no better at 1 m/s (docs/BENCHMARKS.md)
+    com_slow_time_constant_s: the pelvis shift that puts the whole-body CoM on the pendulum's splits into a slow part
+        (posture, arms, bent knees: low-pass of this time constant [s]), applied in full, and the fast rest (the swing
+        leg's motion), applied with ``swing_compensation``
+    swing_compensation: fraction of the swing leg's CoM motion the pelvis counters [-]. Countering it in full keeps
+        the CoM on the pendulum but, done by the pelvis high above the ground, turns the leg's low horizontal force
+        into a pitch moment about the CoM; not countering it leaves the leg's force in the CoM acceleration. The two
+        ZMP terms have opposite signs; a fraction cancels them (0.5, the measured minimum of the whole-body ZMP's
+        excursion at 1 m/s, docs/BENCHMARKS.md; the upper body as a reaction mass, Kajita 2003 Sec. IV)
     tilt_gain: fraction of the lean angle atan(a / g) into the CoM acceleration the pelvis takes [-]; the policy
         holds the trunk nearly upright: 0.1 gives about 1 deg of roll and pitch in walking at 1 m/s (human pelvic
         obliquity is about +/-4 deg and tilt +/-2 deg, Perry & Burnfield 2010)
@@ -147,7 +151,8 @@ class GaitConfig:
     max_dcm_error_m: float = 0.15
     zmp_feedback: bool = False
     zmp_feedback_time_constant_s: float = 0.01
-    com_correction_time_constant_s: float = 0.0
+    com_slow_time_constant_s: float = 0.4
+    swing_compensation: float = 0.5
     tilt_gain: float = 0.1
     tilt_time_constant_s: float = 0.08
     swing_knee_slack_m: float = 0.03
@@ -285,6 +290,9 @@ class GaitGenerator:
         self._com_correction = np.zeros(2)
         self._zmp_deviation = np.zeros(2)
         self._t_correction = t_s
+        self._corr_slow = np.zeros(2)
+        self._corr_z = 0.0
+        self._cz_slow = math.nan
         self._fd_prev: tuple[float, np.ndarray, np.ndarray | None] | None = None
         self._stepping = False
         self._z = self.walking_height_m(base_ref)
@@ -490,12 +498,21 @@ class GaitGenerator:
         c_world = T_world_pelvis[:3, :3] @ c_pelvis + T_world_pelvis[:3, 3]
         dt = self._t - self._t_correction
         self._t_correction = self._t
-        tc = self.config.com_correction_time_constant_s
-        gain = 1.0 if dt <= 0.0 or tc <= 0.0 else 1.0 - math.exp(-dt / tc)
-        correction = self._com_correction + gain * (self._lipm.c - c_world[:2])
+        needed = self._com_correction + (self._lipm.c - c_world[:2])  # puts the whole-body CoM on the pendulum's
+        tc = self.config.com_slow_time_constant_s
+        alpha = 1.0 if dt <= 0.0 else 1.0 - math.exp(-dt / tc)
+        self._corr_slow = self._corr_slow + alpha * (needed - self._corr_slow)
+        correction = self._corr_slow + self.config.swing_compensation * (needed - self._corr_slow)
         n = float(np.linalg.norm(correction))
         self._com_correction = correction if n < 0.1 else correction * (0.1 / n)
         self._com_z = float(c_world[2])
+        # Vertically the pendulum holds the CoM height: the pelvis counters the fast part (the swing leg lifting and
+        # lowering) in full; a vertical pelvis motion adds no moment about the CoM.
+        cz_rel = self._com_z - float(T_world_pelvis[2, 3])  # CoM above the pelvis: set by the legs' posture
+        if math.isnan(self._cz_slow):
+            self._cz_slow = cz_rel
+        self._cz_slow = self._cz_slow + alpha * (cz_rel - self._cz_slow)
+        self._corr_z = float(np.clip(self._cz_slow - cz_rel, -0.03, 0.03))
         if self.config.zmp_feedback:
             self._measure_zmp_deviation(T_world_pelvis)
 
@@ -538,7 +555,7 @@ class GaitGenerator:
         # A leg reaches at most leg_extension_max of its length; the swing leg's bound is relaxed by up to
         # swing_knee_slack_m in mid-swing. A soft minimum (scale 1 cm, below the true minimum) keeps the height smooth.
         reach = self.config.leg_extension_max * self.leg_length_m
-        terms = [self._z]
+        terms = [self._z + self._corr_z]
         for side in SIDES:
             p_hip = R @ self._p_pelvis_hip[side]
             d_xy = p_xy + p_hip[:2] - feet[side][:2, 3]

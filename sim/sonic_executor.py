@@ -172,11 +172,11 @@ class SonicExecutor(WholeBodyExecutor):
         if self._monitor_count >= self.sonic_config.feasibility_every and self.gait_state is not None:
             self._monitor_count = 0
             st = self.gait_state
-            if not self.monitor.fell:
-                self.feasibility_state = self.monitor.update(t, st.T_world_pelvis, world.joint_q(), st.planted_feet())
-                if self.monitor.fell:
-                    log.warning("fall at t = %.3f s: the ZMP left the support polygon for %.3f s", t,
-                                self.feasibility_state.outside_s)  # fmt: skip
+            was_fallen = self.monitor.fell
+            self.feasibility_state = self.monitor.update(t, st.T_world_pelvis, world.joint_q(), st.planted_feet())
+            if self.monitor.fell and not was_fallen:
+                log.warning("fall at t = %.3f s: the ZMP left the support polygon for %.3f s", t,
+                            self.feasibility_state.outside_s)  # fmt: skip
 
     def _write_base_and_legs(self, world) -> None:
         """The gait's pelvis pose and leg joints for SONIC's root reference, with their finite-difference rates."""
