@@ -85,3 +85,20 @@ def test_standing_still_is_not_a_fall_and_the_latch_resets():
     world.step(1000, pre_step=ex.pre_step)
     assert not ex.fell and ex.fall_time_s is None
     assert ex.feasibility_state is not None and ex.feasibility_state.zmp_distance_m < 0.0  # ZMP inside the feet
+
+
+def test_the_sim_backend_reports_one_fall_event_per_fall():
+    from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
+
+    b = SimBackend(SimBackendConfig(perception="truth"))
+    try:
+        b.advance_to(b.now_s() + 0.05)
+        assert not [e for e in b.poll_events() if e["event"] == "fall"]  # standing: no fall
+        mon = b.executor.monitor
+        mon.fell, mon.fall_time_s = True, b.now_s()  # what the monitor latches when the ZMP stays outside
+        b.advance_to(b.now_s() + 0.02)
+        b.advance_to(b.now_s() + 0.02)
+        falls = [e for e in b.poll_events() if e["event"] == "fall"]
+        assert len(falls) == 1 and falls[0]["t_s"] == pytest.approx(mon.fall_time_s)
+    finally:
+        b.close()

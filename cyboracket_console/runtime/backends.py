@@ -143,6 +143,8 @@ class SimBackendConfig:
     max_queued_launches: bound of the launch queue; more is refused with a reason, >= 1 [-]
     executor: "sonic" (SONIC-faithful, default) or "ideal" (the planner's own model, an upper bound); sim.executor_params
     executor_params: parameter file of the sonic executor (cyboracket calibrate-executor), None: defaults
+    end_on_fall: a fall of the executor ends the trial with outcome "fell" (sim.evaluation.EvalConfig.end_on_fall);
+        False: a ``fall`` session event only
     """
 
     perception: str = "noisy"
@@ -157,6 +159,7 @@ class SimBackendConfig:
     max_queued_launches: int = 50
     executor: str = "sonic"
     executor_params: str | None = None
+    end_on_fall: bool = False
 
     def __post_init__(self) -> None:
         if self.perception not in PERCEPTION_MODES:
@@ -203,6 +206,7 @@ class SimBackend:
         self._pending: deque[CameraSample] = deque()
         self._ready: list[CameraSample] = []
         self._events: list[dict[str, Any]] = []
+        self._fall_reported = False
         self._launches: deque[tuple[float, Any]] = deque()
         self._machines: dict[tuple[str, int], Any] = {}
         self._referee = None
@@ -230,7 +234,18 @@ class SimBackend:
             n -= chunk
             self._capture_if_due()
             self._referee_observe(contacts)
+            self._note_fall()
         self._deliver_ready()
+
+    def _note_fall(self) -> None:
+        """One ``fall`` event per latch of the executor's fall monitor (sim.feasibility; sonic executor only)."""
+        fell = bool(getattr(self.executor, "fell", False))
+        if fell and not self._fall_reported:
+            st = getattr(self.executor, "feasibility_state", None)
+            self._events.append({"event": "fall", "t_s": getattr(self.executor, "fall_time_s", None) or self.world.t_s,
+                                 "index": None if self._trial is None else self._trial["index"],
+                                 "zmp_distance_m": None if st is None else float(st.zmp_distance_m)})  # fmt: skip
+        self._fall_reported = fell
 
     def _capture_if_due(self) -> None:
         w = self.world
@@ -400,6 +415,8 @@ class SimBackend:
             return
         w = self.world
         self._referee.observe(w.t_s, w.ball_state()[0], contacts, self._plan_valid, self._swing_active)
+        if self.config.end_on_fall and getattr(self.executor, "fell", False):
+            self._referee.observe_fall(getattr(self.executor, "fall_time_s", None) or w.t_s)
         timed_out = w.t_s - self._trial["t_launch_s"] > self.config.max_trial_s
         if self._referee.decided() or timed_out:
             v = self._referee.verdict()

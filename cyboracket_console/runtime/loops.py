@@ -605,6 +605,8 @@ class Runtime:
                 self.core.reset()  # a new ball: the last one's track, plans and swing are history
                 self._pending_latency.clear()
                 self.session_event("launch", f"trial {ev['index']}")
+            elif kind == "fall":  # the sonic executor's fall monitor: ZMP outside the support polygon too long
+                self.session_event("fall", f"robot fell at t = {ev['t_s']:.2f} s (ZMP outside the support polygon)")
             elif kind == "outcome":
                 self.builder.note_outcome(ev)
                 self._record("/trials", ev["t_s"], P.trial_payload(ev))
