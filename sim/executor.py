@@ -171,7 +171,7 @@ class WholeBodyExecutor:
         self._yaw_rate = 0.0
         self._height = SONIC_DEFAULT_HEIGHT_M
         self._vz = 0.0
-        q = self.kin.ready_q()
+        q = self._rest_q()
         self.q_target = q.copy()  # (29,) IK solution, MuJoCo order
         self._dq_target = np.zeros_like(q)
         self._ddq_target = np.zeros_like(q)
@@ -185,6 +185,10 @@ class WholeBodyExecutor:
         self._write_base_and_legs(w)
         w.data.ctrl[self._act] = q[self._upper]
         mujoco.mj_forward(w.model, w.data)
+
+    def _rest_q(self) -> np.ndarray:
+        """The posture with no VR target (29,); the sonic executor has its own (sim.sonic_kinematics)."""
+        return self.kin.ready_q()
 
     def receive(self, data: bytes, t_s: float) -> PlannerMessage:
         """Decode a `planner` message's bytes (as the deploy does) and queue it behind the latency."""
@@ -289,7 +293,7 @@ class WholeBodyExecutor:
         if msg is None or not msg.has_vr:
             if msg is None:
                 self._arm_anchor = None
-                return self.kin.ready_q()
+                return self._rest_q()
             return self.q_target.copy()
         pos = np.asarray(msg.vr_position, dtype=float).reshape(3, 3)
         quats = (np.asarray(msg.vr_orientation, dtype=float).reshape(3, 4) if msg.vr_orientation is not None

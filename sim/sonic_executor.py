@@ -31,17 +31,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.frames import matrix_to_quat_wxyz, rot_z, so3_log
+from pipeline.frames import invert_transform, make_transform, matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, so3_log
 from pipeline.kinematics.g1 import G1Kinematics, IkConfig
 from pipeline.sonic.protocol import PlannerMessage
 from sim.executor import ExecutorConfig, WholeBodyExecutor
 from sim.feasibility import FeasibilityConfig, FeasibilityMonitor, FeasibilityState
 from sim.gait import LEG_JOINT_NAMES, BaseReference, GaitConfig, GaitGenerator, GaitState
+from sim.sonic_kinematics import REACH_SEED_POSTURE, ArmIkSettings, SimG1Kinematics
 from sim.scene import UPPER_BODY_JOINTS
 from sim.sonic_arms import TorqueSpeedLimiter, configure_servos, motor_for_joint
 from sim.sonic_base import SonicBase, SonicBaseConfig
 
 log = logging.getLogger(__name__)
+_ARM = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch", "wrist_yaw")
 
 # The base is driven kinematically (its pose and twist are written every step), but inside a physics step its free
 # joint integrates like any body: the whole robot would fall freely for that step and the arms would feel no gravity
@@ -64,6 +66,7 @@ class SonicExecutorConfig:
     gait: the stepping legs (sim.gait.GaitConfig, every default sourced there)
     feasibility: the fall criterion (sim.feasibility.FeasibilityConfig, sourced there)
     feasibility_every: the fall monitor sees every n-th physics step [-] (1: every 1 ms step)
+    arm_ik, waist_ik: the executor's own IK settings (sim.sonic_kinematics; the waist tracks the head point)
     """
 
     base: SonicBaseConfig = field(default_factory=SonicBaseConfig)
@@ -71,6 +74,8 @@ class SonicExecutorConfig:
     gait: GaitConfig = field(default_factory=GaitConfig)
     feasibility: FeasibilityConfig = field(default_factory=FeasibilityConfig)
     feasibility_every: int = 2
+    arm_ik: ArmIkSettings = field(default_factory=ArmIkSettings)
+    waist_ik: ArmIkSettings = field(default_factory=lambda: ArmIkSettings(max_iterations=4, rotation_weight=1.0))
 
 
 class SonicExecutor(WholeBodyExecutor):
@@ -94,9 +99,15 @@ class SonicExecutor(WholeBodyExecutor):
         m.dof_armature[base_dof : base_dof + 6] = BASE_DOF_ARMATURE
         self.motors = motors
         self._limiter = TorqueSpeedLimiter(jnt, m.jnt_dofadr[jnt], motors)
-        kinematics = kinematics or G1Kinematics.from_mjcf(world.info.g1_path)
-        self.gait = GaitGenerator(kinematics, self.sonic_config.gait)
-        self.monitor = FeasibilityMonitor(kinematics, self.sonic_config.feasibility, self.gait.foot)
+        kinematics = kinematics or G1Kinematics.from_mjcf(world.info.g1_path)  # ``kin``: for the pipeline's side only
+        # The executor's own model and IK (sim.sonic_kinematics): legs, arms, waist, fall monitor.
+        self.sim_kin = SimG1Kinematics(world.info.g1_path, tuple(world.joint_names))
+        self.gait = GaitGenerator(self.sim_kin, self.sonic_config.gait)
+        self.monitor = FeasibilityMonitor(self.sim_kin, self.sonic_config.feasibility, self.gait.foot)
+        sk = self.sim_kin
+        self._ik_right = np.array([sk.joint_index(f"right_{j}_joint") for j in _ARM])
+        self._ik_left = np.array([sk.joint_index(f"left_{j}_joint") for j in _ARM])
+        self._ik_waist = np.array([sk.joint_index(f"waist_{j}_joint") for j in ("yaw", "roll", "pitch")])
         self._leg_q = np.array([world.joint_names.index(n) for n in LEG_JOINT_NAMES])
         self.gait_state: GaitState | None = None
         self.feasibility_state: FeasibilityState | None = None
@@ -104,6 +115,54 @@ class SonicExecutor(WholeBodyExecutor):
         super().__init__(world, self.sonic_config.upper_body, kinematics)  # reads the new gains
         self._ref_speed = np.full(len(world.joint_names), np.inf)
         self._ref_speed[self._upper] = [mo.no_load_speed_radps for mo in motors]
+        self._q_contact_seed = self.sim_kin.q_from_named(REACH_SEED_POSTURE)[self._ik_right]
+
+    # --- the executor's own upper-body IK (sim.sonic_kinematics) ------------------------------------------
+    def _rest_q(self) -> np.ndarray:
+        return self.sim_kin.ready_q()
+
+    def _solve_upper_body(self) -> np.ndarray:
+        """Waist to the head point, right arm (held while its target is fixed to the torso), left arm."""
+        msg = self.active
+        if msg is None or not msg.has_vr:
+            if msg is None:
+                self._arm_anchor = None
+                return self._rest_q()
+            return self.q_target.copy()
+        pos = np.asarray(msg.vr_position, dtype=float).reshape(3, 3)
+        quats = (np.asarray(msg.vr_orientation, dtype=float).reshape(3, 4) if msg.vr_orientation is not None
+                 else np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))  # fmt: skip
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quats))):
+            return self.q_target.copy()
+        targets = [make_transform(quat_wxyz_to_matrix(quats[i]), pos[i]) for i in range(3)]
+        sk, cfg = self.sim_kin, self.sonic_config
+        q = sk.solve_dls("sonic_head", targets[2], self.q_target.copy(), self._ik_waist, cfg.waist_ik).q_joints
+        q = self._solve_right_arm(q, targets[1])
+        return sk.solve_dls("sonic_left_wrist", targets[0], q, self._ik_left, cfg.arm_ik).q_joints
+
+    def _solve_right_arm(self, q: np.ndarray, T_pelvis_target: np.ndarray) -> np.ndarray:
+        hold = self.config
+        sk, settings = self.sim_kin, self.sonic_config.arm_ik
+        T_torso_target = invert_transform(sk.frame_pose(q, "torso_link")) @ T_pelvis_target
+        if self._arm_anchor is not None:
+            dp = float(np.linalg.norm(T_torso_target[:3, 3] - self._arm_anchor[:3, 3]))
+            dr = float(np.linalg.norm(so3_log(self._arm_anchor[:3, :3].T @ T_torso_target[:3, :3])))
+            if dp < hold.arm_hold_position_m and dr < hold.arm_hold_rotation_rad:
+                q = q.copy()
+                q[self._ik_right] = self._arm_q_hold
+                return q
+        w = settings.rotation_weight
+        best = sk.solve_dls("sonic_right_wrist", T_pelvis_target, q, self._ik_right, settings)
+        best_cost = best.position_error_m + w * best.rotation_error_rad
+        if best_cost > hold.arm_reseed_cost:
+            seed = q.copy()
+            seed[self._ik_right] = self._q_contact_seed
+            alt = sk.solve_dls("sonic_right_wrist", T_pelvis_target, seed, self._ik_right, settings)
+            if alt.position_error_m + w * alt.rotation_error_rad < best_cost - 0.01:
+                best = alt
+        self._arm_anchor = T_torso_target
+        self._arm_q_hold = best.q_joints[self._ik_right].copy()
+        return best.q_joints
 
     def reset(self, p_world_base_xy: np.ndarray | None = None, yaw_rad: float = 0.0) -> None:
         self.base.reset(p_world_base_xy, yaw_rad, t_s=self.world.t_s)

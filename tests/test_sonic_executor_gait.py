@@ -102,3 +102,30 @@ def test_the_sim_backend_reports_one_fall_event_per_fall():
         assert len(falls) == 1 and falls[0]["t_s"] == pytest.approx(mon.fall_time_s)
     finally:
         b.close()
+
+
+def test_the_executor_reaches_vr_targets_with_its_own_ik_not_the_pipelines(monkeypatch):
+    """The simulator must not share the pipeline's assumptions: its arm/waist IK is sim.sonic_kinematics's."""
+    from pipeline.kinematics.g1 import G1Kinematics
+    from sim.sonic_executor import SonicExecutor
+    from sim.world import SimWorld
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the executor used the pipeline's IK")
+
+    world = SimWorld()
+    ex = SonicExecutor(world)
+    monkeypatch.setattr(G1Kinematics, "solve_arm_ik", forbidden)
+    ex.reset()
+    wrist = np.array([0.35, -0.3, 0.15])
+    msg = PlannerMessage(mode=0, movement=np.zeros(3), facing=np.array([1.0, 0.0, 0.0]),
+                         vr_position=np.array([0.25, 0.2, 0.1, *wrist, 0.05, 0.0, 0.45]),
+                         vr_orientation=np.tile([1.0, 0.0, 0.0, 0.0], 3))  # fmt: skip
+    for _ in range(100):
+        ex.receive(encode_planner(msg), world.t_s)
+        world.step(10, pre_step=ex.pre_step)
+    # Where MuJoCo has the right wrist point (right_wrist_yaw_link + SONIC's offset), in the pelvis frame.
+    T_pelvis = world.base_pose()
+    T_wrist = world.body_pose(world.model.body("right_wrist_yaw_link").id)
+    p = np.linalg.inv(T_pelvis) @ T_wrist @ np.array([0.18, 0.025, 0.0, 1.0])
+    assert np.linalg.norm(p[:3] - wrist) < 0.03, p[:3]
