@@ -115,8 +115,8 @@ class GaitConfig:
     swing_compensation: fraction of the swing leg's CoM motion the pelvis counters [-]. Countering it in full keeps
         the CoM on the pendulum but, done by the pelvis high above the ground, turns the leg's low horizontal force
         into a pitch moment about the CoM; not countering it leaves the leg's force in the CoM acceleration. The two
-        ZMP terms have opposite signs; a fraction cancels them (0.5, the measured minimum of the whole-body ZMP's
-        excursion at 1 m/s, docs/BENCHMARKS.md; the upper body as a reaction mass, Kajita 2003 Sec. IV)
+        ZMP terms have opposite signs; a fraction cancels them (0.5: of 0.5 / 0.7 / 1.0 the fewest whole-body ZMP
+        samples outside the support at 1 m/s, docs/BENCHMARKS.md; the upper body as a reaction mass)
     tilt_gain: fraction of the lean angle atan(a / g) into the CoM acceleration the pelvis takes [-]; the policy
         holds the trunk nearly upright: 0.1 gives about 1 deg of roll and pitch in walking at 1 m/s (human pelvic
         obliquity is about +/-4 deg and tilt +/-2 deg, Perry & Burnfield 2010)
