@@ -129,3 +129,18 @@ def test_the_executor_reaches_vr_targets_with_its_own_ik_not_the_pipelines(monke
     T_wrist = world.body_pose(world.model.body("right_wrist_yaw_link").id)
     p = np.linalg.inv(T_pelvis) @ T_wrist @ np.array([0.18, 0.025, 0.0, 1.0])
     assert np.linalg.norm(p[:3] - wrist) < 0.03, p[:3]
+
+
+def test_the_sim_backend_exposes_the_footsteps_for_the_viewer():
+    from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig
+
+    b = SimBackend(SimBackendConfig(perception="truth"))
+    try:
+        b.advance_to(b.now_s() + 0.01)
+        steps = b.footsteps()
+        assert {side for side, _, _ in steps["planted"]} == {"left", "right"}  # standing: both feet down
+        for side, p, _ in steps["planted"]:
+            p_mj = b.world.data.xpos[b.world.model.body(f"{side}_ankle_roll_link").id]
+            assert np.linalg.norm(np.array(p) - p_mj) < 0.01
+    finally:
+        b.close()

@@ -237,6 +237,12 @@ class SimBackend:
             self._note_fall()
         self._deliver_ready()
 
+    def footsteps(self) -> dict:
+        """Planted and planned feet of the sonic executor's gait (sim.sonic_executor.SonicExecutor.footsteps) for the
+        viewer; empty lists for an executor without stepping legs."""
+        fn = getattr(self.executor, "footsteps", None)
+        return fn() if fn is not None else {"planted": [], "planned": [], "swing": None}
+
     def _note_fall(self) -> None:
         """One ``fall`` event per latch of the executor's fall monitor (sim.feasibility; sonic executor only)."""
         fell = bool(getattr(self.executor, "fell", False))
