@@ -65,7 +65,9 @@ class SonicExecutorConfig:
         latency and base fields are unused here); torque_feedforward on by default: the policy's lead
     gait: the stepping legs (sim.gait.GaitConfig, every default sourced there)
     feasibility: the fall criterion (sim.feasibility.FeasibilityConfig, sourced there)
-    feasibility_every: the fall monitor sees every n-th physics step [-] (1: every 1 ms step)
+    gait_every: the gait runs and writes the pelvis and legs every n-th physics step [-] (2: 500 Hz); in between,
+        MuJoCo integrates the written pelvis and leg velocities (a stance foot moves by at most a dt^2 / 2, < 0.1 mm)
+    feasibility_every: the fall monitor sees every n-th gait update [-] (1: all, 500 Hz at the defaults)
     arm_ik, waist_ik: the executor's own IK settings (sim.sonic_kinematics; the waist tracks the head point)
     """
 
@@ -73,7 +75,8 @@ class SonicExecutorConfig:
     upper_body: ExecutorConfig = field(default_factory=_upper_body_defaults)
     gait: GaitConfig = field(default_factory=GaitConfig)
     feasibility: FeasibilityConfig = field(default_factory=FeasibilityConfig)
-    feasibility_every: int = 2
+    gait_every: int = 2
+    feasibility_every: int = 1
     arm_ik: ArmIkSettings = field(default_factory=ArmIkSettings)
     waist_ik: ArmIkSettings = field(default_factory=lambda: ArmIkSettings(max_iterations=4, rotation_weight=1.0))
 
@@ -169,6 +172,7 @@ class SonicExecutor(WholeBodyExecutor):
         self.monitor.reset()
         self._gait_reset_pending = True  # the gait stands up under the new base at the next write
         self._monitor_count = 0
+        self._gait_count = 0
         super().reset(p_world_base_xy, yaw_rad)
 
     @property
@@ -212,7 +216,11 @@ class SonicExecutor(WholeBodyExecutor):
         self._p_xy, self._v_xy = b.p_xy, b.v_xy
         self._yaw, self._yaw_rate = b.yaw_rad, b.yaw_rate_radps
         self._height, self._vz = b.height_m, b.vz_mps
-        self._write_base_and_legs(world)
+        self._gait_count += 1
+        gait_step = self._gait_count >= self.sonic_config.gait_every or self._gait_reset_pending
+        if gait_step:
+            self._gait_count = 0
+            self._write_base_and_legs(world)
         period = 1.0 / cfg.ik_rate_hz
         if t >= self._next_ik_s:
             self._next_ik_s = t + period - 1e-9
@@ -227,12 +235,14 @@ class SonicExecutor(WholeBodyExecutor):
             self._t_ik_s = t
         self._limiter.apply(world.model, world.data)
         world.data.ctrl[self._act] = self._servo_targets(world, t, period)
+        if not gait_step:
+            return
         self._monitor_count += 1
         if self._monitor_count >= self.sonic_config.feasibility_every and self.gait_state is not None:
             self._monitor_count = 0
             st = self.gait_state
             was_fallen = self.monitor.fell
-            self.feasibility_state = self.monitor.update(t, st.T_world_pelvis, world.joint_q(), st.planted_feet())
+            self.feasibility_state = self.monitor.update(st.t_s, st.T_world_pelvis, world.joint_q(), st.planted_feet())
             if self.monitor.fell and not was_fallen:
                 log.warning("fall at t = %.3f s: the ZMP left the support polygon for %.3f s", t,
                             self.feasibility_state.outside_s)  # fmt: skip
