@@ -14,14 +14,14 @@ from sim.world import SimWorld
 
 def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None,
          executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None, spin: str | None = None,
-         court: str = "hard", surface_spread: bool = True) -> dict:  # fmt: skip
+         court: str = "hard", surface_spread: bool = True, end_on_fall: bool = False) -> dict:  # fmt: skip
     t0 = time.perf_counter()
     world = SimWorld()
     ex = make_executor(executor, world, executor_params)
     pipeline = PipelineCore.for_kinematics(ex.kin)
     setup_s = time.perf_counter() - t0
     config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception), executor=executor,
-                        spin=spin, court=court, surface_spread=surface_spread)  # fmt: skip
+                        spin=spin, court=court, surface_spread=surface_spread, end_on_fall=end_on_fall)  # fmt: skip
     results, summary = run_evaluation(world, ex, pipeline, config, progress=True)
     if out:
         from pathlib import Path
@@ -34,7 +34,7 @@ def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", percepti
           f"spin {spin or 'preset mix'}, court {court}{' (spread)' if surface_spread else ' (nominal)'}")
     print(f"hit rate    {summary['hit_rate']:.1%} (95% Wilson {lo:.1%}-{hi:.1%})")
     print(f"return rate {summary['return_rate']:.1%} (95% Wilson {rlo:.1%}-{rhi:.1%})")
-    print(f"miss reasons {summary['miss_reasons']}")
+    print(f"miss reasons {summary['miss_reasons']}; falls {summary['falls']} of {trials} (end on fall: {end_on_fall})")
     print(f"real-time factor {summary['real_time_factor']:.2f}x")
     for group in ("by_spin_class", "by_court"):
         for name, g in summary[group].items():
@@ -57,6 +57,8 @@ if __name__ == "__main__":
                         help="ball-machine spin mode (default: the preset's own mix)")
     parser.add_argument("--court", default="hard", choices=("hard", "clay", "grass"), help="court profile (default hard)")
     parser.add_argument("--no-surface-spread", action="store_true", help="bounce on the court's middle e and mu (no per-launch draw)")
+    parser.add_argument("--end-on-fall", action="store_true", help="a fall of the executor ends the trial (outcome fell)")
     a = parser.parse_args()
     main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, executor=a.executor,
-         executor_params=a.executor_params, spin=a.spin, court=a.court, surface_spread=not a.no_surface_spread)
+         executor_params=a.executor_params, spin=a.spin, court=a.court, surface_spread=not a.no_surface_spread,
+         end_on_fall=a.end_on_fall)

@@ -148,7 +148,10 @@ class EvalConfig:
     executor: which executor ran ("sonic" or "ideal", sim.executor_params), reported in the summary;
     spin: ball-machine spin mode (sim.ball_machine.SPIN_MODES: flat, topspin, slice, mixed; None: the
     preset's own mix); court: court profile (sim.court_surface.COURT_PROFILES: hard, clay, grass);
-    surface_spread: draw e and mu per launch inside the court's ranges (False: its middle)"""
+    surface_spread: draw e and mu per launch inside the court's ranges (False: its middle);
+    end_on_fall: a fall of the executor (its ``fell``, sim.feasibility) ends the trial with outcome ``fell``; False:
+        falls are only counted (summary ``falls``). Off by default while the gait is not dynamically consistent
+        (docs/BENCHMARKS.md: nearly every walking trial falls)"""
 
     trials: int = 20
     seed: int = 0
@@ -160,6 +163,7 @@ class EvalConfig:
     control_rate_hz: float = 100.0
     max_trial_s: float = 6.0
     executor: str = "sonic"
+    end_on_fall: bool = False
 
     def __post_init__(self) -> None:
         if self.trials < 1:
@@ -183,12 +187,14 @@ class TrialResult:
     wall_time_s: float
     measurements: int
     lateral_offset_m: float
+    fell: bool = False  # the executor's fall monitor fired during the trial
 
     def to_dict(self) -> dict:
         return {"index": self.index, "launch": self.launch.to_dict(), "speed_mps": self.launch.speed_mps,
                 "spin_class": self.launch.spin_class, "court": self.launch.court,
                 "lateral_offset_m": self.lateral_offset_m, **self.verdict.to_dict(),
-                "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s, "measurements": self.measurements}  # fmt: skip
+                "sim_time_s": self.sim_time_s, "wall_time_s": self.wall_time_s, "measurements": self.measurements,
+                "fell": self.fell}  # fmt: skip
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -243,6 +249,7 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
     next_frame_s = 0.0
     pending: list[tuple[float, float, np.ndarray, np.ndarray]] = []  # (deliver at, t_meas, p, R)
     n_meas = 0
+    fell = False
     plan_valid = swing_active = False
     while world.t_s < config.max_trial_s:
         t = world.t_s
@@ -283,12 +290,17 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
             observer(world, pipeline, inp, out, contacts)
         p_ball, _ = world.ball_state()
         referee.observe(world.t_s, p_ball, contacts, plan_valid, swing_active)
+        if getattr(executor, "fell", False):
+            fell = True
+            if config.end_on_fall:
+                referee.observe_fall(executor.fall_time_s if executor.fall_time_s is not None else world.t_s)
         if referee.decided():
             break
     p, v = launch.p_world, launch.v_world
     lateral = float(p[1] + (0.0 - p[0]) * v[1] / v[0]) if abs(v[0]) > 1e-9 else float(p[1])
     return TrialResult(index=index, launch=launch, verdict=referee.verdict(), sim_time_s=world.t_s,
-                       wall_time_s=time.perf_counter() - wall0, measurements=n_meas, lateral_offset_m=lateral)  # fmt: skip
+                       wall_time_s=time.perf_counter() - wall0, measurements=n_meas, lateral_offset_m=lateral,
+                       fell=fell)  # fmt: skip
 
 
 def _rates_by(results: list[TrialResult], key) -> dict:
@@ -321,6 +333,7 @@ def summarize(results: list[TrialResult], wall_time_s: float | None = None) -> d
         "real_time_factor": sim_s / wall if wall > 0 else float("inf"),
         "by_spin_class": _rates_by(results, lambda r: r.launch.spin_class),
         "by_court": _rates_by(results, lambda r: r.launch.court),
+        "falls": sum(bool(getattr(r, "fell", False)) for r in results),
     }  # fmt: skip
 
 

@@ -264,6 +264,8 @@ class Session:
                 rt.steps.reset_core()  # a new ball: the last one's track, plans and swing are history
                 rt.steps.clear_pending_latency()
                 self.session_event("launch", f"trial {ev['index']}")
+            elif kind == "fall":  # the sonic executor's fall monitor: ZMP outside the support polygon too long
+                self.session_event("fall", f"robot fell at t = {ev['t_s']:.2f} s (ZMP outside the support polygon)")
             elif kind == "outcome":
                 rt.builder.note_outcome(ev)
                 self.record("/trials", ev["t_s"], P.trial_payload(ev))
