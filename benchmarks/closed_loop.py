@@ -6,18 +6,21 @@ import json
 import platform
 import time
 
+from pipeline.config import pipeline_config_for_executor
 from pipeline.core import PipelineCore
+from pipeline.planning.executor_model import ExecutorModel, executor_model_for
 from sim.evaluation import EvalConfig, PerceptionConfig, run_evaluation, write_outputs
 from sim.executor_params import DEFAULT_EXECUTOR, EXECUTOR_KINDS, make_executor
 from sim.world import SimWorld
 
 
 def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None,
-         executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None) -> dict:  # fmt: skip
+         executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None, plan_for: str = "auto") -> dict:  # fmt: skip
     t0 = time.perf_counter()
     world = SimWorld()
     ex = make_executor(executor, world, executor_params)
-    pipeline = PipelineCore.for_kinematics(ex.kin)
+    model = planner_model(executor, executor_params, plan_for)
+    pipeline = PipelineCore.for_kinematics(ex.kin, pipeline_config_for_executor(model))
     setup_s = time.perf_counter() - t0
     config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception), executor=executor)
     results, summary = run_evaluation(world, ex, pipeline, config, progress=True)
@@ -28,13 +31,22 @@ def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", percepti
     lo, hi = summary["hit_rate_ci95"]
     rlo, rhi = summary["return_rate_ci95"]
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}, G1 {world.info.g1_kind}")
-    print(f"setup {setup_s:.1f} s; {trials} trials, preset {preset}, perception {perception}, seed {seed}, executor {summary['executor']}")
+    print(f"setup {setup_s:.1f} s; {trials} trials, preset {preset}, perception {perception}, seed {seed}, executor {summary['executor']}, "
+          f"planner's executor model {model.name}")
     print(f"hit rate    {summary['hit_rate']:.1%} (95% Wilson {lo:.1%}-{hi:.1%})")
     print(f"return rate {summary['return_rate']:.1%} (95% Wilson {rlo:.1%}-{rhi:.1%})")
     print(f"miss reasons {summary['miss_reasons']}")
     print(f"real-time factor {summary['real_time_factor']:.2f}x")
     print(json.dumps(summary))
     return summary
+
+
+def planner_model(executor: str, executor_params: str | None, plan_for: str) -> ExecutorModel:
+    """The executor model the planner is given: the running executor's calibration ("auto": the parameter file
+    when one is loaded, else the executor kind's measured model), or a named one ("sonic", "ideal", a .json)."""
+    if plan_for != "auto":
+        return executor_model_for(plan_for)
+    return ExecutorModel.load(executor_params) if executor_params else executor_model_for(executor)
 
 
 if __name__ == "__main__":
@@ -47,6 +59,8 @@ if __name__ == "__main__":
     parser.add_argument("--executor", default=DEFAULT_EXECUTOR, choices=EXECUTOR_KINDS,
                         help="sonic (SONIC-faithful, default) or ideal (the planner's own model, an upper bound)")
     parser.add_argument("--executor-params", default=None, help="sonic executor parameter file (calibrate-executor)")
+    parser.add_argument("--plan-for", default="auto",
+                        help="the planner's executor model: auto (the executor's calibration), sonic, ideal or a .json file")
     a = parser.parse_args()
     main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, executor=a.executor,
-         executor_params=a.executor_params)
+         executor_params=a.executor_params, plan_for=a.plan_for)

@@ -22,9 +22,12 @@ from collections import Counter
 import numpy as np
 
 from sim.ball_machine import BallMachine
+from benchmarks.closed_loop import planner_model
+from pipeline.config import pipeline_config_for_executor
 from pipeline.core import PipelineCore
 from sim.evaluation import EvalConfig, PerceptionConfig, run_trial, summarize, trial_rng
 from sim.executor import WholeBodyExecutor
+from sim.executor_params import DEFAULT_EXECUTOR, EXECUTOR_KINDS, make_executor
 from sim.racket import STRINGS_GEOM
 from sim.world import SimWorld
 
@@ -167,12 +170,19 @@ def _stats(rows: list[dict], key: str) -> str:
 
 def main(*, trials: int = 30, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None,
          verbose: bool = False, pipeline_config=None, executor_config=None, world: SimWorld | None = None,
-         perception_config: PerceptionConfig | None = None) -> list[dict]:  # fmt: skip
+         perception_config: PerceptionConfig | None = None, executor: str = DEFAULT_EXECUTOR,
+         executor_params: str | None = None, plan_for: str = "auto") -> list[dict]:  # fmt: skip
     world = world or SimWorld()
-    executor = WholeBodyExecutor(world, executor_config)
+    if executor_config is not None:
+        executor = WholeBodyExecutor(world, executor_config)
+    else:
+        executor = make_executor(executor, world, executor_params)
+    if pipeline_config is None:
+        pipeline_config = pipeline_config_for_executor(planner_model(getattr(executor, "kind", "ideal"), executor_params, plan_for))
     pipeline = PipelineCore.for_kinematics(executor.kin, pipeline_config)
     perception_config = perception_config or PerceptionConfig(mode=perception)
-    config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=perception_config)
+    config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=perception_config,
+                        executor=getattr(executor, "kind", "ideal"))
     machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court)
     rows, results = [], []
     wall0 = time.perf_counter()
@@ -210,8 +220,12 @@ if __name__ == "__main__":
     parser.add_argument("--preset", default="standard")
     parser.add_argument("--perception", default="noisy", choices=("truth", "noisy"))
     parser.add_argument("--out", default=None, help="JSONL of the per-trial rows")
+    parser.add_argument("--executor", default=DEFAULT_EXECUTOR, choices=EXECUTOR_KINDS)
+    parser.add_argument("--executor-params", default=None, help="sonic executor parameter file (calibrate-executor)")
+    parser.add_argument("--plan-for", default="auto", help="the planner's executor model: auto, sonic, ideal or a .json")
     parser.add_argument("--verbose", action="store_true", help="print every row")
     parser.add_argument("--max-range", type=float, default=None, help="perception range limit [m] (PerceptionConfig default)")
     a = parser.parse_args()
     pc = PerceptionConfig(mode=a.perception) if a.max_range is None else PerceptionConfig(mode=a.perception, max_range_m=a.max_range)
-    main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, verbose=a.verbose, perception_config=pc)
+    main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, verbose=a.verbose, perception_config=pc,
+         executor=a.executor, executor_params=a.executor_params, plan_for=a.plan_for)

@@ -24,6 +24,7 @@ from pipeline.estimation.ekf import EkfConfig
 from pipeline.estimation.prediction import PredictionConfig
 from pipeline.perception.frontend import PerceptionConfig
 from pipeline.perception.geometry import CameraIntrinsics, CameraMount
+from pipeline.planning.executor_model import SONIC_EXECUTOR, ExecutorModel
 from pipeline.planning.intercept import PlannerConfig
 from pipeline.planning.swing import SwingConfig
 from pipeline.planning.targets_config import TargetConfig
@@ -126,12 +127,21 @@ class PipelineConfig:
     prediction: PredictionConfig = field(
         default_factory=lambda: PredictionConfig(extra_hit_heights_m=HIT_HEIGHT_BAND_M, max_pos_sigma_m=EXPORT_POS_SIGMA_M)
     )
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    # The planner plans for the default executor, a G1 under SONIC (executor_model.SONIC_EXECUTOR, measured on
+    # the SONIC-faithful executor); pipeline_config_for_executor plans for another calibration.
+    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(limits=SONIC_EXECUTOR.base_limits()))
     swing: SwingConfig = field(default_factory=SwingConfig)
     targets: TargetConfig = field(default_factory=TargetConfig)
     sonic: SonicConfig = field(default_factory=SonicConfig)
     loops: LoopConfig = field(default_factory=LoopConfig)
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
+
+
+def pipeline_config_for_executor(model: ExecutorModel, config: PipelineConfig | None = None) -> PipelineConfig:
+    """The config tree (default: PipelineConfig()) with the planner's base limits from an executor model (its
+    calibration: executor_model.SONIC_EXECUTOR, IDEAL_EXECUTOR or ExecutorModel.load(calibrate-executor file))."""
+    config = config or PipelineConfig()
+    return dataclasses.replace(config, planner=dataclasses.replace(config.planner, limits=model.base_limits()))
 
 
 _TOKEN = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")

@@ -10,6 +10,11 @@ walking towards the target arrives sooner, one walking away first brakes); the c
 across the line is ignored, which is optimistic by at most the sideways drift while it
 decays. Without a velocity the base is assumed at rest. The limits are set well below
 SONIC's RUN mode (7.5 m/s).
+
+When the limits carry an executor model (``BaseMotionLimits.executor``, executor_model.py: a dead time,
+a velocity lag, an anisotropic acceleration envelope, speed bands), predict_pursuit integrates that model
+instead of the latency-and-acceleration one, and the limits' own fields are the model's conservative
+summary (its cap, its smallest acceleration, dead time plus lag as the latency).
 """
 from __future__ import annotations
 
@@ -20,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pipeline.frames import wrap_angle, yaw_of_matrix
+from pipeline.planning.executor_model import ExecutorModel, accel_bound
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,6 +39,8 @@ class BaseMotionLimits:
     max_yaw_accel_radps2: yaw acceleration limit [rad/s^2]
     command_latency_s: delay before a new navigation command moves the base [s]; 0.06 = the executor's
         0.04 s message latency + one 100 Hz command period + margin
+    executor: the executor model these limits summarise (ExecutorModel.base_limits), or None: the base is
+        what the fields above say (the ideal stand-in)
     """
 
     max_speed_mps: float = 3.0
@@ -40,6 +48,7 @@ class BaseMotionLimits:
     max_yaw_rate_radps: float = 2.0
     max_yaw_accel_radps2: float = 6.0
     command_latency_s: float = 0.06
+    executor: ExecutorModel | None = None
 
     def __post_init__(self) -> None:
         for name in ("max_speed_mps", "max_accel_mps2", "max_yaw_rate_radps", "max_yaw_accel_radps2"):
@@ -239,6 +248,7 @@ def predict_pursuit(
     limits: BaseMotionLimits,
     arrive_tolerance_m: float = 0.05,
     dt_s: float = 0.01,
+    yaw_rad: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Planar position and velocity (2,), (2,) [m, m/s] of the base ``t_s`` seconds from now, when it pursues
     ``p_world_to_xy`` under navigation.nav_command's law: towards the target at min(v_max, sqrt(2 a (d - tol))),
@@ -249,7 +259,11 @@ def predict_pursuit(
     Unlike reachable_pose this keeps what the feasibility check ignores: a base running at the target too fast
     to stop there (stopping distance v^2 / (2 a) beyond it, plus v times the latency) overshoots it and walks
     back, and one running across the line drifts sideways while it turns. Forward Euler (trapezoidal position)
-    at dt_s."""
+    at dt_s. With an executor model on the limits, the base follows that model instead (predict_pursuit_model,
+    its acceleration envelope in the frame of the heading yaw_rad [rad]; None: the line to the target)."""
+    if limits.executor is not None:
+        return predict_pursuit_model(p_world_xy, v_world_xy, p_world_to_xy, t_s, limits, arrive_tolerance_m,
+                                     dt_s=max(dt_s, 0.02), yaw_rad=yaw_rad)  # fmt: skip
     if not (math.isfinite(t_s) and t_s > 0.0):
         p = np.asarray(p_world_xy, dtype=float)[:2]
         v = np.zeros(2) if v_world_xy is None else np.asarray(v_world_xy, dtype=float)[:2]
@@ -285,6 +299,98 @@ def predict_pursuit(
         py += (vy + 0.5 * ey) * h
         vx, vy = vx + ex, vy + ey
     return np.array([px, py]), np.array([vx, vy])
+
+
+def nav_speed(distance_m: float, v_towards_mps: float, limits: BaseMotionLimits, arrive_tolerance_m: float) -> float:
+    """navigation.nav_command's speed law [m/s]: min(v_max, sqrt(2 a d)) on the distance d [m] left beyond the
+    tolerance after the latency at the base's speed towards the goal (v_towards_mps, >= 0 counts); 0 inside it."""
+    if distance_m <= arrive_tolerance_m:
+        return 0.0
+    d_brake = distance_m - arrive_tolerance_m - max(v_towards_mps, 0.0) * limits.command_latency_s
+    return min(limits.max_speed_mps, math.sqrt(2.0 * limits.max_accel_mps2 * max(d_brake, 0.0)))
+
+
+def predict_pursuit_model(
+    p_world_xy: np.ndarray,
+    v_world_xy: np.ndarray | None,
+    p_world_to_xy: np.ndarray,
+    t_s: float,
+    limits: BaseMotionLimits,
+    arrive_tolerance_m: float = 0.05,
+    dt_s: float = 0.02,
+    yaw_rad: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """predict_pursuit under the limits' executor model: the end of pursuit_trajectory (position, velocity (2,))."""
+    p, v = pursuit_trajectory(p_world_xy, v_world_xy, p_world_to_xy, t_s, limits, arrive_tolerance_m, dt_s, yaw_rad)
+    return p[-1].copy(), v[-1].copy()
+
+
+def pursuit_trajectory(
+    p_world_xy: np.ndarray,
+    v_world_xy: np.ndarray | None,
+    p_world_to_xy: np.ndarray,
+    t_s: float,
+    limits: BaseMotionLimits,
+    arrive_tolerance_m: float = 0.05,
+    dt_s: float = 0.02,
+    yaw_rad: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities (n + 1, 2) [m, m/s] of the base over t_s [s] in n equal steps of about dt_s under
+    the limits' executor model (executor_model.py): nav_speed's law commanded at each step (the speed raised or
+    lowered into the band of the mode navigation picks), realised after the model's dead time through its
+    first-order velocity lag, inside its acceleration envelope in the heading frame (yaw_rad; None: the heading
+    of the line to the goal, which the base faces while running there) and its speed cap. The base's velocity
+    v_world_xy (2,) [m/s] (None: rest) is also its lagged reference at the start, and the commands in flight
+    during the dead time are taken to hold it. Row 0 is the start."""
+    model = limits.executor
+    if model is None:
+        raise ValueError("pursuit_trajectory needs limits with an executor model (ExecutorModel.base_limits)")
+    p = np.asarray(p_world_xy, dtype=float)[:2].copy()
+    v = np.zeros(2) if v_world_xy is None else np.asarray(v_world_xy, dtype=float)[:2].copy()
+    if not (math.isfinite(t_s) and t_s > 0.0):
+        return p[None, :], v[None, :]
+    goal = np.asarray(p_world_to_xy, dtype=float)[:2]
+    n = max(int(math.ceil(t_s / dt_s - 1e-9)), 1)
+    h = t_s / n
+    delay = int(round(model.command_delay_s / h))
+    queue = [v.copy() for _ in range(delay)]
+    v_ref = v.copy()
+    k_lag = 1.0 if model.velocity_lag_s <= 0.0 else 1.0 - math.exp(-h / model.velocity_lag_s)
+    delta0 = goal - p
+    heading = yaw_rad if yaw_rad is not None else (math.atan2(delta0[1], delta0[0]) if np.hypot(*delta0) > 1e-6 else 0.0)
+    ps, vs = np.empty((n + 1, 2)), np.empty((n + 1, 2))
+    ps[0], vs[0] = p, v
+    for k in range(n):
+        delta = goal - p
+        d = float(math.hypot(delta[0], delta[1]))
+        if d > arrive_tolerance_m:
+            u = delta / d
+            speed = nav_speed(d, float(v @ u), limits, arrive_tolerance_m)
+            cmd = u * model.realised_speed(speed, model_band(model, speed))
+        else:
+            cmd = np.zeros(2)
+        if delay:
+            queue.append(cmd)
+            cmd = queue.pop(0)
+        v_ref = v_ref + k_lag * (cmd - v_ref)
+        v_new = v + accel_bound(model, heading, (v_ref - v) / h) * h
+        speed = float(math.hypot(v_new[0], v_new[1]))
+        if speed > model.max_speed_mps:
+            v_new *= model.max_speed_mps / speed
+        p = p + 0.5 * (v + v_new) * h
+        v = v_new
+        ps[k + 1], vs[k + 1] = p, v
+    return ps, vs
+
+
+def model_band(model: ExecutorModel, speed_mps: float) -> tuple[float, float]:
+    """The speed band (lo, hi) [m/s] of the locomotion mode navigation picks for a commanded speed (the
+    model's bands: below the walk band's start slow walk, below the run band's start walk, else run)."""
+    if speed_mps < model.walk_band_mps[0]:
+        return model.slow_walk_band_mps
+    if speed_mps < model.run_band_mps[0]:
+        return model.walk_band_mps
+    return model.run_band_mps
 
 
 class BaseVelocityEstimator:

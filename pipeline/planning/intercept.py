@@ -37,7 +37,7 @@ import numpy as np
 
 from pipeline.court import Court
 from pipeline.frames import rot_z, wrap_angle
-from pipeline.planning.base_motion import BaseMotionLimits, BasePose, check_base_motion, reachable_pose
+from pipeline.planning.base_motion import BaseMotionLimits, BasePose, check_base_motion, predict_pursuit, reachable_pose
 from pipeline.planning.impact import ImpactConfig, ImpactModelError, plan_return_slowest, racket_orientation
 from pipeline.planning.plan import CrossingLike, InterceptPlan, NoPlan, Plan, Pursuit, ReachRegion, SwingPhase
 from pipeline.robot import CONTACT_ARM_POSTURE, CONTACT_TEMPLATE_M, NOMINAL_PELVIS_HEIGHT_M, RACKET_CENTRE_IN_WRIST_M
@@ -87,7 +87,10 @@ class PlannerConfig:
     height_weight_s_per_m: score lost per metre away from the hit plane z0, >= 0 [s/m]
     swing_axis_m: a point of the vertical axis the stroke turns the racket about (the waist yaw), pelvis
         frame [m]: the racket moves along z x (r_hit - axis) at contact (pipeline.planning.stroke)
-    limits: base motion limits (the one copy: navigation saturates u_nav with it too); impact: racket model
+    arrive_tolerance_m: with an executor model on the limits, a candidate's base move is feasible when the
+        model's predicted base ends within this of p_base_des at contact, >= 0 [m]
+    limits: base motion limits (the one copy: navigation saturates u_nav with it too; with an executor
+        model attached, ExecutorModel.base_limits, the base prediction follows that model); impact: racket model
         and return target; court: court geometry
     """
 
@@ -109,6 +112,7 @@ class PlannerConfig:
     margin_cap_s: float = 0.25
     height_weight_s_per_m: float = 2.0
     swing_axis_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    arrive_tolerance_m: float = 0.10
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     impact: ImpactConfig = field(default_factory=ImpactConfig)
     court: Court = field(default_factory=Court)
@@ -152,7 +156,12 @@ def base_placement(p_world_hit: np.ndarray, psi_des_rad: float, config: PlannerC
     """(p_world_base_des (3,) with z = 0, pelvis height [m]) putting the contact template on p_world_hit."""
     r_hit = np.asarray(config.r_hit_m, dtype=float)
     p_base = np.asarray(p_world_hit, dtype=float) - rot_z(psi_des_rad) @ r_hit
-    height = float(np.clip(p_world_hit[2] - r_hit[2], config.min_pelvis_height_m, config.nominal_pelvis_height_m))
+    wanted = float(p_world_hit[2] - r_hit[2])
+    model = config.limits.executor
+    if model is not None:
+        # An executor that ignores the height while walking (SONIC) keeps its standing height: plan the reach with it.
+        return np.array([p_base[0], p_base[1], 0.0]), model.pelvis_height(wanted, config.min_pelvis_height_m, config.nominal_pelvis_height_m)
+    height = float(np.clip(wanted, config.min_pelvis_height_m, config.nominal_pelvis_height_m))
     return np.array([p_base[0], p_base[1], 0.0]), height
 
 
@@ -318,7 +327,15 @@ class InterceptPlanner:
             return _Candidate(None, (f"{tag}: base target ({p_base[0]:.2f}, {p_base[1]:.2f}) m outside the robot's half + margin",))
         motion = check_base_motion(pose, p_base[:2], psi, lead, cfg.limits, v)
         at = BasePose(float(p_base[0]), float(p_base[1]), psi)
-        if not motion.feasible:
+        if cfg.limits.executor is not None:
+            # The executor model's base lags, brakes on its weakest axis and may overshoot: judge the reach from
+            # where that model puts the base at contact (navigation's law pursuing p_base), not from a trapezoid.
+            yaw_at = reachable_pose(pose, p_base[:2], psi, lead, cfg.limits, v).yaw_rad
+            p_at, _ = predict_pursuit(pose.p_world_xy, v, p_base[:2], lead, cfg.limits, yaw_rad=psi)
+            at = BasePose(float(p_at[0]), float(p_at[1]), yaw_at)
+            arrived = float(np.hypot(*(p_at - p_base[:2]))) <= cfg.arrive_tolerance_m
+            motion = motion._replace(feasible=motion.feasible and arrived)
+        elif not motion.feasible:
             at = reachable_pose(pose, p_base[:2], psi, lead, cfg.limits, v)
         p_pelvis_hit = rot_z(at.yaw_rad).T @ (p_hit - np.array([at.x_m, at.y_m, height]))
         if not self.reach.contains(p_pelvis_hit):

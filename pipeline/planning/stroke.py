@@ -120,7 +120,8 @@ def pelvis_at_contact(
         return T
     pose = BasePose.from_transform(T)
     at = reachable_pose(pose, target, float(plan.psi_des_rad), lead, limits, v_world_xy)
-    p_xy, _ = predict_pursuit(pose.p_world_xy, v_world_xy, target, lead, limits, config.arrive_tolerance_m)
+    p_xy, _ = predict_pursuit(pose.p_world_xy, v_world_xy, target, lead, limits, config.arrive_tolerance_m,
+                              yaw_rad=float(plan.psi_des_rad))
     R = rot_z(wrap_angle(at.yaw_rad - pose.yaw_rad)) @ T[:3, :3]
     return make_transform(R, np.array([p_xy[0], p_xy[1], T[2, 3]]))
 
