@@ -13,6 +13,7 @@ and where a return landed. Prints a table and aggregates; ``--out FILE`` writes 
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import logging
 import re
@@ -23,11 +24,12 @@ import numpy as np
 
 from sim.ball_machine import BallMachine
 from benchmarks.closed_loop import planner_model
-from pipeline.config import pipeline_config_for_executor
+from pipeline.config import pipeline_config_for_executor, replace_paths
 from pipeline.core import PipelineCore
 from sim.evaluation import EvalConfig, PerceptionConfig, run_trial, summarize, trial_rng
 from sim.executor import WholeBodyExecutor
 from sim.executor_params import DEFAULT_EXECUTOR, EXECUTOR_KINDS, make_executor
+from pipeline.robot import SONIC_RIGHT_WRIST_OFFSET_M
 from sim.racket import STRINGS_GEOM
 from sim.world import SimWorld
 
@@ -46,6 +48,7 @@ class TrialProbe:
         import mujoco
 
         self._strings = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, STRINGS_GEOM)
+        self._wrist = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, "right_wrist_yaw_link")
         self.ticks: list[dict] = []
         self.planner_reasons: Counter = Counter()
         self.gate_reasons: Counter = Counter()
@@ -63,7 +66,14 @@ class TrialProbe:
             for r in plan.reasons:
                 self.planner_reasons[_generic(r.split(": ", 1)[-1])] += 1
         committed = status.committed_plan if status is not None else None
-        self.ticks.append({
+        T_wp = world.base_pose()
+        T_ww = world.body_pose(self._wrist)
+        p_vr = T_ww[:3, :3] @ np.asarray(SONIC_RIGHT_WRIST_OFFSET_M) + T_ww[:3, 3]
+        p_vr_cmd = None
+        if cmd is not None:
+            T_cmd = cmd.command.T_pelvis_right_wrist
+            p_vr_cmd = T_wp[:3, :3] @ T_cmd[:3, 3] + T_wp[:3, 3]
+        self.ticks.append({"p_vr": p_vr, "p_vr_cmd": p_vr_cmd,
             "t": world.t_s, "p_ball": p_ball, "v_ball": v_ball,
             "p_racket": world.data.geom_xpos[self._strings].copy(),
             "n_racket": world.data.geom_xmat[self._strings].reshape(3, 3)[:, 1].copy(),
@@ -114,6 +124,17 @@ def analyse(probe: TrialProbe, result) -> dict:
             v_base = _central_velocity(np.array([k["p_base"][:2] for k in ticks[i - 1:i + 2]]), t[i - 1:i + 2], 1)
             row["base_speed_mps"] = round(float(np.linalg.norm(v_base)), 2)
         row["racket_ball_err_m"] = round(float(np.linalg.norm(p_racket[i] - p_ball[i])), 3)
+        # The arm's tracking: the VR wrist point against the commanded one (world, through the pelvis of the
+        # command's tick), at the planned contact, for the best of 0-150 ms of lag.
+        errs = []
+        for lag in range(0, 10):
+            j0 = i - lag
+            if j0 >= 0 and ticks[j0]["p_vr_cmd"] is not None:
+                errs.append((float(np.linalg.norm(ticks[i]["p_vr"] - ticks[j0]["p_vr_cmd"])), lag))
+        if errs:
+            row["wrist_track_err_m"] = round(errs[0][0], 3)
+            best = min(errs)
+            row["wrist_track_err_best_m"], row["wrist_track_lag_ticks"] = round(best[0], 3), best[1]
         row["racket_vs_plan_hit_m"] = np.round(p_racket[i] - plan.p_world_hit, 3).tolist()
         row["ball_vs_plan_hit_m"] = np.round(p_ball[i] - plan.p_world_hit, 3).tolist()
         d = np.linalg.norm(p_racket - p_ball, axis=1)
@@ -171,7 +192,7 @@ def _stats(rows: list[dict], key: str) -> str:
 def main(*, trials: int = 30, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None,
          verbose: bool = False, pipeline_config=None, executor_config=None, world: SimWorld | None = None,
          perception_config: PerceptionConfig | None = None, executor: str = DEFAULT_EXECUTOR,
-         executor_params: str | None = None, plan_for: str = "auto") -> list[dict]:  # fmt: skip
+         executor_params: str | None = None, plan_for: str = "auto", overrides: dict | None = None) -> list[dict]:  # fmt: skip
     world = world or SimWorld()
     if executor_config is not None:
         executor = WholeBodyExecutor(world, executor_config)
@@ -179,6 +200,8 @@ def main(*, trials: int = 30, seed: int = 0, preset: str = "standard", perceptio
         executor = make_executor(executor, world, executor_params)
     if pipeline_config is None:
         pipeline_config = pipeline_config_for_executor(planner_model(getattr(executor, "kind", "ideal"), executor_params, plan_for))
+    if overrides:
+        pipeline_config = replace_paths(pipeline_config, overrides)
     pipeline = PipelineCore.for_kinematics(executor.kin, pipeline_config)
     perception_config = perception_config or PerceptionConfig(mode=perception)
     config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=perception_config,
@@ -202,7 +225,7 @@ def main(*, trials: int = 30, seed: int = 0, preset: str = "standard", perceptio
         print(f"\n== {reason}: {len(sel)}")
         print("  planner reasons:", Counter(r["top_planner_reason"] for r in sel).most_common(4))
         print("  gate reasons:   ", Counter(r["top_gate_reason"] for r in sel).most_common(3))
-        for key in ("apex_after_bounce_m", "base_err_m", "base_speed_mps", "racket_ball_err_m", "min_racket_ball_m", "t_min_minus_contact_s",
+        for key in ("apex_after_bounce_m", "base_err_m", "wrist_track_err_m", "wrist_track_err_best_m", "wrist_track_lag_ticks", "base_speed_mps", "racket_ball_err_m", "min_racket_ball_m", "t_min_minus_contact_s",
                     "contact_late_s", "impact_e_apparent", "impact_k_t", "impact_v_out_mps", "racket_speed_mps", "racket_speed_along_n_mps", "racket_speed_planned_mps", "face_error_deg", "backswing_s", "backswing_max_racket_mps"):  # fmt: skip
             print("  " + _stats(sel, key))
     if out:
@@ -223,9 +246,12 @@ if __name__ == "__main__":
     parser.add_argument("--executor", default=DEFAULT_EXECUTOR, choices=EXECUTOR_KINDS)
     parser.add_argument("--executor-params", default=None, help="sonic executor parameter file (calibrate-executor)")
     parser.add_argument("--plan-for", default="auto", help="the planner's executor model: auto, sonic, ideal or a .json")
+    parser.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                        help="override a pipeline config value (a Python literal), e.g. planner.reaction_window_s[1]=2.0")
     parser.add_argument("--verbose", action="store_true", help="print every row")
     parser.add_argument("--max-range", type=float, default=None, help="perception range limit [m] (PerceptionConfig default)")
     a = parser.parse_args()
     pc = PerceptionConfig(mode=a.perception) if a.max_range is None else PerceptionConfig(mode=a.perception, max_range_m=a.max_range)
     main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, verbose=a.verbose, perception_config=pc,
-         executor=a.executor, executor_params=a.executor_params, plan_for=a.plan_for)
+         executor=a.executor, executor_params=a.executor_params, plan_for=a.plan_for,
+         overrides={k: ast.literal_eval(v) for k, v in (item.split("=", 1) for item in a.set)})

@@ -40,7 +40,7 @@ def test_the_equivalent_lag_reproduces_the_restarted_spring_at_every_replan():
 
 
 def test_calibration_file_reduces_to_the_model(tmp_path):
-    # Dead time: half a planner period, half the pick-up jitter, the fixed delay, the look-ahead, half the cross-fade.
+    # Dead time: half a planner period, half the pick-up jitter, the fixed delay, the look-ahead.
     cal = {"base": {"planner_period_s": 0.1, "pickup_jitter_s": 0.04, "pickup_delay_s": 0.05, "look_ahead_frames": 2,
                     "control_period_s": 0.02, "blend_frames": 8, "position_halflife_s": 0.6, "max_speed_mps": 1.8,
                     "walk_band_mps": [0.8, 1.3], "max_accel_lateral_mps2": 1.2},
@@ -48,7 +48,7 @@ def test_calibration_file_reduces_to_the_model(tmp_path):
     path = tmp_path / "params.json"
     path.write_text(json.dumps(cal))
     m = ExecutorModel.load(path)
-    assert m.command_delay_s == pytest.approx(0.05 + 0.02 + 0.05 + 0.04 + 0.08)
+    assert m.command_delay_s == pytest.approx(0.05 + 0.02 + 0.05 + 0.04)
     assert m.velocity_lag_s == pytest.approx(spring_equivalent_lag(0.6, 0.1))
     assert (m.max_speed_mps, m.walk_band_mps, m.max_accel_lateral_mps2, m.arm_tracking_lag_s) == (1.8, (0.8, 1.3), 1.2, 0.03)
     assert executor_model_for(str(path)) == m

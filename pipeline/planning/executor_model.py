@@ -18,9 +18,11 @@ Base response model (what ``predict_base`` integrates; base_motion.predict_pursu
 How the defaults follow from SONIC's deploy (the SONIC-faithful executor's sourced parameters,
 docs/BENCHMARKS.md "Executors", measured with ``python benchmarks/executor.py``):
 
-- command_delay_s 0.18 = half the 10 Hz planner period (0.05, the plan waits for the next planner tick)
-  + half the 0-20 ms pick-up jitter (0.01) + the 2-frame look-ahead at 50 Hz (0.04) + half the 8-frame
-  (160 ms) cross-fade (0.08); the measured delay to 10 % of a 1.5 m/s step is 188 ms (150-230).
+- command_delay_s 0.10 = half the 10 Hz planner period (0.05, the plan waits for the next planner tick)
+  + half the 0-20 ms pick-up jitter (0.01) + the 2-frame look-ahead at 50 Hz (0.04); the 8-frame (160 ms)
+  linear cross-fade starts the new plan at once and is absorbed in the velocity lag. Checked against the
+  SONIC-faithful base (sim/sonic_base.py) pursuing 18 goals 0.5-3.5 m away under navigation's law: 2.4 cm
+  RMS position error over 2 s with these values (0.18, adding half the cross-fade: 6.9 cm).
 - velocity_lag_s 0.275: SONIC's root spring (halflife 0.8 s, y = 2 ln 2 / 0.8) restarted at every 0.1 s
   replan (the planner's speed changes every cycle, and RUN replans every 0.1 s) closes
   1 - (1 - y T) e^(-y T) = 30.5 % of the velocity gap per T = 0.1 s: an equivalent first-order lag of
@@ -74,7 +76,7 @@ class ExecutorModel:
     """
 
     name: str = "sonic"
-    command_delay_s: float = 0.18
+    command_delay_s: float = 0.10
     velocity_lag_s: float = 0.275
     max_speed_mps: float = 2.0
     max_accel_forward_mps2: float = 2.5
@@ -154,7 +156,7 @@ class ExecutorModel:
         """The model of a calibrate-executor parameter set: ``{"base": {...}, "arm_tracking_lag_s": ...}``.
 
         Base fields read (SONIC's base response; missing ones take SONIC's defaults): planner_period_s,
-        control_period_s, look_ahead_frames, blend_frames, pickup_jitter_s, pickup_delay_s, position_halflife_s,
+        control_period_s, look_ahead_frames, pickup_jitter_s, pickup_delay_s, position_halflife_s,
         replan_interval_run_s, max_speed_mps, max_accel_{forward,backward,lateral}_mps2, {slow_walk,walk,run}_band_mps,
         max_yaw_rate_radps, max_yaw_accel_radps2. Other fields are ignored (they do not change the model)."""
         if not isinstance(values, Mapping):
@@ -176,7 +178,7 @@ class ExecutorModel:
         planner_period = get("planner_period_s", 0.1)
         control_period = get("control_period_s", 0.02)
         delay = (0.5 * planner_period + 0.5 * get("pickup_jitter_s", 0.02) + get("pickup_delay_s", 0.0)
-                 + get("look_ahead_frames", 2) * control_period + 0.5 * get("blend_frames", 8) * control_period)  # fmt: skip
+                 + get("look_ahead_frames", 2) * control_period)  # the cross-fade is absorbed in the lag
         halflife = get("position_halflife_s", 0.8)
         if not halflife > 0.0:
             raise ExecutorModelError(f"calibration field base.position_halflife_s must be > 0, got {halflife!r}")
