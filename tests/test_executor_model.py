@@ -152,3 +152,74 @@ def test_navigation_brakes_for_the_lag_so_the_modelled_base_stops_near_the_goal(
         overshoot = max(overshoot, p[0] - goal[0])
     assert abs(p[0] - goal[0]) < 0.15
     assert overshoot < 0.25
+
+
+class _Everywhere:
+    """A reach region that contains every point (isolates the base and height logic of the planner)."""
+
+    def contains(self, p_pelvis):
+        return True
+
+    def distance_outside(self, p_pelvis):
+        return 0.0
+
+
+def _low_crossing(t_s, x_m, y_m, z_m):
+    from pipeline.estimation.prediction import Crossing
+
+    return Crossing(t_s, np.array([x_m, y_m, z_m]), np.array([-8.0, 0.0, -1.0]), True, True, z_m)
+
+
+def test_a_sonic_plan_keeps_the_standing_pelvis_height_an_ideal_one_squats():
+    """SONIC ignores `height` while walking: a low contact is planned at the standing height, not a squat."""
+    from pipeline.planning.base_motion import BasePose
+    from pipeline.planning.intercept import InterceptPlanner, PlannerConfig
+
+    crossing = _low_crossing(1.2, 0.4, -0.7, 0.70)
+    pose = BasePose(0.0, 0.0, 0.0)
+    sonic = InterceptPlanner(_Everywhere(), PlannerConfig(limits=SONIC_EXECUTOR.base_limits())).update(
+        0.0, [crossing], pose, hit_height_m=0.95)
+    ideal = InterceptPlanner(_Everywhere(), PlannerConfig(limits=IDEAL_EXECUTOR.base_limits())).update(
+        0.0, [crossing], pose, hit_height_m=0.95)
+    assert sonic.valid and ideal.valid
+    assert sonic.base_height_m == pytest.approx(SONIC_EXECUTOR.standing_pelvis_height_m)
+    assert ideal.base_height_m < 0.6  # 0.70 m contact - 0.165 m template: a squat to the 0.55 m floor
+
+
+def test_the_planner_rejects_a_base_move_the_lagging_base_cannot_make():
+    """1.9 m sideways in 2.3 s: a lag-free trapezoid at 2 m/s and 1.5 m/s^2 needs 2 sqrt(1.9 / 1.5) = 2.25 s, but the
+    model's dead time and lag leave the base short, and the planner judges the reach from where it gets to."""
+    from pipeline.planning.base_motion import BasePose, check_base_motion
+    from pipeline.planning.intercept import InterceptPlanner, PlannerConfig
+
+    lim = SONIC_EXECUTOR.base_limits()
+    no_lag = BaseMotionLimits(max_speed_mps=2.0, max_accel_mps2=1.5, command_latency_s=0.0)
+    pose = BasePose(0.0, 0.0, 0.0)
+    target = np.array([0.0, -1.9])
+    assert check_base_motion(pose, target, 0.0, 2.3, no_lag).feasible  # a lag-free base makes it
+    p_end, _ = predict_pursuit(np.zeros(2), None, target, 2.3, lim, yaw_rad=0.0)
+    assert np.hypot(*(p_end - target)) > 0.05  # the modelled SONIC base does not
+
+    class _Near:
+        """Reach: 5 cm around the contact template only."""
+
+        def contains(self, p):
+            from pipeline.robot import CONTACT_TEMPLATE_M
+
+            return float(np.hypot(*(np.asarray(p)[:2] - np.asarray(CONTACT_TEMPLATE_M)[:2]))) < 0.05
+
+        def distance_outside(self, p):
+            return 1.0
+
+    from pipeline.planning.intercept import base_placement, desired_yaw
+
+    cfg = PlannerConfig(limits=lim, yaw_band_rad=0.0, reaction_window_s=(0.25, 2.5))
+    crossing = _low_crossing(2.3, 0.3359, -0.6976 - 1.9, 0.95)
+    psi = desired_yaw(crossing.p_world, crossing.v_world, cfg)
+    p_base, _ = base_placement(crossing.p_world, psi, cfg)
+    assert np.allclose(p_base[:2], target, atol=1e-6)
+    plan = InterceptPlanner(_Near(), cfg).update(0.0, [crossing], pose, hit_height_m=0.95)
+    assert not plan.valid and "outside the arm's reach" in plan.reasons[0]  # judged from where the lagging base gets to
+    plan_no_lag = InterceptPlanner(_Near(), PlannerConfig(limits=no_lag, yaw_band_rad=0.0, reaction_window_s=(0.25, 2.5))).update(
+        0.0, [crossing], pose, hit_height_m=0.95)
+    assert plan_no_lag.valid
