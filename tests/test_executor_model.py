@@ -171,19 +171,23 @@ def _low_crossing(t_s, x_m, y_m, z_m):
 
 
 def test_a_sonic_plan_keeps_the_standing_pelvis_height_an_ideal_one_squats():
-    """SONIC ignores `height` while walking: a low contact is planned at the standing height, not a squat."""
+    """SONIC ignores `height` while walking: a contact is planned at the standing height, not a squat, and one lower
+    than the arm reaches from there (0.70 m: 0.25 m below the template's 0.95 m) is no plan; the ideal stand-in squats."""
     from pipeline.planning.base_motion import BasePose
     from pipeline.planning.intercept import InterceptPlanner, PlannerConfig
 
-    crossing = _low_crossing(1.2, 0.4, -0.7, 0.70)
     pose = BasePose(0.0, 0.0, 0.0)
-    sonic = InterceptPlanner(_Everywhere(), PlannerConfig(limits=SONIC_EXECUTOR.base_limits())).update(
-        0.0, [crossing], pose, hit_height_m=0.95)
+    low, mid = _low_crossing(1.2, 0.4, -0.7, 0.70), _low_crossing(1.2, 0.4, -0.7, 0.88)
+    sonic_cfg = PlannerConfig(limits=SONIC_EXECUTOR.base_limits())
+    template_z = SONIC_EXECUTOR.standing_pelvis_height_m + sonic_cfg.r_hit_m[2]
+    assert template_z - 0.70 > sonic_cfg.max_contact_drop_m >= template_z - 0.88
+    sonic_low = InterceptPlanner(_Everywhere(), sonic_cfg).update(0.0, [low], pose, hit_height_m=0.95)
+    sonic_mid = InterceptPlanner(_Everywhere(), sonic_cfg).update(0.0, [mid], pose, hit_height_m=0.95)
     ideal = InterceptPlanner(_Everywhere(), PlannerConfig(limits=IDEAL_EXECUTOR.base_limits())).update(
-        0.0, [crossing], pose, hit_height_m=0.95)
-    assert sonic.valid and ideal.valid
-    assert sonic.base_height_m == pytest.approx(SONIC_EXECUTOR.standing_pelvis_height_m)
-    assert ideal.base_height_m < 0.6  # 0.70 m contact - 0.165 m template: a squat to the 0.55 m floor
+        0.0, [low], pose, hit_height_m=0.95)
+    assert not sonic_low.valid and "below the contact template" in sonic_low.reasons[0]
+    assert sonic_mid.valid and sonic_mid.base_height_m == pytest.approx(SONIC_EXECUTOR.standing_pelvis_height_m)
+    assert ideal.valid and ideal.base_height_m < 0.6  # 0.70 m contact - 0.165 m template: a squat to the 0.55 m floor
 
 
 def test_the_planner_rejects_a_base_move_the_lagging_base_cannot_make():

@@ -89,6 +89,10 @@ class PlannerConfig:
         frame [m]: the racket moves along z x (r_hit - axis) at contact (pipeline.planning.stroke)
     arrive_tolerance_m: with an executor model on the limits, a candidate's base move is feasible when the
         model's predicted base ends within this of p_base_des at contact, >= 0 [m]
+    max_contact_drop_m: with an executor that keeps its standing pelvis height (SONIC while walking), the lowest
+        contact accepted, below the contact template's height there, >= 0 [m]: the wrist target of a lower one
+        is beyond what the whole-body IK reaches with the stroke's racket orientation (on the SONIC-faithful
+        executor a target 0.15 m lower was realised 0.17 m higher, benchmarks/closed_loop_diagnostics.py)
     limits: base motion limits (the one copy: navigation saturates u_nav with it too; with an executor
         model attached, ExecutorModel.base_limits, the base prediction follows that model); impact: racket model
         and return target; court: court geometry
@@ -113,6 +117,7 @@ class PlannerConfig:
     height_weight_s_per_m: float = 2.0
     swing_axis_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     arrive_tolerance_m: float = 0.10
+    max_contact_drop_m: float = 0.12
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     impact: ImpactConfig = field(default_factory=ImpactConfig)
     court: Court = field(default_factory=Court)
@@ -323,6 +328,12 @@ class InterceptPlanner:
             return _Candidate(None, (f"{tag}: ball moving away from the robot (v_x = {v_hit[0]:.2f} m/s)",))
         psi = desired_yaw(p_hit, v_hit, cfg)
         p_base, height = base_placement(p_hit, psi, cfg)
+        model = cfg.limits.executor
+        if model is not None and not model.pelvis_height_commandable:
+            drop = height + float(cfg.r_hit_m[2]) - float(p_hit[2])
+            if drop > cfg.max_contact_drop_m:
+                return _Candidate(None, (f"{tag}: contact {drop:.2f} m below the contact template at the standing pelvis "
+                                         f"height (the arm holds its stroke posture down to {cfg.max_contact_drop_m:.2f} m)",))
         if not cfg.court.in_robot_half(float(p_base[0]), float(p_base[1]), margin_m=cfg.base_court_margin_m):
             return _Candidate(None, (f"{tag}: base target ({p_base[0]:.2f}, {p_base[1]:.2f}) m outside the robot's half + margin",))
         motion = check_base_motion(pose, p_base[:2], psi, lead, cfg.limits, v)
