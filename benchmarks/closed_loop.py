@@ -9,13 +9,15 @@ import time
 from pipeline.config import pipeline_config_for_executor
 from pipeline.core import PipelineCore
 from pipeline.planning.executor_model import ExecutorModel, executor_model_for
-from sim.evaluation import EvalConfig, PerceptionConfig, run_evaluation, write_outputs
+from sim.ball_machine import BallMachine
+from sim.evaluation import EvalConfig, PerceptionConfig, run_evaluation, run_trial, summarize, trial_rng, write_outputs
 from sim.executor_params import DEFAULT_EXECUTOR, EXECUTOR_KINDS, make_executor
 from sim.world import SimWorld
 
 
 def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", perception: str = "noisy", out: str | None = None,
-         executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None, plan_for: str = "auto") -> dict:  # fmt: skip
+         executor: str = DEFAULT_EXECUTOR, executor_params: str | None = None, plan_for: str = "auto",
+         stream: str | None = None) -> dict:  # fmt: skip
     t0 = time.perf_counter()
     world = SimWorld()
     ex = make_executor(executor, world, executor_params)
@@ -23,7 +25,10 @@ def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", percepti
     pipeline = PipelineCore.for_kinematics(ex.kin, pipeline_config_for_executor(model))
     setup_s = time.perf_counter() - t0
     config = EvalConfig(trials=trials, seed=seed, preset=preset, perception=PerceptionConfig(mode=perception), executor=executor)
-    results, summary = run_evaluation(world, ex, pipeline, config, progress=True)
+    if stream:
+        results, summary = _run_streaming(world, ex, pipeline, config, stream)
+    else:
+        results, summary = run_evaluation(world, ex, pipeline, config, progress=True)
     if out:
         from pathlib import Path
 
@@ -39,6 +44,23 @@ def main(*, trials: int = 200, seed: int = 0, preset: str = "standard", percepti
     print(f"real-time factor {summary['real_time_factor']:.2f}x")
     print(json.dumps(summary))
     return summary
+
+
+def _run_streaming(world, ex, pipeline, config: EvalConfig, path: str):
+    """run_evaluation's trials (the same launches and per-trial generators), each appended to ``path`` as a JSON line
+    the moment it ends, so that an interrupted run keeps the trials it finished."""
+    machine = BallMachine(config.preset, config.seed, model=world.config.ball.model, court=world.config.court)
+    results = []
+    wall0 = time.perf_counter()
+    with open(path, "w") as f:
+        for i in range(config.trials):
+            res = run_trial(world, ex, pipeline, machine.sample(), config, trial_rng(config.seed, i), index=i)
+            results.append(res)
+            f.write(json.dumps(res.to_dict()) + "\n")
+            f.flush()
+    summary = summarize(results, time.perf_counter() - wall0)
+    summary["executor"] = getattr(ex, "kind", config.executor)
+    return results, summary
 
 
 def planner_model(executor: str, executor_params: str | None, plan_for: str) -> ExecutorModel:
@@ -61,6 +83,7 @@ if __name__ == "__main__":
     parser.add_argument("--executor-params", default=None, help="sonic executor parameter file (calibrate-executor)")
     parser.add_argument("--plan-for", default="auto",
                         help="the planner's executor model: auto (the executor's calibration), sonic, ideal or a .json file")
+    parser.add_argument("--stream", default=None, help="append each finished trial to this JSONL file as it ends")
     a = parser.parse_args()
-    main(trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, executor=a.executor,
+    main(stream=a.stream, trials=a.trials, seed=a.seed, preset=a.preset, perception=a.perception, out=a.out, executor=a.executor,
          executor_params=a.executor_params, plan_for=a.plan_for)

@@ -43,11 +43,13 @@ def _ballistic_track(core, p0, v0, n=30, dt=0.01):
 def test_the_hit_height_z0_moves_the_plan_not_only_the_drawing(core):
     """prediction.hit_height_m (the "hit height z0" slider) is the one preferred hitting height: raised to
     1.15 m, the plan takes the contact on that plane of the height band, where it took 0.95 m before."""
-    from pipeline.config import PipelineConfig, replace_path
+    from pipeline.config import PipelineConfig, pipeline_config_for_executor, replace_path
+    from pipeline.planning.executor_model import IDEAL_EXECUTOR
 
     heights = {}
     for z0 in (0.95, 1.15):
-        config = replace_path(PipelineConfig(), "prediction.hit_height_m", z0)
+        # A base that gets anywhere in time (the ideal stand-in's model), so that only the height preference decides.
+        config = replace_path(pipeline_config_for_executor(IDEAL_EXECUTOR), "prediction.hit_height_m", z0)
         core.set_config(config)
         core.reset()
         # A high ball that bounces near the robot and rises above 1.25 m: every height of the band is crossed
