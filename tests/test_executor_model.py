@@ -171,14 +171,15 @@ def _low_crossing(t_s, x_m, y_m, z_m):
 
 
 def test_a_sonic_plan_keeps_the_standing_pelvis_height_an_ideal_one_squats():
-    """SONIC ignores `height` while walking: a contact is planned at the standing height, not a squat, and one lower
-    than the arm reaches from there (0.70 m: 0.25 m below the template's 0.95 m) is no plan; the ideal stand-in squats."""
+    """SONIC ignores `height` while walking: a contact is planned at the standing height, not a squat, and with the
+    contact-drop limit on, one lower than the arm reaches from there (0.70 m: 0.25 m below the template's 0.95 m)
+    is no plan; the ideal stand-in squats."""
     from pipeline.planning.base_motion import BasePose
     from pipeline.planning.intercept import InterceptPlanner, PlannerConfig
 
     pose = BasePose(0.0, 0.0, 0.0)
     low, mid = _low_crossing(1.2, 0.4, -0.7, 0.70), _low_crossing(1.2, 0.4, -0.7, 0.88)
-    sonic_cfg = PlannerConfig(limits=SONIC_EXECUTOR.base_limits())
+    sonic_cfg = PlannerConfig(limits=SONIC_EXECUTOR.base_limits(), max_contact_drop_m=0.12)
     template_z = SONIC_EXECUTOR.standing_pelvis_height_m + sonic_cfg.r_hit_m[2]
     assert template_z - 0.70 > sonic_cfg.max_contact_drop_m >= template_z - 0.88
     sonic_low = InterceptPlanner(_Everywhere(), sonic_cfg).update(0.0, [low], pose, hit_height_m=0.95)

@@ -90,9 +90,11 @@ class PlannerConfig:
     arrive_tolerance_m: with an executor model on the limits, a candidate's base move is feasible when the
         model's predicted base ends within this of p_base_des at contact, >= 0 [m]
     max_contact_drop_m: with an executor that keeps its standing pelvis height (SONIC while walking), the lowest
-        contact accepted, below the contact template's height there, >= 0 [m]: the wrist target of a lower one
-        is beyond what the whole-body IK reaches with the stroke's racket orientation (on the SONIC-faithful
-        executor a target 0.15 m lower was realised 0.17 m higher, benchmarks/closed_loop_diagnostics.py)
+        contact accepted, below the contact template's height there, >= 0 [m] (inf: off, the default): the wrist
+        target of a lower one is beyond what the whole-body IK reaches with the stroke's racket orientation (on the
+        SONIC-faithful executor a target 0.15 m lower was realised 0.17 m higher). 0.12 m was tried and not kept:
+        it turned swings that miss into balls with no plan (seed 10, 11 paired trials: 2 hits -> 0; seeds 0-1,
+        20 paired trials: 5 -> 4), docs/BENCHMARKS.md
     limits: base motion limits (the one copy: navigation saturates u_nav with it too; with an executor
         model attached, ExecutorModel.base_limits, the base prediction follows that model); impact: racket model
         and return target; court: court geometry
@@ -117,7 +119,7 @@ class PlannerConfig:
     height_weight_s_per_m: float = 2.0
     swing_axis_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     arrive_tolerance_m: float = 0.10
-    max_contact_drop_m: float = 0.12
+    max_contact_drop_m: float = math.inf
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     impact: ImpactConfig = field(default_factory=ImpactConfig)
     court: Court = field(default_factory=Court)
