@@ -37,7 +37,7 @@ import numpy as np
 
 from pipeline.court import Court
 from pipeline.frames import rot_z, wrap_angle
-from pipeline.planning.base_motion import BaseMotionLimits, BasePose, check_base_motion, reachable_pose
+from pipeline.planning.base_motion import BaseMotionLimits, BasePose, check_base_motion, predict_pursuit, reachable_pose
 from pipeline.planning.impact import ImpactConfig, ImpactModelError, plan_return_slowest, racket_orientation
 from pipeline.planning.plan import CrossingLike, InterceptPlan, NoPlan, Plan, Pursuit, ReachRegion, SwingPhase
 from pipeline.robot import CONTACT_ARM_POSTURE, CONTACT_TEMPLATE_M, NOMINAL_PELVIS_HEIGHT_M, RACKET_CENTRE_IN_WRIST_M
@@ -87,7 +87,16 @@ class PlannerConfig:
     height_weight_s_per_m: score lost per metre away from the hit plane z0, >= 0 [s/m]
     swing_axis_m: a point of the vertical axis the stroke turns the racket about (the waist yaw), pelvis
         frame [m]: the racket moves along z x (r_hit - axis) at contact (pipeline.planning.stroke)
-    limits: base motion limits (the one copy: navigation saturates u_nav with it too); impact: racket model
+    arrive_tolerance_m: with an executor model on the limits, a candidate's base move is feasible when the
+        model's predicted base ends within this of p_base_des at contact, >= 0 [m]
+    max_contact_drop_m: with an executor that keeps its standing pelvis height (SONIC while walking), the lowest
+        contact accepted, below the contact template's height there, >= 0 [m] (inf: off, the default): the wrist
+        target of a lower one is beyond what the whole-body IK reaches with the stroke's racket orientation (on the
+        SONIC-faithful executor a target 0.15 m lower was realised 0.17 m higher). 0.12 m was tried and not kept:
+        it turned swings that miss into balls with no plan (seed 10, 11 paired trials: 2 hits -> 0; seeds 0-1,
+        20 paired trials: 5 -> 4), docs/BENCHMARKS.md
+    limits: base motion limits (the one copy: navigation saturates u_nav with it too; with an executor
+        model attached, ExecutorModel.base_limits, the base prediction follows that model); impact: racket model
         and return target; court: court geometry
     """
 
@@ -109,6 +118,8 @@ class PlannerConfig:
     margin_cap_s: float = 0.25
     height_weight_s_per_m: float = 2.0
     swing_axis_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    arrive_tolerance_m: float = 0.10
+    max_contact_drop_m: float = math.inf
     limits: BaseMotionLimits = field(default_factory=BaseMotionLimits)
     impact: ImpactConfig = field(default_factory=ImpactConfig)
     court: Court = field(default_factory=Court)
@@ -152,7 +163,12 @@ def base_placement(p_world_hit: np.ndarray, psi_des_rad: float, config: PlannerC
     """(p_world_base_des (3,) with z = 0, pelvis height [m]) putting the contact template on p_world_hit."""
     r_hit = np.asarray(config.r_hit_m, dtype=float)
     p_base = np.asarray(p_world_hit, dtype=float) - rot_z(psi_des_rad) @ r_hit
-    height = float(np.clip(p_world_hit[2] - r_hit[2], config.min_pelvis_height_m, config.nominal_pelvis_height_m))
+    wanted = float(p_world_hit[2] - r_hit[2])
+    model = config.limits.executor
+    if model is not None:
+        # An executor that ignores the height while walking (SONIC) keeps its standing height: plan the reach with it.
+        return np.array([p_base[0], p_base[1], 0.0]), model.pelvis_height(wanted, config.min_pelvis_height_m, config.nominal_pelvis_height_m)
+    height = float(np.clip(wanted, config.min_pelvis_height_m, config.nominal_pelvis_height_m))
     return np.array([p_base[0], p_base[1], 0.0]), height
 
 
@@ -314,11 +330,25 @@ class InterceptPlanner:
             return _Candidate(None, (f"{tag}: ball moving away from the robot (v_x = {v_hit[0]:.2f} m/s)",))
         psi = desired_yaw(p_hit, v_hit, cfg)
         p_base, height = base_placement(p_hit, psi, cfg)
+        model = cfg.limits.executor
+        if model is not None and not model.pelvis_height_commandable:
+            drop = height + float(cfg.r_hit_m[2]) - float(p_hit[2])
+            if drop > cfg.max_contact_drop_m:
+                return _Candidate(None, (f"{tag}: contact {drop:.2f} m below the contact template at the standing pelvis "
+                                         f"height (the arm holds its stroke posture down to {cfg.max_contact_drop_m:.2f} m)",))
         if not cfg.court.in_robot_half(float(p_base[0]), float(p_base[1]), margin_m=cfg.base_court_margin_m):
             return _Candidate(None, (f"{tag}: base target ({p_base[0]:.2f}, {p_base[1]:.2f}) m outside the robot's half + margin",))
         motion = check_base_motion(pose, p_base[:2], psi, lead, cfg.limits, v)
         at = BasePose(float(p_base[0]), float(p_base[1]), psi)
-        if not motion.feasible:
+        if cfg.limits.executor is not None:
+            # The executor model's base lags, brakes on its weakest axis and may overshoot: judge the reach from
+            # where that model puts the base at contact (navigation's law pursuing p_base), not from a trapezoid.
+            yaw_at = reachable_pose(pose, p_base[:2], psi, lead, cfg.limits, v).yaw_rad
+            p_at, _ = predict_pursuit(pose.p_world_xy, v, p_base[:2], lead, cfg.limits, yaw_rad=psi)
+            at = BasePose(float(p_at[0]), float(p_at[1]), yaw_at)
+            arrived = float(np.hypot(*(p_at - p_base[:2]))) <= cfg.arrive_tolerance_m
+            motion = motion._replace(feasible=motion.feasible and arrived)
+        elif not motion.feasible:
             at = reachable_pose(pose, p_base[:2], psi, lead, cfg.limits, v)
         p_pelvis_hit = rot_z(at.yaw_rad).T @ (p_hit - np.array([at.x_m, at.y_m, height]))
         if not self.reach.contains(p_pelvis_hit):
