@@ -8,7 +8,7 @@ import time
 
 from pipeline.config import pipeline_config_for_executor
 from pipeline.core import PipelineCore
-from pipeline.planning.executor_model import ExecutorModel, executor_model_for
+from pipeline.planning.executor_model import ExecutorModel, executor_model_for, executor_model_of
 from sim.ball_machine import BallMachine
 from sim.evaluation import EvalConfig, PerceptionConfig, run_evaluation, run_trial, summarize, trial_rng, write_outputs
 from sim.executor_params import DEFAULT_EXECUTOR, EXECUTOR_KINDS, make_executor
@@ -72,9 +72,7 @@ def _run_streaming(world, ex, pipeline, config: EvalConfig, path: str):
 def planner_model(executor: str, executor_params: str | None, plan_for: str) -> ExecutorModel:
     """The executor model the planner is given: the running executor's calibration ("auto": the parameter file
     when one is loaded, else the executor kind's measured model), or a named one ("sonic", "ideal", a .json)."""
-    if plan_for != "auto":
-        return executor_model_for(plan_for)
-    return ExecutorModel.load(executor_params) if executor_params else executor_model_for(executor)
+    return executor_model_for(plan_for) if plan_for != "auto" else executor_model_of(executor, executor_params)
 
 
 if __name__ == "__main__":

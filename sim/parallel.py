@@ -172,7 +172,12 @@ class TrialWorker:
             from pipeline.config import PipelineConfig
             from pipeline.core import PipelineCore
 
-            config = DEFAULT_REGISTRY.apply(PipelineConfig(), dict(params), allow_text=False) if params else PipelineConfig()
+            from pipeline.config import pipeline_config_for_executor
+            from pipeline.planning.executor_model import executor_model_of
+
+            # The planner plans for the executor that runs (its calibration), as every entry point does.
+            base = pipeline_config_for_executor(executor_model_of(self.setup.executor, self.setup.executor_params))
+            config = DEFAULT_REGISTRY.apply(base, dict(params), allow_text=False) if params else base
             core = self._cores[params] = PipelineCore(config, self.reach)
         return core
 

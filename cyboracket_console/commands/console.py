@@ -64,9 +64,12 @@ def _build_runtime(args, config=None):
     """The console's runtime: the backend, the recording and the one PipelineCore (it owns the perception
     front end, so RGB-D frames from the G1's camera or the rendered simulation are perceived)."""
     from cyboracket_console.runtime.loops import Runtime
-    from pipeline.config import PipelineConfig
+    from pipeline.config import PipelineConfig, pipeline_config_for_executor
+    from pipeline.planning.executor_model import executor_model_of
 
     config = config or PipelineConfig()
+    if args.backend == "sim":  # the planner plans for the executor that runs (its calibration)
+        config = pipeline_config_for_executor(executor_model_of(args.executor, args.executor_params), config)
     camera_port = getattr(args, "camera_port", 5558)
     if args.backend == "sim":
         from cyboracket_console.runtime.backends import SimBackend, SimBackendConfig

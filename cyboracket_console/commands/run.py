@@ -41,9 +41,12 @@ def register(subparsers) -> None:
 
 def _config(args):
     from cyboracket_console.params import DEFAULT_REGISTRY, ParamError
-    from pipeline.config import PipelineConfig
+    from pipeline.config import PipelineConfig, pipeline_config_for_executor
+    from pipeline.planning.executor_model import executor_model_of
 
     config = DEFAULT_REGISTRY.load(args.params_file) if args.params_file else PipelineConfig()
+    if getattr(args, "backend", "sim") == "sim":  # the planner plans for the executor that runs (its calibration)
+        config = pipeline_config_for_executor(executor_model_of(args.executor, args.executor_params), config)
     values = {}
     for item in args.param:
         name, sep, value = item.partition("=")

@@ -265,3 +265,9 @@ def executor_model_for(kind_or_path: str) -> ExecutorModel:
     if Path(kind_or_path).suffix == ".json":
         return ExecutorModel.load(kind_or_path)
     raise ExecutorModelError(f"unknown executor model {kind_or_path!r}; choose one of {sorted(EXECUTOR_MODELS)} or a .json calibration")
+
+
+def executor_model_of(executor: str, executor_params: str | None = None) -> ExecutorModel:
+    """The model of the executor an entry point runs: its calibration file when one is loaded, else its kind's
+    measured model ("sonic", "ideal"). Every entry point (eval, sweep, run, console) plans with it."""
+    return ExecutorModel.load(executor_params) if executor_params else executor_model_for(executor)
