@@ -170,7 +170,9 @@ class FakeRuntime:
                 misses["late"] = misses.get("late", 0) + 1
             self._stats = SessionStats(trials=self._stats.trials + 1, hits=self._stats.hits + hit,
                                        returns=self._stats.returns + hit, misses=misses,
-                                       last_outcome={"hit": hit, "reason": None if hit else "late"})  # fmt: skip
+                                       last_outcome={"index": self._stats.trials, "t_s": self._t_s, "hit": hit, "returned": hit,
+                                                     "outcome": "return" if hit else "late",
+                                                     "reason": None if hit else "late"})  # fmt: skip
             self._ball = None
 
     # --- snapshot ------------------------------------------------------------------------

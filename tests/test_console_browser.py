@@ -144,3 +144,31 @@ def test_review_mode_shows_a_banner_and_back_to_live_ends_it(browser, stack, tmp
         time.sleep(0.05)
     page.close()
     runtime.submit(cmd.Resume())
+
+
+def test_a_launch_produces_a_visible_outcome_label(browser, stack):
+    """#19: nothing said what happened to the last ball; now a label where it ended and the recent-balls list."""
+    runtime, console, api_url, console_url = stack
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(console_url, wait_until="domcontentloaded")
+    launch = page.get_by_role("button", name="Launch", exact=True)
+    launch.wait_for(timeout=60_000)
+    trials_before = runtime.snapshot().stats.trials
+    launch.click(timeout=120_000, no_wait_after=True)
+    deadline = time.time() + 60  # the fake ball flies a few seconds of (real-time) simulated time
+    while runtime.snapshot().stats.trials <= trials_before:
+        assert time.time() < deadline, "the launched ball never ended"
+        time.sleep(0.1)
+    outcome = runtime.snapshot().stats.last_outcome
+    word = {"return": "return", "late": "late"}[outcome["outcome"]]
+    # the scene's label: shown, saying the outcome, above the court
+    deadline = time.time() + 30
+    label = console.scene.outcome_label
+    while not (label.visible and label.text.startswith(word)):
+        assert time.time() < deadline, f"no outcome label: visible={label.visible} text={label.text!r}"
+        time.sleep(0.05)
+    assert label.position[2] > 0.0
+    # the browser shows the ball in the recent-balls list with its outcome and why
+    row = page.locator("xpath=//td[normalize-space(.)='" + word + "']").first
+    row.wait_for(state="visible", timeout=120_000)
+    page.close()

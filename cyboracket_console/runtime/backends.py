@@ -406,6 +406,7 @@ class SimBackend:
             outcome = "return" if v.returned else ("hit" if v.hit else (v.reason or "miss"))
             self._events.append({"event": "outcome", "t_s": w.t_s, "index": self._trial["index"], "outcome": outcome,
                                  "hit": v.hit, "returned": v.returned, "reason": v.reason, "timed_out": timed_out,
+                                 "t_hit_s": v.t_hit_s, "p_landing_world": v.to_dict()["p_landing_world"],
                                  "launch": self._trial["launch"].to_dict()})  # fmt: skip
             self._referee = None
             self._trial = None

@@ -20,6 +20,7 @@ from cyboracket_console.viser_app.panels import (
     BackendPanel, LaunchPanel, ParamsPanel, SceneTogglesPanel, SessionPanel, StatsPanel,
 )  # fmt: skip
 from cyboracket_console.viser_app.handshake import HandshakeRules, guarded_viser_server
+from cyboracket_console.viser_app.outcomes import RecentBallsPanel
 from cyboracket_console.viser_app.review import ReviewPanel
 from cyboracket_console.viser_app.scene import ConsoleScene
 
@@ -107,6 +108,7 @@ class ConsoleApp:
             gui.add_markdown(f"**CyboRacket** &middot; [dashboard and API]({dashboard_url})")
         self.session_panel = SessionPanel(gui, submit)
         self.launch_panel = LaunchPanel(gui, submit)
+        self.recent_panel = RecentBallsPanel(gui, self.scene.outcomes)
         self.stats_panel = StatsPanel(gui)
         self.params_panel = ParamsPanel(gui, submit, registry or DEFAULT_REGISTRY, c.params_dir)
         self.backend_panel = BackendPanel(gui, submit, backend=c.backend, sonic_host=c.sonic_host,
@@ -114,7 +116,7 @@ class ConsoleApp:
                                           g1_model=c.g1_model, g1_model_description=self.g1_model)  # fmt: skip
         self.toggles_panel = SceneTogglesPanel(gui, self.scene)
         self.review_panel = ReviewPanel(gui, c.sessions_dir, self.scene.robot)
-        self.panels = [self.session_panel, self.launch_panel, self.stats_panel, self.params_panel,
+        self.panels = [self.session_panel, self.launch_panel, self.recent_panel, self.stats_panel, self.params_panel,
                        self.backend_panel, self.toggles_panel]  # fmt: skip
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from cyboracket_console.runtime.snapshot import BallView, CameraView, PlanView, PredictionView, Snapshot, TargetsView
+from cyboracket_console.viser_app.outcomes import LABEL_LIFT_M, OutcomeTracker
 from pipeline.frames import matrix_to_quat_wxyz, rot_z
 
 BASE_JOINT = "floating_base_joint"  # sim.world.BASE_JOINT
@@ -30,6 +31,9 @@ log = logging.getLogger(__name__)
 HIDDEN_POSITION = (0.0, 0.0, -100.0)  # where unused markers wait (below the floor, out of view)
 SIGMA_LEVELS = (1, 2, 3)
 _IDENTITY_WXYZ = (1.0, 0.0, 0.0, 0.0)
+# Where-the-ball-ended marker [RGB]: green return, amber hit without a return, red miss.
+OUTCOME_MARKER_COLOURS = {"return": (60, 220, 90), "hit": (250, 200, 40), "into_net": (250, 200, 40),
+                          "out": (250, 200, 40), "miss": (240, 60, 50)}  # fmt: skip
 
 
 class SceneError(ValueError):
@@ -246,6 +250,12 @@ class ConsoleScene:
         }
         self.frustum = sc.add_camera_frustum("/camera/head", fov=s.camera_fov_rad, aspect=s.camera_aspect,
                                              scale=s.frustum_scale_m, color=(200, 200, 200), position=HIDDEN_POSITION)  # fmt: skip
+        # The last ball's outcome, as a label where it ended (see viser_app/outcomes.py).
+        self.outcomes = OutcomeTracker()
+        self.outcome_label = sc.add_label("/outcome/label", "", position=HIDDEN_POSITION, visible=False,
+                                          font_screen_scale=1.4, anchor="bottom-center")  # fmt: skip
+        self.outcome_marker = sc.add_icosphere("/outcome/marker", radius=0.08, color=(255, 255, 255), opacity=0.9,
+                                               position=HIDDEN_POSITION)  # fmt: skip
         self.last_seq: int | None = None
         self.last_camera_t_s: float | None = None
         self.updates = 0
@@ -274,6 +284,7 @@ class ConsoleScene:
             if draw_robot and self.robot is not None and snap.robot is not None:
                 p_ball = snap.ball.truth_world if snap.ball is not None and _finite(snap.ball.truth_world) else None
                 self.robot.set_state(snap.robot.q_joints, snap.robot.T_world_pelvis, p_ball)
+            self._update_outcome(snap)
             self._update_ball(snap.ball)
             self._update_prediction(snap.prediction)
             self._update_plans(snap.plans)
@@ -285,8 +296,9 @@ class ConsoleScene:
     def _update_ball(self, ball: BallView | None) -> None:
         s = self.style
         empty = np.zeros((0, 3))
-        measured = empty if ball is None else np.asarray(ball.measured_world, float).reshape(-1, 3)[-s.max_ball_points :]
-        rejected = empty if ball is None else np.asarray(ball.rejected_world, float).reshape(-1, 3)[-s.max_ball_points :]
+        # Points of a ball whose outcome is known are history: the next ball starts on a clean court.
+        measured = empty if ball is None else self.outcomes.fresh(ball.measured_world)[-s.max_ball_points :]
+        rejected = empty if ball is None else self.outcomes.fresh(ball.rejected_world)[-s.max_ball_points :]
         _set_points(self.measured, measured, s.measured)
         _set_points(self.rejected, rejected, s.rejected)
         self.truth.position = ball.truth_world if ball is not None and _finite(ball.truth_world) else HIDDEN_POSITION
@@ -302,6 +314,19 @@ class ConsoleScene:
             handle.wxyz = _wxyz(R)
             handle.position = np.asarray(ball.p_world, dtype=float)
             handle.visible = self.show_sigma[k]
+
+    def _update_outcome(self, snap: Snapshot) -> None:
+        ended = self.outcomes.update(snap)
+        if ended is not None:
+            p = np.asarray(ended.p_world_anchor, dtype=float)
+            self.outcome_label.text = ended.label
+            self.outcome_label.position = p + np.array([0.0, 0.0, LABEL_LIFT_M])
+            self.outcome_marker.position = p
+            self.outcome_marker.color = OUTCOME_MARKER_COLOURS.get(ended.outcome, OUTCOME_MARKER_COLOURS["miss"])
+        visible = self.outcomes.label_visible
+        if self.outcome_label.visible != visible:
+            self.outcome_label.visible = visible
+            self.outcome_marker.visible = visible
 
     def _update_prediction(self, pred: PredictionView | None) -> None:
         s = self.style
