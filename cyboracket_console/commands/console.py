@@ -88,7 +88,14 @@ def _build_runtime(args, config=None):
 
     factory = make_backend_factory(config, g1_mjcf=args.g1_model, perception=args.perception, camera_port=camera_port,
                                    executor=args.executor, executor_params=args.executor_params)  # fmt: skip
-    return Runtime(backend, config, realtime=not args.lockstep, record_path=record, backend_factory=factory)
+    runtime = Runtime(backend, config, realtime=not args.lockstep, record_path=record, backend_factory=factory)
+    from cyboracket_console.whatif import SimSetup, record_session_setup  # for the What-if panel and `replay --set`
+
+    sim = None if args.backend != "sim" else SimSetup(seed=backend.config.seed, perception=args.perception,
+                                                      executor=args.executor, executor_params=args.executor_params,
+                                                      g1_mjcf=args.g1_model)  # fmt: skip
+    record_session_setup(runtime, sim)
+    return runtime
 
 
 def _display_model(g1_model: str | None):

@@ -1,4 +1,15 @@
-"""`cyboracket replay FILE`: step through a recorded session: per-channel summary, swing events, trials."""
+"""`cyboracket replay FILE`: summarise a recorded session, or ask what its balls would have done with other parameters.
+
+Without --set: per-channel summary, swing events and trials (--channel prints one channel).
+With --set NAME=VALUE ... (the registry's parameter names, as in the console's sliders):
+  * default: the recorded measurements are replayed through estimator, prediction, planner and
+    swing machine with the changed parameters, and per ball the plan (contact time and point,
+    base goal, commit time) is compared with the one that was sent; works for real-robot sessions;
+    the robot's motion is the recorded one (open loop).
+  * --resimulate (simulated sessions): every recorded launch is flown again in MuJoCo, with the
+    session's parameters and with the changes, on the same noise stream, and the referee's outcomes
+    (hit / return / reason) are compared per ball with the paired difference over the session.
+"""
 from __future__ import annotations
 
 import argparse
@@ -10,7 +21,18 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("replay", help="summarise a recorded session (MCAP)", description=__doc__)
     p.add_argument("file", type=Path)
     p.add_argument("--channel", default=None, help="print every message of one channel (e.g. /swing/events)")
-    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument("--json", action="store_true", help="machine-readable summary (or what-if report)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="settings",
+                   help="what if: a changed parameter (repeatable; the registry's names, e.g. hit_height=1.1)")
+    p.add_argument("--resimulate", action="store_true",
+                   help="what if, simulated sessions: fly the recorded launches again and compare the outcomes")
+    p.add_argument("--balls", type=int, default=None, help="what if: only the first N balls (default: all)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="--resimulate: the simulation's seed (default: the recording's, else 0)")
+    p.add_argument("--perception", choices=("truth", "noisy"), default=None,
+                   help="--resimulate: perception mode (default: the recording's, else noisy)")
+    p.add_argument("--executor", choices=("sonic", "ideal"), default=None,
+                   help="--resimulate: executor (default: the recording's, else sonic)")
     p.set_defaults(func=replay)
 
 
@@ -39,6 +61,8 @@ def replay(args: argparse.Namespace) -> int:
     except RecordingError as exc:
         print(f"error: {exc}")
         return 1
+    if args.settings or args.resimulate:
+        return what_if(args, rec)
     if args.channel is not None:
         try:
             msgs = rec.messages(args.channel)
@@ -65,4 +89,43 @@ def replay(args: argparse.Namespace) -> int:
     print("trials:")
     for t in summary["trials"]:
         print(f"  {t['index']:>3}  t={t['t_s']:8.3f}  {t['outcome']}")
+    return 0
+
+
+def what_if(args: argparse.Namespace, rec) -> int:
+    """The counterfactual replay: per-ball table (or --json report); 2 for a request that cannot run."""
+    import dataclasses
+    import sys
+
+    from cyboracket_console.params import ParamError
+    from cyboracket_console.whatif import WhatIfError, outcome_table, resimulate, session_setup
+    from cyboracket_console.whatif_plans import plan_table, replay_plans
+
+    try:
+        from cyboracket_console.whatif import parse_settings
+
+        changes = parse_settings(args.settings)
+        if args.balls is not None and args.balls < 1:
+            raise WhatIfError(f"--balls must be >= 1, got {args.balls}")
+        if args.resimulate:
+            _, recorded = session_setup(rec)
+            from cyboracket_console.whatif import SimSetup
+
+            setup = recorded or SimSetup()
+            overrides = {k: v for k, v in (("seed", args.seed), ("perception", args.perception),
+                                           ("executor", args.executor)) if v is not None}  # fmt: skip
+            setup = dataclasses.replace(setup, **overrides)
+
+            def progress(i, n, row):
+                print(f"ball {i + 1}/{n}: {row.baseline['outcome']} -> {row.changed['outcome']}", file=sys.stderr, flush=True)
+
+            report = resimulate(rec, changes, setup=setup, max_balls=args.balls, progress=progress)
+            text = outcome_table(report)
+        else:
+            report = replay_plans(rec, changes, max_balls=args.balls)
+            text = plan_table(report)
+    except (WhatIfError, ParamError) as exc:
+        print(f"error: {exc}")
+        return 2
+    print(report.to_json() if args.json else text)
     return 0

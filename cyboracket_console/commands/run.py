@@ -100,6 +100,9 @@ def _run(args, config, Runtime, RuntimeCommandError, C) -> int:
         print(f"error: cannot open the G1 backend: {exc}")
         return 1
     runtime = Runtime(backend, config, realtime=True, record_path=args.record)  # its core owns the front end
+    from cyboracket_console.whatif import record_session_setup
+
+    record_session_setup(runtime)  # the parameters the session starts with, for `cyboracket replay FILE --set ...`
     status = 0
     try:
         t_wait = time.monotonic() + 5.0  # Start needs a fresh robot state: give SONIC's stream a moment
@@ -132,6 +135,11 @@ def _run_sim(args, config, Runtime, C) -> int:
                          config)  # fmt: skip
     wall0 = time.perf_counter()
     with Runtime(backend, config, realtime=args.realtime, record_path=args.record) as runtime:
+        from cyboracket_console.whatif import SimSetup, record_session_setup
+
+        # what `cyboracket replay FILE --resimulate` needs to fly these balls again: seed, perception, executor, params
+        record_session_setup(runtime, SimSetup(seed=args.seed, perception=args.perception, executor=args.executor,
+                                               executor_params=args.executor_params, g1_mjcf=args.g1_model))  # fmt: skip
         runtime.submit(C.Start())
         runtime.submit(C.Launch(preset=args.preset, count=args.launches, interval_s=args.interval))
         budget_s = args.launches * (backend.config.max_trial_s + args.interval) + 5.0
