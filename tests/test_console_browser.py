@@ -172,3 +172,30 @@ def test_a_launch_produces_a_visible_outcome_label(browser, stack):
     row = page.locator("xpath=//td[normalize-space(.)='" + word + "']").first
     row.wait_for(state="visible", timeout=120_000)
     page.close()
+
+
+def test_what_if_panel_produces_a_per_ball_comparison(browser, stack):
+    """#19: "what would this slider have done on the last balls?" from the console, in a separate process."""
+    from tests.test_whatif import write_ballistic_session
+
+    runtime, console, api_url, console_url = stack
+    sessions = Path(console.config.sessions_dir)
+    sessions.mkdir(parents=True, exist_ok=True)
+    write_ballistic_session(sessions / "whatif_ball.mcap")  # sorts first in the (newest-first) list
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(console_url, wait_until="domcontentloaded")
+    page.get_by_role("button", name="Launch", exact=True).wait_for(timeout=60_000)
+    page.get_by_text("What if", exact=True).first.click(timeout=120_000, no_wait_after=True)
+    page.get_by_role("button", name="Refresh sessions").click(timeout=120_000, no_wait_after=True)
+    deadline = time.time() + 60
+    while console.whatif_panel.session.value != "whatif_ball.mcap":
+        assert time.time() < deadline, f"the what-if list never showed the session: {console.whatif_panel.session.options}"
+        time.sleep(0.1)
+    page.get_by_role("button", name="Run what-if").click(timeout=120_000, no_wait_after=True)
+    page.get_by_text("Replayed the measurements").wait_for(state="visible", timeout=240_000)
+    report = console.whatif_panel.last_report
+    assert report is not None and len(report["balls"]) == 1 and report["changes"] == {"hit_height": 1.0}
+    # one row per ball in the browser: ball 0, its recorded outcome, and what the changed planner would have sent
+    page.locator("xpath=//tr[td[1][normalize-space(.)='0'] and td[2][normalize-space(.)='late']]").first.wait_for(
+        state="visible", timeout=60_000)
+    page.close()

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -123,3 +124,73 @@ def test_cli_prints_a_per_ball_table_and_json(sim_session, capsys):
     assert data["mode"] == "replay" and len(data["balls"]) == 1
     assert main(["replay", str(sim_session.path), "--set", "nope=1"]) == 2
     assert "nope" in capsys.readouterr().out
+
+
+def write_ballistic_session(path, *, duration_s: float = 1.6) -> None:
+    """A small recording a what-if can replay: one launch, 60 Hz measurements of a dragged ballistic ball
+    (the estimator's own flight model, no bounce before the robot), a standing robot, plan and command cycles."""
+    from pipeline.estimation.dynamics import BallModel
+
+    model = BallModel()
+    rec = SessionRecorder(path)
+    p, v = np.array([11.0, 0.4, 1.1]), np.array([-13.0, 0.0, 2.2])
+    launch = {"p_world": list(p), "v_world": list(v), "preset": "explicit", "seed": -1, "index": 0, "p_bounce_target": None}
+    rec.write("/session", 0.0, {"event": "launch", "state": "running", "detail": "trial 0"})
+    T_pelvis = np.eye(4)
+    T_pelvis[2, 3] = 0.79
+    dt = 0.001
+    t, next_meas, next_plan, next_cmd, next_robot = 0.0, 0.0, 0.0, 0.0, 0.0
+    while t < duration_s:
+        if t >= next_robot - 1e-9:
+            rec.write("/robot/state", t, {"q_joints": [0.0] * 29, "T_world_pelvis": T_pelvis, "T_world_camera": np.eye(4)})
+            next_robot += 0.02
+        if t >= next_meas - 1e-9 and p[0] > 0.5:
+            rec.write("/perception/detection", t, {"frame_id": int(t * 60), "p_world": p, "R_world": np.eye(3) * 0.02**2,
+                                                   "status": "accepted", "frame_t_s": t})  # fmt: skip
+            next_meas += 1.0 / 60.0
+        if t >= next_plan - 1e-9:
+            rec.write("/plan", t, {"current": None, "fallback": None})
+            next_plan += 0.02
+        if t >= next_cmd - 1e-9:
+            rec.write("/sonic/planner", t, {"mode": 0})
+            next_cmd += 0.01
+        speed = np.linalg.norm(v)
+        a = np.array([0.0, 0.0, -9.81]) - (model.k1_per_s + model.k2_per_m * speed) * v
+        p, v, t = p + v * dt, v + a * dt, t + dt
+    rec.write("/trials", duration_s, {"index": 0, "outcome": "late", "hit": False, "returned": False, "reason": "late",
+                                      "launch": launch, "timed_out": False})  # fmt: skip
+    rec.close()
+
+
+def test_what_if_panel_runs_the_replay_in_a_child_process(tmp_path):
+    """The panel's child process produces the per-ball comparison; the console's own threads never run it."""
+    import time
+
+    from cyboracket_console.params import DEFAULT_REGISTRY
+    from cyboracket_console.viser_app.whatif_panel import WhatIfPanel
+    from tests.test_viser_outcomes import _free_port
+
+    import viser
+
+    sessions = tmp_path / "sessions"
+    sessions.mkdir()
+    write_ballistic_session(sessions / "ball.mcap")
+    server = viser.ViserServer(port=_free_port(), verbose=False)
+    try:
+        panel = WhatIfPanel(server.gui, sessions, DEFAULT_REGISTRY)
+        panel.start("ball.mcap", "hit_heigth=1.0", False)
+        assert panel.process is None and "hit_heigth" in panel.status.content  # refused before any process starts
+        panel.start("ball.mcap", "hit_height=1.0", False)
+        assert panel.process is not None and panel.process.pid != os.getpid()
+        deadline = time.monotonic() + 240
+        while panel.process is not None:
+            assert time.monotonic() < deadline, f"what-if still running: {panel.status.content}"
+            panel.update()
+            time.sleep(0.2)
+        assert panel.last_report is not None, panel.status.content
+        assert panel.last_report["changes"] == {"hit_height": 1.0}
+        (ball,) = panel.last_report["balls"]
+        assert not ball["sent"]["valid"]  # nothing was sent for this ball: every difference is "gained a plan" or none
+        assert "| 0 | late |" in panel.table.content
+    finally:
+        server.stop()

@@ -23,6 +23,7 @@ from cyboracket_console.viser_app.handshake import HandshakeRules, guarded_viser
 from cyboracket_console.viser_app.outcomes import RecentBallsPanel
 from cyboracket_console.viser_app.review import ReviewPanel
 from cyboracket_console.viser_app.scene import ConsoleScene
+from cyboracket_console.viser_app.whatif_panel import WhatIfPanel
 
 log = logging.getLogger(__name__)
 
@@ -116,8 +117,9 @@ class ConsoleApp:
                                           g1_model=c.g1_model, g1_model_description=self.g1_model)  # fmt: skip
         self.toggles_panel = SceneTogglesPanel(gui, self.scene)
         self.review_panel = ReviewPanel(gui, c.sessions_dir, self.scene.robot)
+        self.whatif_panel = WhatIfPanel(gui, c.sessions_dir, registry or DEFAULT_REGISTRY)  # beside Review
         self.panels = [self.session_panel, self.launch_panel, self.recent_panel, self.stats_panel, self.params_panel,
-                       self.backend_panel, self.toggles_panel]  # fmt: skip
+                       self.backend_panel, self.toggles_panel, self.whatif_panel]  # fmt: skip
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.frames_drawn = 0
@@ -158,6 +160,7 @@ class ConsoleApp:
 
     def stop(self) -> None:
         self.stop_drawing()
+        self.whatif_panel.close()
         self.server.stop()
 
     close = stop
