@@ -111,9 +111,13 @@ def test_scene_follows_snapshot(console):
     sc = app.scene
     np.testing.assert_allclose(sc.estimate.position, snap.ball.p_world, atol=1e-6)
     radii, R = covariance_ellipsoid(snap.ball.P_pos, 2)
-    np.testing.assert_allclose(sc.ellipsoids[2].scale, radii, rtol=1e-6)
+    # drawn magnified by the display scale (shown in the Display panel), never a silent distortion
+    np.testing.assert_allclose(sc.ellipsoids[2].scale, radii * sc.ellipsoid_scale, rtol=1e-6)
+    np.testing.assert_allclose(sc.last_sigma_m, covariance_ellipsoid(snap.ball.P_pos, 1)[0], rtol=1e-9)
     np.testing.assert_allclose(quat_wxyz_to_matrix(sc.ellipsoids[2].wxyz), R, atol=1e-6)
     assert sc.hit_plane.visible and sc.hit_plane.position[2] == pytest.approx(snap.prediction.hit_height_m)
+    assert sc.hit_plane_outline.visible  # the outline at z0 reads on the court where the translucent fill does not
+    np.testing.assert_allclose(sc.hit_plane_outline.points[..., 2], snap.prediction.hit_height_m, atol=1e-6)
     # footprint: drawn around the planned base position, with the heading arrow pointing along psi_des
     plan = snap.plans.current
     corners = sc.footprint.points.reshape(-1, 3)

@@ -162,6 +162,30 @@ class SessionPanel:
         self.pause.disabled = snap.state not in (SessionState.RUNNING, SessionState.PAUSED)
 
 
+MAX_SLIDER_LABEL_CHARS = 30  # longer labels wrap over several lines beside the slider
+
+
+def slider_label(spec) -> str:
+    """A parameter's slider label: its name as the operator knows it and the unit, short enough for one line.
+
+    A parenthesised aside of a long label moves to the tooltip (see slider_hint)."""
+    unit = f" [{spec.unit}]" if spec.unit else ""
+    label = spec.label
+    if spec.unit and label.endswith(" " + spec.unit):  # "tracker extrapolation frames [frames]"
+        label = label[: -len(spec.unit) - 1]
+    if len(label + unit) > MAX_SLIDER_LABEL_CHARS and "(" in label:
+        label = label.split("(")[0].strip()
+    if len(label + unit) > MAX_SLIDER_LABEL_CHARS and "/" in label:
+        label = label.split("/")[0].strip()
+    return label + unit
+
+
+def slider_hint(spec) -> str:
+    """The tooltip: the full operator's name with its unit and range, then the name the API and CLI use."""
+    unit = f" {spec.unit}" if spec.unit else ""
+    return f"{spec.label}: {spec.min:g} to {spec.max:g}{unit} (default {spec.default:g}); API/CLI name {spec.name}"
+
+
 class ParamsPanel:
     """A slider per registry parameter (grouped), live through SetParams; reset, save and load sets."""
 
@@ -181,10 +205,9 @@ class ParamsPanel:
             for group, specs in groups.items():
                 with gui.add_folder(group.capitalize(), expand_by_default=group == "prediction"):
                     for spec in specs:
-                        unit = f" [{spec.unit}]" if spec.unit else ""
                         step = 1 if spec.integer else spec.step
-                        slider = gui.add_slider(f"{spec.label}{unit}", min=spec.min, max=spec.max, step=step,
-                                                initial_value=spec.default, hint=f"{spec.name} ({spec.path})")  # fmt: skip
+                        slider = gui.add_slider(slider_label(spec), min=spec.min, max=spec.max, step=step,
+                                                initial_value=spec.default, hint=slider_hint(spec))  # fmt: skip
                         slider.on_update(lambda event, name=spec.name: self._on_slider(name, event))
                         self.sliders[spec.name] = slider
             self.reset = gui.add_button("Reset to defaults", icon="restore")
@@ -362,6 +385,14 @@ class StatsPanel:
         self.table.content = self.render(snap)
 
 
+def ellipsoid_legend(scale: float, sigma_m: Any) -> str:
+    """The ellipsoids' legend: the display scale and the true 1-sigma semi-axes [cm] of the estimate drawn."""
+    text = f"Ellipsoids drawn **x{scale:g}** (1, 2, 3 sigma)"
+    if sigma_m is not None:
+        text += " &middot; 1 sigma: " + " / ".join(f"{100.0 * float(r):.1f}" for r in sorted(sigma_m, reverse=True)) + " cm"
+    return text
+
+
 class SceneTogglesPanel:
     """Display toggles of the 3D scene (display state only, not pipeline state)."""
 
@@ -369,11 +400,17 @@ class SceneTogglesPanel:
         self._scene = scene
         with gui.add_folder("Display", expand_by_default=False):
             self.sigma = {k: gui.add_checkbox(f"{k}-sigma ellipsoid", True) for k in scene.ellipsoids}
+            self.scale = gui.add_slider("Ellipsoid scale [x]", min=1.0, max=10.0, step=0.5,
+                                        initial_value=scene.ellipsoid_scale,
+                                        hint="display magnification of the sigma ellipsoids (1 = true size)")  # fmt: skip
+            self.legend = gui.add_markdown(ellipsoid_legend(scene.ellipsoid_scale, None))
             self.camera_image = gui.add_image(scene.placeholder_image(), label="Head camera")
         for k, box in self.sigma.items():
             box.on_update(lambda _e, k=k: self._scene.set_sigma_visible(k, self.sigma[k].value))
+        self.scale.on_update(lambda _e: self._scene.set_ellipsoid_scale(float(self.scale.value)))
 
     def update(self, snap: Snapshot) -> None:
+        self.legend.content = ellipsoid_legend(self._scene.ellipsoid_scale, self._scene.last_sigma_m)
         image = self._scene.camera_overlay(snap)
         if image is not None:
             self.camera_image.image = image

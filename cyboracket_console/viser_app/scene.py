@@ -45,21 +45,31 @@ class SceneStyle:
     """Colours [RGB 0-255] and sizes [m] of the overlays.
 
     hit_plane_x_m / hit_plane_y_m: extent of the drawn hit plane in the robot's half [m]
+    hit_plane_opacity: fill opacity of the hit plane [0, 1] (its outline is drawn opaque)
+    ellipsoid_scale: display magnification of the sigma ellipsoids [-] (>= 1; 4-7 cm sigmas are sub-pixel
+        at range); shown beside the ellipsoid toggles so nobody reads a drawn radius as a sigma
+    trajectory_px / footprint_px: on-screen widths of the predicted trajectory and the planned footprint [px]
+    measured_point_m: drawn size of a measured ball point [m]
     footprint_m: (length, width) of the base ghost footprint [m]
     camera_fov_rad / camera_aspect: head-camera frustum (vertical FOV [rad], width / height)
     frustum_scale_m: drawn frustum depth [m]; max_ball_points: measured points kept on screen
     """
 
-    measured: tuple[int, int, int] = (40, 220, 90)
-    rejected: tuple[int, int, int] = (230, 40, 40)
-    estimate: tuple[int, int, int] = (255, 200, 0)
-    ellipsoid: tuple[int, int, int] = (255, 170, 0)
-    trajectory: tuple[int, int, int] = (255, 120, 30)
+    measured: tuple[int, int, int] = (20, 230, 60)
+    rejected: tuple[int, int, int] = (240, 30, 30)
+    estimate: tuple[int, int, int] = (255, 220, 0)
+    ellipsoid: tuple[int, int, int] = (255, 150, 0)
+    trajectory: tuple[int, int, int] = (255, 80, 0)
     truth: tuple[int, int, int] = (250, 250, 250)
     landing: tuple[int, int, int] = (230, 30, 200)
-    hit_plane: tuple[int, int, int] = (90, 160, 255)
-    plan: tuple[int, int, int] = (40, 200, 255)
+    hit_plane: tuple[int, int, int] = (150, 70, 255)  # violet: reads on the light-blue court and the green surround
+    plan: tuple[int, int, int] = (0, 210, 255)
     fallback: tuple[int, int, int] = (255, 140, 0)
+    hit_plane_opacity: float = 0.3
+    ellipsoid_scale: float = 3.0
+    trajectory_px: float = 5.0
+    footprint_px: float = 4.0
+    measured_point_m: float = 0.05
     hit_plane_x_m: tuple[float, float] = (-3.0, 9.0)
     hit_plane_y_m: tuple[float, float] = (-5.5, 5.5)
     footprint_m: tuple[float, float] = (0.35, 0.45)
@@ -215,10 +225,12 @@ class ConsoleScene:
         self.robot = RobotLayer(server, mj_model) if mj_model is not None else None
         sc = server.scene
         self.show_sigma: dict[int, bool] = {k: True for k in SIGMA_LEVELS}
+        self.ellipsoid_scale = float(s.ellipsoid_scale)  # display only; the Display panel shows and sets it
+        self.last_sigma_m: np.ndarray | None = None  # 1-sigma semi-axes (3,) [m] of the last drawn estimate
         self.measured = sc.add_point_cloud("/ball/measured", np.zeros((1, 3), np.float32) + HIDDEN_POSITION,
-                                           colors=s.measured, point_size=0.03, point_shape="circle")  # fmt: skip
+                                           colors=s.measured, point_size=s.measured_point_m, point_shape="circle")  # fmt: skip
         self.rejected = sc.add_point_cloud("/ball/rejected", np.zeros((1, 3), np.float32) + HIDDEN_POSITION,
-                                           colors=s.rejected, point_size=0.04, point_shape="diamond")  # fmt: skip
+                                           colors=s.rejected, point_size=1.3 * s.measured_point_m, point_shape="diamond")  # fmt: skip
         self.estimate = sc.add_icosphere("/ball/estimate", radius=0.035, color=s.estimate, position=HIDDEN_POSITION)
         self.truth = sc.add_icosphere("/ball/truth", radius=0.02, color=s.truth, opacity=0.6, position=HIDDEN_POSITION)
         self.ellipsoids = {
@@ -227,21 +239,26 @@ class ConsoleScene:
             for k in SIGMA_LEVELS
         }
         self.trajectory = sc.add_line_segments("/prediction/trajectory", _polyline_segments(np.zeros((0, 3))),
-                                               colors=s.trajectory, thickness=0.015)  # fmt: skip
+                                               colors=s.trajectory, thickness=s.trajectory_px,
+                                               thickness_units="screen")  # fmt: skip
         self.landing = sc.add_icosphere("/prediction/landing", radius=0.07, color=s.landing, position=HIDDEN_POSITION)
         self.crossings = sc.add_point_cloud("/prediction/crossings", np.zeros((1, 3), np.float32) + HIDDEN_POSITION,
                                             colors=s.hit_plane, point_size=0.08, point_shape="sparkle")  # fmt: skip
         (x0, x1), (y0, y1) = s.hit_plane_x_m, s.hit_plane_y_m
         self.hit_plane = sc.add_box("/prediction/hit_plane", color=s.hit_plane, dimensions=(x1 - x0, y1 - y0, 0.002),
-                                    opacity=0.15, position=((x0 + x1) / 2, (y0 + y1) / 2, 1.0),
+                                    opacity=s.hit_plane_opacity, position=((x0 + x1) / 2, (y0 + y1) / 2, 1.0),
                                     cast_shadow=False, receive_shadow=False, visible=False)  # fmt: skip
+        self.hit_plane_outline = sc.add_line_segments("/prediction/hit_plane_outline", self._hit_plane_outline(1.0),
+                                                      colors=s.hit_plane, thickness=3.0, thickness_units="screen",
+                                                      visible=False)  # fmt: skip
         self.hit_marker = sc.add_icosphere("/plan/hit", radius=0.06, color=s.plan, opacity=0.8, position=HIDDEN_POSITION)
         self.footprint = sc.add_line_segments("/plan/footprint", _dashed_rectangle(np.array(HIDDEN_POSITION), 0.0, *s.footprint_m, 1),
-                                              colors=s.plan, thickness=0.02)  # fmt: skip
-        self.heading = sc.add_line_segments("/plan/heading", _polyline_segments(np.zeros((0, 3))), colors=s.plan, thickness=0.03)
+                                              colors=s.plan, thickness=s.footprint_px, thickness_units="screen")  # fmt: skip
+        self.heading = sc.add_line_segments("/plan/heading", _polyline_segments(np.zeros((0, 3))), colors=s.plan,
+                                            thickness=s.footprint_px + 1.0, thickness_units="screen")  # fmt: skip
         self.fallback_footprint = sc.add_line_segments(
             "/plan/fallback_footprint", _dashed_rectangle(np.array(HIDDEN_POSITION), 0.0, *s.footprint_m, 4),
-            colors=s.fallback, thickness=0.015)  # fmt: skip
+            colors=s.fallback, thickness=0.75 * s.footprint_px, thickness_units="screen")  # fmt: skip
         self.fallback_hit = sc.add_icosphere("/plan/fallback_hit", radius=0.05, color=s.fallback, wireframe=True,
                                              position=HIDDEN_POSITION)  # fmt: skip
         self.targets = {
@@ -256,6 +273,7 @@ class ConsoleScene:
                                           font_screen_scale=1.4, anchor="bottom-center")  # fmt: skip
         self.outcome_marker = sc.add_icosphere("/outcome/marker", radius=0.08, color=(255, 255, 255), opacity=0.9,
                                                position=HIDDEN_POSITION)  # fmt: skip
+        self._outline_z: float | None = None
         self.last_seq: int | None = None
         self.last_camera_t_s: float | None = None
         self.updates = 0
@@ -266,6 +284,17 @@ class ConsoleScene:
             raise SceneError(f"unknown sigma level {n_sigma}; choose one of {SIGMA_LEVELS}")
         self.show_sigma[n_sigma] = bool(visible)
         self.ellipsoids[n_sigma].visible = bool(visible)
+
+    def set_ellipsoid_scale(self, scale: float) -> None:
+        """Display magnification of the sigma ellipsoids (>= 1)."""
+        if not (math.isfinite(scale) and 1.0 <= scale <= 20.0):
+            raise SceneError(f"ellipsoid scale must lie in [1, 20], got {scale}")
+        self.ellipsoid_scale = float(scale)
+
+    def _hit_plane_outline(self, z_m: float) -> np.ndarray:
+        (x0, x1), (y0, y1) = self.style.hit_plane_x_m, self.style.hit_plane_y_m
+        c = np.array([[x0, y0, z_m], [x1, y0, z_m], [x1, y1, z_m], [x0, y1, z_m]], dtype=np.float32)
+        return np.stack([c, np.roll(c, -1, axis=0)], axis=1)
 
     @staticmethod
     def placeholder_image() -> np.ndarray:
@@ -308,9 +337,10 @@ class ConsoleScene:
             for h in self.ellipsoids.values():
                 h.position = HIDDEN_POSITION
             return
+        self.last_sigma_m = covariance_ellipsoid(ball.P_pos, 1)[0]
         for k, handle in self.ellipsoids.items():
             radii, R = covariance_ellipsoid(ball.P_pos, k)
-            handle.scale = tuple(float(max(r, 1e-4)) for r in radii)
+            handle.scale = tuple(float(max(r * self.ellipsoid_scale, 1e-4)) for r in radii)
             handle.wxyz = _wxyz(R)
             handle.position = np.asarray(ball.p_world, dtype=float)
             handle.visible = self.show_sigma[k]
@@ -334,7 +364,7 @@ class ConsoleScene:
             _set_segments(self.trajectory, _polyline_segments(np.zeros((0, 3))), s.trajectory)
             self.landing.position = HIDDEN_POSITION
             _set_points(self.crossings, np.zeros((0, 3)), s.hit_plane)
-            self.hit_plane.visible = False
+            self.hit_plane.visible = self.hit_plane_outline.visible = False
             return
         traj = np.asarray(pred.trajectory_world, dtype=float).reshape(-1, 3)
         colour = s.trajectory if pred.export_ok else (150, 150, 150)  # grey: the export gate holds it back
@@ -343,7 +373,10 @@ class ConsoleScene:
         _set_points(self.crossings, np.asarray(pred.crossings_world, float).reshape(-1, 3), s.hit_plane)
         (x0, x1), (y0, y1) = s.hit_plane_x_m, s.hit_plane_y_m
         self.hit_plane.position = ((x0 + x1) / 2, (y0 + y1) / 2, float(pred.hit_height_m))
-        self.hit_plane.visible = True
+        if self._outline_z != float(pred.hit_height_m):
+            self._outline_z = float(pred.hit_height_m)
+            self.hit_plane_outline.points = self._hit_plane_outline(self._outline_z)
+        self.hit_plane.visible = self.hit_plane_outline.visible = True
 
     def _update_plans(self, plans: PlanView) -> None:
         s = self.style
