@@ -170,8 +170,13 @@ class ConsoleApp:
         snap = self.runtime.snapshot()
         self.review_panel.tick(dt_wall_s, snap)
         restored, self.review_panel.live_restored = self.review_panel.live_restored, False
-        if snap.seq != self.scene.last_seq or restored:  # review just ended: the live robot at once
-            self.scene.update(snap, draw_robot=not self.review_panel.active)
+        review = self.review_panel
+        if review.active:  # the whole scene as recorded at the cursor (the robot is drawn by the review panel)
+            if review.scene_dirty:
+                review.scene_dirty = False
+                self.scene.update(review.recorded_snapshot(snap), draw_robot=False, track_outcomes=False)
+        elif snap.seq != self.scene.last_seq or restored:  # review just ended: the live scene at once
+            self.scene.update(snap)
         if refresh_panels:
             for panel in self.panels:
                 panel.update(snap)

@@ -185,6 +185,9 @@ class SessionReview:
         self.t_range_s = rng if rng is not None else (0.0, 0.0)
         self.bands = phase_bands(recording.swing_events(), self.t_range_s)
         self.swings = swing_rows(self.bands, recording.trials())
+        from cyboracket_console.viser_app.review_scene import RecordedScene
+
+        self.scene = RecordedScene(recording)  # the overlays at the cursor, as recorded
         ekf = recording.channels.get("/ekf/state", [])
         self._ekf_t = [m.t_s for m in ekf]
         self._ekf = ekf
@@ -230,6 +233,8 @@ class ReviewPanel:
         self._actions: queue.Queue = queue.Queue()
         self._live: tuple[str, str] | None = None  # live (state, phase) at the last tick in review
         self.live_restored = False  # set by tick() when review ended: the caller redraws the live robot
+        self.scene_dirty = False  # set when the cursor moved: the caller redraws the recorded scene
+        self._plot: tuple[np.ndarray, tuple[float, float]] | None = None
         self.last_exit_reason: str | None = None
         # The banner and its exit button sit above every folder (order < 0), shown only in review.
         self.banner = gui.add_markdown("", order=-2.0, visible=False)
@@ -241,6 +246,7 @@ class ReviewPanel:
             self.load_button = gui.add_button("Load session", icon="folder-open")
             self.strip = gui.add_image(timeline_strip([], (0.0, 1.0), None), label="Swing phases")
             self.legend = gui.add_markdown(legend_markdown())
+            self.plot = gui.add_image(np.zeros((8, 480, 3), dtype=np.uint8), label="Over time")
             self.slider = gui.add_slider("Time [s]", min=0.0, max=1.0, step=0.01, initial_value=0.0, disabled=True)
             self.play = gui.add_button("Play", icon="player-play", disabled=True)
             self.speed_dd = gui.add_dropdown("Speed", PLAYBACK_SPEEDS, initial_value="1x")
@@ -263,6 +269,10 @@ class ReviewPanel:
     def active(self) -> bool:
         return self.review is not None
 
+    def recorded_snapshot(self, live: Any) -> Any:
+        """The scene at the cursor as recorded (a Snapshot for ConsoleScene.update); `live` only fills the rest."""
+        return self.review.scene.snapshot_at(self.t_s, live)
+
     def session_names(self) -> tuple[str, ...]:
         if not self.sessions_dir.is_dir():
             return ()
@@ -279,6 +289,13 @@ class ReviewPanel:
         self.back_to_live.visible = self.banner.visible = True
         log.info("review mode: %s (the scene shows the recorded robot)", Path(review.recording.path).name)
         self.t_s = t0
+        from cyboracket_console.viser_app.review_scene import review_plot
+
+        try:  # the plot is a help, not the review: a session it cannot draw is still reviewed
+            self._plot = review_plot(review.scene, review.t_range_s)
+        except Exception as exc:  # noqa: BLE001
+            log.warning("review plot of %s failed: %s", review.recording.path, exc)
+            self._plot = None
         self.table.content = swing_table_markdown(review.swings, t0)
         n_hits = sum(r.outcome in ("hit", "return") for r in review.swings)
         trunc = " (file was cut short)" if getattr(review.recording, "truncated", False) else ""
@@ -363,6 +380,11 @@ class ReviewPanel:
         t0, _ = review.t_range_s
         self.slider.value = round(self.t_s - t0, 2)
         self.strip.image = timeline_strip(review.bands, review.t_range_s, self.t_s)
+        if self._plot is not None:
+            from cyboracket_console.viser_app.review_scene import with_cursor
+
+            self.plot.image = with_cursor(self._plot[0], self._plot[1], review.t_range_s, self.t_s)
+        self.scene_dirty = True
         posture = review.posture_at(self.t_s)
         if self.robot_layer is not None and posture is not None:
             self.robot_layer.set_state(posture[0], posture[1], review.ball_at(self.t_s))

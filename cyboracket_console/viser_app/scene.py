@@ -307,13 +307,19 @@ class ConsoleScene:
         return None if snap.camera is None else draw_camera_overlay(snap.camera)
 
     # --- update -------------------------------------------------------------------------
-    def update(self, snap: Snapshot, *, draw_robot: bool = True) -> None:
-        """Move every handle to the snapshot's state, in one atomic batch."""
+    def update(self, snap: Snapshot, *, draw_robot: bool = True, track_outcomes: bool = True) -> None:
+        """Move every handle to the snapshot's state, in one atomic batch.
+
+        track_outcomes: False for a recorded snapshot (review): the live balls' outcomes are not followed
+        and the outcome label is hidden."""
         with self.server.atomic():
             if draw_robot and self.robot is not None and snap.robot is not None:
                 p_ball = snap.ball.truth_world if snap.ball is not None and _finite(snap.ball.truth_world) else None
                 self.robot.set_state(snap.robot.q_joints, snap.robot.T_world_pelvis, p_ball)
-            self._update_outcome(snap)
+            if track_outcomes:
+                self._update_outcome(snap)
+            else:
+                self.outcome_label.visible = self.outcome_marker.visible = False
             self._update_ball(snap.ball)
             self._update_prediction(snap.prediction)
             self._update_plans(snap.plans)
