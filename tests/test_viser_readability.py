@@ -27,7 +27,7 @@ def test_ellipsoid_legend_states_the_display_scale_and_the_true_sigmas():
 def test_the_default_style_reads_on_the_court():
     s = SceneStyle()
     assert s.trajectory_px >= 4.0 and s.footprint_px >= 3.0  # screen-space widths: readable at any distance
-    assert s.hit_plane_opacity >= 0.25
+    assert s.hit_plane_opacity >= 0.2  # with an opaque outline at z0
     # the hit plane's colour differs from the court's light blue in hue (not only in opacity)
     court_blue = np.array([90, 160, 255])
     assert np.abs(np.array(s.hit_plane) - court_blue).max() >= 60

@@ -83,6 +83,10 @@ def _build_runtime(args, config=None):
     record = None
     if not args.no_record:
         args.sessions_dir.mkdir(parents=True, exist_ok=True)
+        from cyboracket_console.runtime.recording import SESSIONS_MAX_MB_ENV_VAR, rotate_sessions
+
+        for gone in rotate_sessions(args.sessions_dir):  # beside the per-file size limit: the directory's budget
+            print(f"session rotation: deleted {gone} (older sessions past ${SESSIONS_MAX_MB_ENV_VAR}, default 5000 MB)")
         record = args.sessions_dir / time.strftime(f"session_%Y%m%d_%H%M%S_{args.backend}.mcap")
     from cyboracket_console.runtime.backends import make_backend_factory
 

@@ -50,6 +50,46 @@ def default_max_bytes() -> int:
     if not math.isfinite(mb) or mb <= 0:
         raise RecordingError(f"${MAX_MB_ENV_VAR} must be a positive number of megabytes, got {raw!r}")
     return int(mb * 1e6)
+# Rotation of the sessions directory: the console keeps the newest sessions whose sizes add up to at most
+# this budget [bytes] (default 5 GB, about 33 h at ~2.5 MB/min) and deletes older ones at start;
+# $CYBORACKET_SESSIONS_MAX_MB overrides it (a positive number of megabytes).
+DEFAULT_SESSIONS_MAX_BYTES = 5_000_000_000
+SESSIONS_MAX_MB_ENV_VAR = "CYBORACKET_SESSIONS_MAX_MB"
+
+
+def rotate_sessions(sessions_dir: str | Path, max_total_bytes: int | None = None, *, keep_newest: int = 1) -> list[Path]:
+    """Delete the oldest ``*.mcap`` in sessions_dir until the rest fit in max_total_bytes; returns what was deleted.
+
+    max_total_bytes: the budget [bytes, > 0; None: $CYBORACKET_SESSIONS_MAX_MB megabytes, else
+    DEFAULT_SESSIONS_MAX_BYTES]. The keep_newest newest files are never deleted, whatever their size.
+    """
+    if max_total_bytes is None:
+        raw = os.environ.get(SESSIONS_MAX_MB_ENV_VAR, "").strip()
+        try:
+            mb = float(raw) if raw else DEFAULT_SESSIONS_MAX_BYTES / 1e6
+        except ValueError:
+            mb = math.nan
+        if not math.isfinite(mb) or mb <= 0:
+            raise RecordingError(f"${SESSIONS_MAX_MB_ENV_VAR} must be a positive number of megabytes, got {raw!r}")
+        max_total_bytes = int(mb * 1e6)
+    if max_total_bytes <= 0:
+        raise RecordingError(f"max_total_bytes must be positive, got {max_total_bytes!r}")
+    d = Path(sessions_dir)
+    if not d.is_dir():
+        return []
+    files = sorted(d.glob("*.mcap"), key=lambda p: (p.stat().st_mtime, p.name), reverse=True)  # newest first
+    total, deleted = 0, []
+    for i, f in enumerate(files):
+        size = f.stat().st_size
+        if i >= keep_newest and total + size > max_total_bytes:
+            f.unlink()
+            deleted.append(f)
+            log.info("session rotation: deleted %s (%d bytes) to keep %s under %d bytes", f, size, d, max_total_bytes)
+        else:
+            total += size
+    return deleted
+
+
 _NUM = {"type": "number"}
 _VEC = {"type": "array", "items": {"type": ["number", "null"]}}
 _OBJ = {"type": "object"}

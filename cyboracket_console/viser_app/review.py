@@ -1,4 +1,4 @@
-"""Swing-phase review of a recorded session: timeline with phase bands, play/pause/speed, swing table, posture.
+"""Swing-phase review of a recorded session: timeline with phase bands, play/pause/speed, swing table, the scene.
 
 The pure part (phase bands, swings joined with trial outcomes, the timeline strip image,
 next/previous swing) works on the reader's records (`cyboracket_console.runtime.recording`)
@@ -6,8 +6,9 @@ and is tested without a server. `ReviewPanel` puts it in the GUI; its callbacks 
 review actions, which the console's scene thread applies in `tick()`.
 
 Review is an explicit mode: loading a session enters it, and while it lasts a banner at the
-top of the panel says that the robot drawn is the recording (with the live state beside it)
-and offers *Back to live*. The scene is shared by every client (mjviser draws one robot), so
+top of the panel says that the scene drawn is the recording (with the live state beside it)
+and offers *Back to live*. At the cursor the whole scene is the recorded one: the posture here,
+the ball, estimate, prediction and plan through ``review_scene.RecordedScene``. The scene is shared by every client (mjviser draws one robot), so
 the mode is the console's, not one tab's. Review never outlives a live event the operator must
 see: an E-STOP, or the live robot starting a swing, ends it and the live robot is drawn again
 at once (`live_exit_reason`).
@@ -391,6 +392,6 @@ class ReviewPanel:
         phase = phase_at(review.bands, self.t_s)
         self.legend.content = f"{legend_markdown()}<br>**{phase}** at {self.t_s - t0:.2f} s"
         live = "" if self._live is None else f" Live: {self._live[0].lower()}, phase {self._live[1]}."
-        self.banner.content = (f"**REVIEW MODE**: the robot shown is the recording "
+        self.banner.content = (f"**REVIEW MODE**: the robot and overlays shown are the recording "
                                f"`{Path(review.recording.path).name}` at {self.t_s - t0:.2f} s ({phase}), "
                                f"not the live robot.{live}")  # fmt: skip

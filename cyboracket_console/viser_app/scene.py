@@ -65,7 +65,7 @@ class SceneStyle:
     hit_plane: tuple[int, int, int] = (150, 70, 255)  # violet: reads on the light-blue court and the green surround
     plan: tuple[int, int, int] = (0, 210, 255)
     fallback: tuple[int, int, int] = (255, 140, 0)
-    hit_plane_opacity: float = 0.3
+    hit_plane_opacity: float = 0.22
     ellipsoid_scale: float = 3.0
     trajectory_px: float = 5.0
     footprint_px: float = 4.0
