@@ -118,7 +118,8 @@ class WhatIfPanel:
         except ValueError as exc:
             self.status.content = f"**Refused:** {exc}"
             return
-        self._out, self._err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+        # O_APPEND: the child shares these files' offsets with us, so its writes must not land where we seek to read
+        self._out, self._err = tempfile.TemporaryFile("a+"), tempfile.TemporaryFile("a+")
         self.process = subprocess.Popen(argv, stdout=self._out, stderr=self._err, stdin=subprocess.DEVNULL,
                                         preexec_fn=_nice if os.name == "posix" else None)  # fmt: skip
         log.info("what-if started (pid %d): %s", self.process.pid, " ".join(argv[3:]))
@@ -171,7 +172,6 @@ class WhatIfPanel:
         if self.process.poll() is None:
             self._err.seek(0)
             progress = [ln for ln in self._err.read().splitlines() if ln.startswith("ball ")]
-            self._err.seek(0, os.SEEK_END)
             if progress:
                 self.status.content = f"Running what-if... {progress[-1]}"
             return
