@@ -19,18 +19,28 @@ def _scene_shows_everything(console) -> bool:
     predicted trajectory, hit plane and planned base pose."""
     sc = console.scene
     x_ball = float(sc.estimate.position[0])
-    return (sc.estimate.position[2] > -50 and 2.0 < x_ball < 9.0  # near enough for its ellipsoids to read and sc.ellipsoids[1].position[2] > -50 and len(sc.trajectory.points) > 5
+    return (sc.estimate.position[2] > -50 and 3.0 < x_ball < 7.5  # near enough for its ellipsoids to read and sc.ellipsoids[1].position[2] > -50 and len(sc.trajectory.points) > 5
             and sc.hit_plane.visible and float(sc.footprint.points.reshape(-1, 3)[:, 2].min()) > -50)  # fmt: skip
 
 
+SHOT_CAMERA = ((-2.0, -2.4, 2.1), (4.0, 0.3, 0.9))  # (position, look-at) [m]: behind the robot, down the ball's path
+
+
 def _close_toasts(page, PlaywrightError) -> None:
-    """Headless chromium renders WebGL in software, and viser says so in a toast (at any time): close it."""
-    for close in page.locator(".mantine-Notification-closeButton").all():
-        try:
-            close.click(timeout=2_000)
-        except PlaywrightError:  # the toast closed itself meanwhile
-            pass
+    """Headless chromium renders WebGL in software, and viser says so in a toast (at any time): hide them all."""
+    try:
+        page.add_style_tag(content=".mantine-Notifications-root, .mantine-Notification-root {display: none !important}")
+    except PlaywrightError:
+        pass
     time.sleep(0.5)
+
+
+def _frame_the_play(console) -> None:
+    """Every connected client's camera on the robot and the ball's last metres (closer than the default view)."""
+    position, look_at = SHOT_CAMERA
+    for client in console.server.get_clients().values():
+        client.camera.position = position
+        client.camera.look_at = look_at
 
 
 def _wait(predicate, timeout_s: float, poll_s: float = 0.05) -> bool:
@@ -62,6 +72,7 @@ def main(*, out_dir: Path = ROOT / "docs" / "img", chromium: str = "/usr/bin/chr
             page.get_by_role("button", name="Launch", exact=True).wait_for(timeout=120_000)
             time.sleep(3.0)  # meshes streamed and drawn
             _close_toasts(page, PlaywrightError)
+            _frame_the_play(console)
             for attempt in range(tries):
                 trials = rt.snapshot().stats.trials
                 rt.submit(cmd.Launch(preset="standard"))
