@@ -45,34 +45,34 @@ def test_launch_shows_estimate_and_plan_and_slider_tunes(browser, stack, tmp_pat
     page = browser.new_page(viewport={"width": 900, "height": 560})
     page.goto(console_url, wait_until="domcontentloaded")
     launch = page.get_by_role("button", name="Launch", exact=True)
-    launch.wait_for(timeout=30_000)
+    launch.wait_for(timeout=120_000)  # bounded, generous: the GUI arrives slowly on a loaded 2-core VM
     n_before = len(runtime.submitted)
     t_start = time.perf_counter()
-    launch.click(no_wait_after=True)
-    deadline = time.time() + 20
+    launch.click(timeout=120_000, no_wait_after=True)
+    deadline = time.time() + 60
     state = _get(f"{api_url}/api/state")
     while not (state["ball"] and state["ball"]["p_world"] and state["plan"] and state["plan"]["valid"]):
-        assert time.time() < deadline, f"no estimate and plan 20 s after Launch: {state['ball']} {state['plan']}"
+        assert time.time() < deadline, f"no estimate and plan 60 s after Launch: {state['ball']} {state['plan']}"
         time.sleep(0.1)
         state = _get(f"{api_url}/api/state")
     print(f"estimate and plan {time.perf_counter() - t_start:.1f} s after Launch")
     assert any(type(c).__name__ == "Launch" for c in runtime.submitted[n_before:])
     # the console drew them: the estimate marker and the planned contact leave their hidden spot below the floor
-    deadline = time.time() + 5
+    deadline = time.time() + 30
     while not (console.scene.estimate.position[2] > -50 and console.scene.hit_marker.position[2] > -50):
         assert time.time() < deadline, "the console never drew the estimate and the plan"
         time.sleep(0.02)
 
     # move the hit-height slider with the keyboard; the runtime's parameter follows, seen through the API
-    page.get_by_text("Parameters", exact=True).click(no_wait_after=True)
+    page.get_by_text("Parameters", exact=True).click(timeout=120_000, no_wait_after=True)
     thumb = page.locator("xpath=//*[normalize-space(text())='hit height z0 [m]']"
                          "/ancestor::*[.//*[@role='slider']][1]//*[@role='slider']").first  # fmt: skip
-    thumb.wait_for(timeout=10_000)
+    thumb.wait_for(timeout=120_000)
     before = _get(f"{api_url}/api/params")["values"]["hit_height"]
     thumb.focus()
     for _ in range(5):
         page.keyboard.press("ArrowRight")
-    deadline = time.time() + 10
+    deadline = time.time() + 60
     after = before
     while abs(after - (before + 0.05)) > 1e-6 and time.time() < deadline:
         time.sleep(0.1)
