@@ -86,12 +86,23 @@ def _build_runtime(args, config=None):
     record = None
     if not args.no_record:
         args.sessions_dir.mkdir(parents=True, exist_ok=True)
+        from cyboracket_console.runtime.recording import SESSIONS_MAX_MB_ENV_VAR, rotate_sessions
+
+        for gone in rotate_sessions(args.sessions_dir):  # beside the per-file size limit: the directory's budget
+            print(f"session rotation: deleted {gone} (older sessions past ${SESSIONS_MAX_MB_ENV_VAR}, default 5000 MB)")
         record = args.sessions_dir / time.strftime(f"session_%Y%m%d_%H%M%S_{args.backend}.mcap")
     from cyboracket_console.runtime.backends import make_backend_factory
 
     factory = make_backend_factory(config, g1_mjcf=args.g1_model, perception=args.perception, camera_port=camera_port,
                                    executor=args.executor, executor_params=args.executor_params)  # fmt: skip
-    return Runtime(backend, config, realtime=not args.lockstep, record_path=record, backend_factory=factory)
+    runtime = Runtime(backend, config, realtime=not args.lockstep, record_path=record, backend_factory=factory)
+    from cyboracket_console.whatif import SimSetup, record_session_setup  # for the What-if panel and `replay --set`
+
+    sim = None if args.backend != "sim" else SimSetup(seed=backend.config.seed, perception=args.perception,
+                                                      executor=args.executor, executor_params=args.executor_params,
+                                                      g1_mjcf=args.g1_model)  # fmt: skip
+    record_session_setup(runtime, sim)
+    return runtime
 
 
 def _display_model(g1_model: str | None):

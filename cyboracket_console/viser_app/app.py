@@ -20,8 +20,10 @@ from cyboracket_console.viser_app.panels import (
     BackendPanel, LaunchPanel, ParamsPanel, SceneTogglesPanel, SessionPanel, StatsPanel,
 )  # fmt: skip
 from cyboracket_console.viser_app.handshake import HandshakeRules, guarded_viser_server
+from cyboracket_console.viser_app.outcomes import RecentBallsPanel
 from cyboracket_console.viser_app.review import ReviewPanel
 from cyboracket_console.viser_app.scene import ConsoleScene
+from cyboracket_console.viser_app.whatif_panel import WhatIfPanel
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +109,7 @@ class ConsoleApp:
             gui.add_markdown(f"**CyboRacket** &middot; [dashboard and API]({dashboard_url})")
         self.session_panel = SessionPanel(gui, submit)
         self.launch_panel = LaunchPanel(gui, submit)
+        self.recent_panel = RecentBallsPanel(gui, self.scene.outcomes)
         self.stats_panel = StatsPanel(gui)
         self.params_panel = ParamsPanel(gui, submit, registry or DEFAULT_REGISTRY, c.params_dir)
         self.backend_panel = BackendPanel(gui, submit, backend=c.backend, sonic_host=c.sonic_host,
@@ -114,8 +117,9 @@ class ConsoleApp:
                                           g1_model=c.g1_model, g1_model_description=self.g1_model)  # fmt: skip
         self.toggles_panel = SceneTogglesPanel(gui, self.scene)
         self.review_panel = ReviewPanel(gui, c.sessions_dir, self.scene.robot)
-        self.panels = [self.session_panel, self.launch_panel, self.stats_panel, self.params_panel,
-                       self.backend_panel, self.toggles_panel]  # fmt: skip
+        self.whatif_panel = WhatIfPanel(gui, c.sessions_dir, registry or DEFAULT_REGISTRY)  # beside Review
+        self.panels = [self.session_panel, self.launch_panel, self.recent_panel, self.stats_panel, self.params_panel,
+                       self.backend_panel, self.toggles_panel, self.whatif_panel]  # fmt: skip
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.frames_drawn = 0
@@ -156,6 +160,7 @@ class ConsoleApp:
 
     def stop(self) -> None:
         self.stop_drawing()
+        self.whatif_panel.close()
         self.server.stop()
 
     close = stop
@@ -165,8 +170,13 @@ class ConsoleApp:
         snap = self.runtime.snapshot()
         self.review_panel.tick(dt_wall_s, snap)
         restored, self.review_panel.live_restored = self.review_panel.live_restored, False
-        if snap.seq != self.scene.last_seq or restored:  # review just ended: the live robot at once
-            self.scene.update(snap, draw_robot=not self.review_panel.active)
+        review = self.review_panel
+        if review.active:  # the whole scene as recorded at the cursor (the robot is drawn by the review panel)
+            if review.scene_dirty:
+                review.scene_dirty = False
+                self.scene.update(review.recorded_snapshot(snap), draw_robot=False, track_outcomes=False)
+        elif snap.seq != self.scene.last_seq or restored:  # review just ended: the live scene at once
+            self.scene.update(snap)
         if refresh_panels:
             for panel in self.panels:
                 panel.update(snap)

@@ -1,4 +1,4 @@
-"""Swing-phase review of a recorded session: timeline with phase bands, play/pause/speed, swing table, posture.
+"""Swing-phase review of a recorded session: timeline with phase bands, play/pause/speed, swing table, the scene.
 
 The pure part (phase bands, swings joined with trial outcomes, the timeline strip image,
 next/previous swing) works on the reader's records (`cyboracket_console.runtime.recording`)
@@ -6,8 +6,9 @@ and is tested without a server. `ReviewPanel` puts it in the GUI; its callbacks 
 review actions, which the console's scene thread applies in `tick()`.
 
 Review is an explicit mode: loading a session enters it, and while it lasts a banner at the
-top of the panel says that the robot drawn is the recording (with the live state beside it)
-and offers *Back to live*. The scene is shared by every client (mjviser draws one robot), so
+top of the panel says that the scene drawn is the recording (with the live state beside it)
+and offers *Back to live*. At the cursor the whole scene is the recorded one: the posture here,
+the ball, estimate, prediction and plan through ``review_scene.RecordedScene``. The scene is shared by every client (mjviser draws one robot), so
 the mode is the console's, not one tab's. Review never outlives a live event the operator must
 see: an E-STOP, or the live robot starting a swing, ends it and the live robot is drawn again
 at once (`live_exit_reason`).
@@ -185,6 +186,9 @@ class SessionReview:
         self.t_range_s = rng if rng is not None else (0.0, 0.0)
         self.bands = phase_bands(recording.swing_events(), self.t_range_s)
         self.swings = swing_rows(self.bands, recording.trials())
+        from cyboracket_console.viser_app.review_scene import RecordedScene
+
+        self.scene = RecordedScene(recording)  # the overlays at the cursor, as recorded
         ekf = recording.channels.get("/ekf/state", [])
         self._ekf_t = [m.t_s for m in ekf]
         self._ekf = ekf
@@ -230,6 +234,8 @@ class ReviewPanel:
         self._actions: queue.Queue = queue.Queue()
         self._live: tuple[str, str] | None = None  # live (state, phase) at the last tick in review
         self.live_restored = False  # set by tick() when review ended: the caller redraws the live robot
+        self.scene_dirty = False  # set when the cursor moved: the caller redraws the recorded scene
+        self._plot: tuple[np.ndarray, tuple[float, float]] | None = None
         self.last_exit_reason: str | None = None
         # The banner and its exit button sit above every folder (order < 0), shown only in review.
         self.banner = gui.add_markdown("", order=-2.0, visible=False)
@@ -241,6 +247,7 @@ class ReviewPanel:
             self.load_button = gui.add_button("Load session", icon="folder-open")
             self.strip = gui.add_image(timeline_strip([], (0.0, 1.0), None), label="Swing phases")
             self.legend = gui.add_markdown(legend_markdown())
+            self.plot = gui.add_image(np.zeros((8, 480, 3), dtype=np.uint8), label="Over time")
             self.slider = gui.add_slider("Time [s]", min=0.0, max=1.0, step=0.01, initial_value=0.0, disabled=True)
             self.play = gui.add_button("Play", icon="player-play", disabled=True)
             self.speed_dd = gui.add_dropdown("Speed", PLAYBACK_SPEEDS, initial_value="1x")
@@ -263,6 +270,10 @@ class ReviewPanel:
     def active(self) -> bool:
         return self.review is not None
 
+    def recorded_snapshot(self, live: Any) -> Any:
+        """The scene at the cursor as recorded (a Snapshot for ConsoleScene.update); `live` only fills the rest."""
+        return self.review.scene.snapshot_at(self.t_s, live)
+
     def session_names(self) -> tuple[str, ...]:
         if not self.sessions_dir.is_dir():
             return ()
@@ -279,6 +290,13 @@ class ReviewPanel:
         self.back_to_live.visible = self.banner.visible = True
         log.info("review mode: %s (the scene shows the recorded robot)", Path(review.recording.path).name)
         self.t_s = t0
+        from cyboracket_console.viser_app.review_scene import review_plot
+
+        try:  # the plot is a help, not the review: a session it cannot draw is still reviewed
+            self._plot = review_plot(review.scene, review.t_range_s)
+        except Exception as exc:  # noqa: BLE001
+            log.warning("review plot of %s failed: %s", review.recording.path, exc)
+            self._plot = None
         self.table.content = swing_table_markdown(review.swings, t0)
         n_hits = sum(r.outcome in ("hit", "return") for r in review.swings)
         trunc = " (file was cut short)" if getattr(review.recording, "truncated", False) else ""
@@ -363,12 +381,17 @@ class ReviewPanel:
         t0, _ = review.t_range_s
         self.slider.value = round(self.t_s - t0, 2)
         self.strip.image = timeline_strip(review.bands, review.t_range_s, self.t_s)
+        if self._plot is not None:
+            from cyboracket_console.viser_app.review_scene import with_cursor
+
+            self.plot.image = with_cursor(self._plot[0], self._plot[1], review.t_range_s, self.t_s)
+        self.scene_dirty = True
         posture = review.posture_at(self.t_s)
         if self.robot_layer is not None and posture is not None:
             self.robot_layer.set_state(posture[0], posture[1], review.ball_at(self.t_s))
         phase = phase_at(review.bands, self.t_s)
         self.legend.content = f"{legend_markdown()}<br>**{phase}** at {self.t_s - t0:.2f} s"
         live = "" if self._live is None else f" Live: {self._live[0].lower()}, phase {self._live[1]}."
-        self.banner.content = (f"**REVIEW MODE**: the robot shown is the recording "
+        self.banner.content = (f"**REVIEW MODE**: the robot and overlays shown are the recording "
                                f"`{Path(review.recording.path).name}` at {self.t_s - t0:.2f} s ({phase}), "
                                f"not the live robot.{live}")  # fmt: skip
