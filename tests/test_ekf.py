@@ -47,9 +47,9 @@ def test_paper_step_converges_to_fine_rk4_with_drag():
 
 
 def test_monte_carlo_nees_inside_chi_square_band():
-    """Truth drawn from the filter's own model and noise: mean NEES must be ~ dim(x) = 6."""
+    """Truth drawn from the paper's model (spin off) and its noise: mean NEES must be ~ dim(x) = 6."""
     model = BallModel()
-    cfg = EkfConfig(model=model, accel_psd=0.5, init_vel_sigma_floor_mps=0.0, gate_confidence=0.99999)
+    cfg = EkfConfig(model=model, spin=False, accel_psd=0.5, init_vel_sigma_floor_mps=0.0, gate_confidence=0.99999)
     rng = np.random.default_rng(7)
     runs, steps, dt, sigma = 150, 40, 0.01, 0.02
     R = sigma**2 * np.eye(3)

@@ -1,7 +1,11 @@
-"""Ball flight model (paper eqs. ekf_dynamics, ball_acc): gravity, linear and quadratic drag, bounce.
+"""Ball flight model (paper eqs. ekf_dynamics, ball_acc): gravity, drag, Magnus lift of the spin, bounce.
 
-The same model is used by the EKF, the short-horizon rollout and the simulator, so what the
-estimator believes is what the simulated ball does (spin is not modelled; it goes into Q).
+The state is x = [p (3), v (3), w (3)] in the world (odom) frame: position [m], velocity [m/s] and
+the ball's spin w [rad/s]. The paper's model is the first six entries with w = 0; every function
+here takes either length (6: the paper's state, 9: with spin). The Magnus acceleration is the
+first-order lift a_M = k_M w x v (BallModel.magnus_per_rad); the spin is constant in flight (its
+decay over a 1.5 s flight is a few per cent and goes into the process noise). The bounce map lives
+in pipeline.estimation.bounce.
 """
 from __future__ import annotations
 
@@ -13,7 +17,8 @@ import numpy as np
 
 from pipeline.frames import GRAVITY_MPS2
 
-STATE_DIM = 6  # [p (3), v (3)] in the world (odom) frame
+STATE_DIM = 9  # [p (3), v (3), w (3)] in the world (odom) frame
+FLIGHT_DIM = 6  # the paper's [p, v]
 _EYE3 = np.eye(3)
 
 
@@ -29,6 +34,12 @@ class BallModel:
     grip_ratio: horizontal speed kept by a ball that grips (rolls) [-]; the slide stops there
     radius_m: ball radius [m]
     bounce_height_m: height z_b of the ball centre at which the bounce fires [m] (= radius)
+    magnus_per_rad: k_M of the Magnus acceleration a_M = k_M w x v [1/rad], >= 0. The lift of a
+        tennis ball is C_L ~ 1 / (2 + v / (r w)) (Cross & Lindsey, "Measurements of drag and lift
+        on tennis balls in flight", Sports Eng. 2014; issue #17), a_M = rho A C_L v^2 / (2 m); with
+        rho A / (2 m) = 0.037 1/m this is 2.2 m/s^2 for 40 rev/s at 15 m/s, i.e. k_M = 5.9e-4. The
+        linear form is off by at most ~35 % over 20-60 rev/s at 10-25 m/s; the filter's spin state
+        absorbs it as an effective spin
     """
 
     gravity_mps2: float = GRAVITY_MPS2
@@ -39,6 +50,7 @@ class BallModel:
     grip_ratio: float = 0.6
     radius_m: float = 0.0335
     bounce_height_m: float = 0.0335
+    magnus_per_rad: float = 6.0e-4
 
     def __post_init__(self) -> None:
         if not 0.0 < self.restitution < 1.0:
@@ -47,19 +59,25 @@ class BallModel:
             raise ValueError(f"drag coefficients must be >= 0, got k1={self.k1_per_s}, k2={self.k2_per_m}")
         if not 0.0 <= self.grip_ratio <= 1.0:
             raise ValueError(f"grip_ratio must lie in [0, 1], got {self.grip_ratio}")
+        if not self.bounce_friction >= 0.0:
+            raise ValueError(f"bounce_friction must be >= 0, got {self.bounce_friction}")
+        if not self.magnus_per_rad >= 0.0:
+            raise ValueError(f"magnus_per_rad must be >= 0, got {self.magnus_per_rad}")
 
 
-def ball_acceleration(v_world: np.ndarray, model: BallModel) -> np.ndarray:
-    """a(v) = g - k1 v - k2 |v| v [m/s^2]; v_world (3,) [m/s]."""
+def ball_acceleration(v_world: np.ndarray, model: BallModel, w_world: np.ndarray | None = None) -> np.ndarray:
+    """a(v, w) = g - k1 v - k2 |v| v + k_M w x v [m/s^2]; v_world (3,) [m/s], w_world (3,) [rad/s] or None."""
     v = np.asarray(v_world, dtype=float)
     speed = math.sqrt(float(v @ v))
     a = -(model.k1_per_s + model.k2_per_m * speed) * v
     a[2] -= model.gravity_mps2
+    if w_world is not None:
+        a += model.magnus_per_rad * np.cross(w_world, v)
     return a
 
 
 def acceleration_jacobian(v_world: np.ndarray, model: BallModel) -> np.ndarray:
-    """d a / d v (3, 3) = -k1 I - k2 (|v| I + v v^T / |v|)."""
+    """d a / d v (3, 3) of the drag part = -k1 I - k2 (|v| I + v v^T / |v|)."""
     v = np.asarray(v_world, dtype=float)
     speed = math.sqrt(float(v @ v))
     A = -(model.k1_per_s + model.k2_per_m * speed) * np.eye(3)
@@ -68,24 +86,45 @@ def acceleration_jacobian(v_world: np.ndarray, model: BallModel) -> np.ndarray:
     return A
 
 
+def _skew(a: np.ndarray) -> np.ndarray:
+    """[a]x (3, 3): [a]x b = a x b."""
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _spin(x: np.ndarray) -> np.ndarray | None:
+    return x[6:9] if x.shape[0] > FLIGHT_DIM else None
+
+
 def step_state(x: np.ndarray, dt_s: float, model: BallModel) -> np.ndarray:
-    """One discrete step of the paper's model (no bounce): p += v dt + a dt^2 / 2, v += a dt."""
-    p, v = x[:3], x[3:]
-    a = ball_acceleration(v, model)
-    return np.concatenate([p + v * dt_s + 0.5 * a * dt_s * dt_s, v + a * dt_s])
+    """One discrete step of the paper's model (no bounce): p += v dt + a dt^2 / 2, v += a dt, w kept."""
+    x = np.asarray(x, dtype=float)
+    p, v = x[:3], x[3:6]
+    a = ball_acceleration(v, model, _spin(x))
+    out = x.copy()
+    out[:3] = p + v * dt_s + 0.5 * a * dt_s * dt_s
+    out[3:6] = v + a * dt_s
+    return out
 
 
 def step_jacobian(x: np.ndarray, dt_s: float, model: BallModel) -> np.ndarray:
-    """F = d step_state / d x (6, 6)."""
-    A = acceleration_jacobian(x[3:], model)
-    F = np.eye(STATE_DIM)
-    F[:3, 3:] = dt_s * np.eye(3) + 0.5 * dt_s * dt_s * A
-    F[3:, 3:] += dt_s * A
+    """F = d step_state / d x (n, n), n = 6 or 9."""
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    v = x[3:6]
+    A = acceleration_jacobian(v, model)
+    F = np.eye(n)
+    if n > FLIGHT_DIM:
+        A = A + model.magnus_per_rad * _skew(x[6:9])  # d (k_M w x v) / d v
+        A_w = -model.magnus_per_rad * _skew(v)  # d (k_M w x v) / d w
+        F[:3, 6:9] = 0.5 * dt_s * dt_s * A_w
+        F[3:6, 6:9] = dt_s * A_w
+    F[:3, 3:6] = dt_s * np.eye(3) + 0.5 * dt_s * dt_s * A
+    F[3:6, 3:6] += dt_s * A
     return F
 
 
 def bounce_velocity(v_world: np.ndarray, model: BallModel) -> np.ndarray:
-    """Post-bounce velocity (paper eq. bounce): v_z+ = -e v_z-, horizontal slide-or-grip friction."""
+    """Post-bounce velocity of a ball without spin (paper eq. bounce): v_z+ = -e v_z-, slide-or-grip friction."""
     v = np.array(v_world, dtype=float)
     vz = v[2]
     v_t = math.hypot(v[0], v[1])
@@ -97,8 +136,8 @@ def bounce_velocity(v_world: np.ndarray, model: BallModel) -> np.ndarray:
 
 
 def bounce_jacobian(v_world: np.ndarray, model: BallModel) -> np.ndarray:
-    """d x+ / d x- (6, 6) of the bounce map (position unchanged)."""
-    J = np.eye(STATE_DIM)
+    """d x+ / d x- (6, 6) of the spinless bounce map (position unchanged)."""
+    J = np.eye(FLIGHT_DIM)
     v = np.asarray(v_world, dtype=float)
     vz = v[2]
     v_t = math.hypot(v[0], v[1])
@@ -148,61 +187,101 @@ def time_to_height(z_m: float, vz_mps: float, az_mps2: float, z_target_m: float,
 def propagate(
     x: np.ndarray, dt_s: float, model: BallModel, with_jacobian: bool = True
 ) -> tuple[np.ndarray, np.ndarray | None, bool]:
-    """Advance the state by dt with the paper's step, firing the bounce at the contact instant.
+    """Advance the state (6,) or (9,) by dt with the paper's step, firing the bounce at the contact instant.
 
     When the ball centre reaches bounce_height_m moving down inside the step, the step is split
-    at the contact time (root of the step's own quadratic), the bounce map is applied and the
-    remainder is integrated. Returns (x_next (6,), F (6, 6) or None, bounced).
-    Across a bounce F includes the saltation term for the state-dependent contact time.
+    at the contact time (root of the step's own quadratic), the bounce map (bounce.bounce_state,
+    the model's nominal court) is applied and the remainder is integrated. Returns
+    (x_next, F (n, n) or None, bounced). Across a bounce F includes the saltation term for the
+    state-dependent contact time.
     """
+    from pipeline.estimation.bounce import bounce_state, bounce_state_jacobian
+
     x = np.asarray(x, dtype=float)
+    n = x.shape[0]
     vx, vy, vz = float(x[3]), float(x[4]), float(x[5])
     speed = math.sqrt(vx * vx + vy * vy + vz * vz)
     drag = model.k1_per_s + model.k2_per_m * speed
-    az = -drag * vz - model.gravity_mps2
-    tau = None
-    if vz < 0.0 or az < 0.0:
-        tau = time_to_height(float(x[2]), vz, az, model.bounce_height_m, dt_s)
-        if tau is not None and vz + az * tau >= 0.0:
-            tau = None  # reaches z_b while moving up: not a bounce
+    ax, ay, az = -drag * vx, -drag * vy, -drag * vz - model.gravity_mps2
+    if n > FLIGHT_DIM:
+        km = model.magnus_per_rad
+        wx, wy, wz = float(x[6]), float(x[7]), float(x[8])
+        ax += km * (wy * vz - wz * vy)
+        ay += km * (wz * vx - wx * vz)
+        az += km * (wx * vy - wy * vx)
+    tau = _contact_time(float(x[2]), vz, az, dt_s, model)
     if tau is None:
         # Fast path (every filter step): the paper's step and its Jacobian in one pass.
-        a = np.array([-drag * vx, -drag * vy, az])
-        x_next = np.empty(STATE_DIM)
-        x_next[:3] = x[:3] + x[3:] * dt_s + 0.5 * dt_s * dt_s * a
-        x_next[3:] = x[3:] + a * dt_s
+        a = np.array([ax, ay, az])
+        x_next = x.copy()
+        x_next[:3] = x[:3] + x[3:6] * dt_s + 0.5 * dt_s * dt_s * a
+        x_next[3:6] = x[3:6] + a * dt_s
         if not with_jacobian:
             return x_next, None, False
         A = -drag * _EYE3
         if speed > 1e-9:
-            A -= (model.k2_per_m / speed) * np.outer(x[3:], x[3:])
-        F = np.eye(STATE_DIM)
-        F[:3, 3:] = dt_s * _EYE3 + (0.5 * dt_s * dt_s) * A
-        F[3:, 3:] += dt_s * A
+            A -= (model.k2_per_m / speed) * np.outer(x[3:6], x[3:6])
+        F = np.eye(n)
+        if n > FLIGHT_DIM:
+            A += km * _skew(x[6:9])
+            A_w = -km * _skew(x[3:6])
+            F[:3, 6:9] = (0.5 * dt_s * dt_s) * A_w
+            F[3:6, 6:9] = dt_s * A_w
+        F[:3, 3:6] = dt_s * _EYE3 + (0.5 * dt_s * dt_s) * A
+        F[3:6, 3:6] += dt_s * A
         return x_next, F, False
     x_contact = step_state(x, tau, model)
     x_contact[2] = model.bounce_height_m
-    x_bounced = x_contact.copy()
-    x_bounced[3:] = bounce_velocity(x_contact[3:], model)
+    x_bounced = bounce_state(x_contact, model)
     rest = dt_s - tau
     x_next = step_state(x_bounced, rest, model) if rest > 1e-12 else x_bounced
     if not with_jacobian:
         return x_next, None, True
     # Saltation matrix: the reset map's Jacobian corrected for the state-dependent contact time
     # (event g(x) = p_z - z_b = 0), so F stays the true first-order sensitivity across a bounce.
-    J_reset = bounce_jacobian(x_contact[3:], model)
-    f_minus = np.concatenate([x_contact[3:], ball_acceleration(x_contact[3:], model)])
-    f_plus = np.concatenate([x_bounced[3:], ball_acceleration(x_bounced[3:], model)])
+    J_reset = bounce_state_jacobian(x_contact, model)
+    f_minus = _state_derivative(x_contact, model)
+    f_plus = _state_derivative(x_bounced, model)
     salt = J_reset.copy()
     salt[:, 2] += (f_plus - J_reset @ f_minus) / x_contact[5]
     F = step_jacobian(x_bounced, rest, model) @ salt @ step_jacobian(x, tau, model)
     return x_next, F, True
 
 
+def _contact_time(z: float, vz: float, az: float, dt_s: float, model: BallModel) -> float | None:
+    """Time in (0, dt] at which a step reaches the bounce height moving down, or None."""
+    if not (vz < 0.0 or az < 0.0):
+        return None
+    tau = time_to_height(z, vz, az, model.bounce_height_m, dt_s)
+    if tau is not None and vz + az * tau >= 0.0:
+        return None  # reaches z_b while moving up: not a bounce
+    return tau
+
+
+def contact_state(x: np.ndarray, dt_s: float, model: BallModel) -> np.ndarray | None:
+    """The state at the ground contact inside a step of dt (before the bounce map), or None without one."""
+    x = np.asarray(x, dtype=float)
+    a = ball_acceleration(x[3:6], model, _spin(x))
+    tau = _contact_time(float(x[2]), float(x[5]), float(a[2]), dt_s, model)
+    if tau is None:
+        return None
+    x_contact = step_state(x, tau, model)
+    x_contact[2] = model.bounce_height_m
+    return x_contact
+
+
+def _state_derivative(x: np.ndarray, model: BallModel) -> np.ndarray:
+    """dx/dt in flight: [v, a(v, w), 0]."""
+    out = np.zeros(x.shape[0])
+    out[:3] = x[3:6]
+    out[3:6] = ball_acceleration(x[3:6], model, _spin(x))
+    return out
+
+
 @lru_cache(maxsize=256)
 def _process_noise_cached(dt_s: float, accel_psd: float) -> np.ndarray:
     q = accel_psd
-    Q = np.zeros((STATE_DIM, STATE_DIM))
+    Q = np.zeros((FLIGHT_DIM, FLIGHT_DIM))
     Q[:3, :3] = q * dt_s**3 / 3.0 * _EYE3
     Q[:3, 3:] = Q[3:, :3] = q * dt_s**2 / 2.0 * _EYE3
     Q[3:, 3:] = q * dt_s * _EYE3
@@ -211,7 +290,7 @@ def _process_noise_cached(dt_s: float, accel_psd: float) -> np.ndarray:
 
 
 def process_noise(dt_s: float, accel_psd: float) -> np.ndarray:
-    """Q for white-noise acceleration with spectral density q [m^2/s^3] over dt (6, 6), read-only.
+    """Q of [p, v] for white-noise acceleration with spectral density q [m^2/s^3] over dt (6, 6), read-only.
 
     Q = q [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]]. It stands for what the model leaves out:
     spin (Magnus lift up to ~0.4 g), drag-coefficient spread and wind. Cached: camera frames

@@ -1,8 +1,12 @@
 """Extended Kalman filter for the ball (paper IV-C): functional predict/update core and a thin filter.
 
-State x = [p, v] (6,) in the world (odom) frame so that robot motion never looks like ball
-motion; base-frame views are derived with ``BallEstimate.in_frame``. Measurement z = H x + n
-with H = [I 0] and n ~ N(0, R_meas) (paper eq. ekf_measurement).
+State x = [p, v, w] (9,) in the world (odom) frame so that robot motion never looks like ball
+motion: position, velocity and spin (dynamics); with ``EkfConfig.spin = False`` it is the paper's
+x = [p, v] (6,). Base-frame views are derived with ``BallEstimate.in_frame``. Measurement
+z = H x + n with H = [I 0] and n ~ N(0, R_meas) (paper eq. ekf_measurement). The spin is seen
+through the track's curvature (the Magnus acceleration k_M w x v); its component along v has no
+effect and keeps its prior. A bounce adds the outcome's spread over the courts the filter does not
+know (bounce.court_spread_covariance), so the first post-bounce measurements re-identify v.
 """
 from __future__ import annotations
 
@@ -13,18 +17,18 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pipeline.estimation.bounce import CourtSpread, bounce_state, bounce_state_jacobian, court_spread_covariance
 from pipeline.estimation.dynamics import (
+    FLIGHT_DIM,
     STATE_DIM,
     BallModel,
     ball_acceleration,
-    bounce_jacobian,
-    bounce_velocity,
+    contact_state,
     process_noise,
     propagate,
 )
 
-H = np.hstack([np.eye(3), np.zeros((3, 3))])  # (3, 6)
-_EYE6 = np.eye(STATE_DIM)
+_EYE = {FLIGHT_DIM: np.eye(FLIGHT_DIM), STATE_DIM: np.eye(STATE_DIM)}
 
 
 class EstimationError(ValueError):
@@ -45,9 +49,17 @@ def chi2_gate_threshold(confidence: float, dof: int = 3) -> float:
 class EkfConfig:
     """Filter parameters.
 
-    model: ball physics (k1, k2, e, z_b, radius)
-    accel_psd: process-noise spectral density q [m^2/s^3] (see dynamics.process_noise); small
-        because the model matches a spinless ball; raise it (~0.5) for balls hit with heavy spin
+    model: ball physics (k1, k2, Magnus k_M, the nominal court's e, mu, grip, z_b, radius)
+    spin: estimate the spin w (9 states, Magnus lift in flight, spin-slip bounce); False is the
+        paper's spinless [p, v] model
+    accel_psd: process-noise spectral density q [m^2/s^3] (see dynamics.process_noise): drag
+        spread, the linear Magnus model's error, wind
+    spin_psd: random-walk spectral density of the spin [(rad/s)^2/s]: its decay in flight
+        (a few per cent per second) and the lift model's error
+    spin_init_sigma_radps: prior sigma of each spin component of a new track [rad/s]; ball
+        machines impart 20-60 rev/s (125-380 rad/s)
+    court: the restitution / friction ranges a bounce may have (bounce.CourtSpread); None keeps
+        only the fixed inflations below (the paper's bounce update)
     gate_confidence: chi-square confidence of the Mahalanobis gate (3 dof) [-]
     default_meas_sigma_m: isotropic measurement sigma when a measurement has no R [m]
     init_max_gap_s: two measurements further apart than this do not initialise a track [s]
@@ -55,13 +67,19 @@ class EkfConfig:
     reset_gap_s: a track with no accepted update for this long is dropped [s]
     max_consecutive_rejections: this many gated-out measurements in a row drop the track [-]
     bounce_pos_inflation_m: position sigma added at a bounce [m]
-    bounce_vel_inflation_mps: velocity sigma added at a bounce [m/s]
+    bounce_vel_inflation_mps: velocity sigma added at a bounce, besides the court spread [m/s]
+        (what the bounce map leaves out: ball deformation, court irregularity)
+    bounce_spin_inflation_radps: spin sigma added at a bounce, besides the court spread [rad/s]
     confidence_updates: accepted updates for full confidence [-]
     confidence_timescale_s: confidence decays as exp(-staleness / this) [s]
     """
 
     model: BallModel = field(default_factory=BallModel)
+    spin: bool = True
     accel_psd: float = 0.01
+    spin_psd: float = 100.0
+    spin_init_sigma_radps: float = 250.0
+    court: CourtSpread | None = field(default_factory=CourtSpread)
     gate_confidence: float = 0.997
     default_meas_sigma_m: float = 0.03
     init_max_gap_s: float = 0.1
@@ -70,8 +88,21 @@ class EkfConfig:
     max_consecutive_rejections: int = 8
     bounce_pos_inflation_m: float = 0.01
     bounce_vel_inflation_mps: float = 0.3
+    bounce_spin_inflation_radps: float = 30.0
     confidence_updates: int = 10
     confidence_timescale_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.accel_psd < 0 or self.spin_psd < 0 or self.spin_init_sigma_radps < 0:
+            raise ValueError(
+                f"accel_psd, spin_psd and spin_init_sigma_radps must be >= 0, got "
+                f"{self.accel_psd}, {self.spin_psd}, {self.spin_init_sigma_radps}"
+            )
+
+    @property
+    def state_dim(self) -> int:
+        """9 with spin, 6 for the paper's model."""
+        return STATE_DIM if self.spin else FLIGHT_DIM
 
     @property
     def gate_threshold(self) -> float:
@@ -79,63 +110,82 @@ class EkfConfig:
 
 
 class PredictResult(NamedTuple):
-    x: np.ndarray  # (6,) prior mean
-    P: np.ndarray  # (6, 6) prior covariance
+    x: np.ndarray  # (n,) prior mean, n = 6 or 9
+    P: np.ndarray  # (n, n) prior covariance
     bounced: bool
 
 
 class UpdateResult(NamedTuple):
-    x: np.ndarray  # (6,) posterior mean
-    P: np.ndarray  # (6, 6) posterior covariance
+    x: np.ndarray  # (n,) posterior mean
+    P: np.ndarray  # (n, n) posterior covariance
     innovation: np.ndarray  # (3,) r = z - H x_prior
     S: np.ndarray  # (3, 3) innovation covariance
     mahalanobis_sq: float  # d^2 = r^T S^-1 r
 
 
+def _check_dim(x: np.ndarray, P: np.ndarray) -> int:
+    n = x.shape[0]
+    if n not in _EYE or P.shape != (n, n):
+        raise EstimationError(f"state must be (6,) or (9,) with a matching covariance, got {x.shape} and {P.shape}")
+    return n
+
+
 def predict(x: np.ndarray, P: np.ndarray, dt_s: float, config: EkfConfig) -> PredictResult:
-    """EKF prediction over dt with the gravity-drag model, bounce included, P+ = F P F^T + Q."""
+    """EKF prediction over dt with the flight model, bounce included, P+ = F P F^T + Q (+ the bounce's spread)."""
     if dt_s < 0:
         raise EstimationError(f"cannot predict backwards in time (dt = {dt_s} s)")
+    n = _check_dim(x, P)
     if dt_s == 0:
         return PredictResult(x.copy(), P.copy(), False)
     x_next, F, bounced = propagate(x, dt_s, config.model)
-    P_next = F @ P @ F.T + process_noise(dt_s, config.accel_psd)
+    P_next = F @ P @ F.T
+    P_next[:FLIGHT_DIM, :FLIGHT_DIM] += process_noise(dt_s, config.accel_psd)
+    if n > FLIGHT_DIM:
+        P_next[6:, 6:] += config.spin_psd * dt_s * np.eye(3)
     if bounced:
-        P_next = _inflate_for_bounce(P_next, config)
+        x_contact = contact_state(x, dt_s, config.model)
+        P_next = _inflate_for_bounce(P_next, x_next if x_contact is None else x_contact, config)
     return PredictResult(x_next, 0.5 * (P_next + P_next.T), bounced)
 
 
 def update(x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray) -> UpdateResult:
     """Kalman update with a position measurement, Joseph-form covariance; no gating here."""
+    n = _check_dim(x, P)
     r = z - x[:3]
     S = P[:3, :3] + R
-    PHt = P[:, :3]  # P H^T (6, 3)
+    PHt = P[:, :3]  # P H^T (n, 3)
     # One solve gives both the gain K = P H^T S^-1 (S symmetric) and S^-1 r for d^2.
-    sol = np.linalg.solve(S, np.column_stack([PHt.T, r]))  # (3, 7)
-    K = sol[:, :6].T
-    d2 = float(r @ sol[:, 6])
+    sol = np.linalg.solve(S, np.column_stack([PHt.T, r]))  # (3, n + 1)
+    K = sol[:, :n].T
+    d2 = float(r @ sol[:, n])
     x_post = x + K @ r
-    IKH = _EYE6 - K @ H
+    IKH = _EYE[n].copy()
+    IKH[:, :3] -= K  # I - K H with H = [I 0]
     P_post = IKH @ P @ IKH.T + K @ R @ K.T
     return UpdateResult(x_post, 0.5 * (P_post + P_post.T), r, S, d2)
 
 
 def apply_bounce_if_below(x: np.ndarray, P: np.ndarray, config: EkfConfig) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Paper's bounce update: if p_z < z_b and v_z < 0, reflect v_z (and apply friction), inflate P."""
+    """Paper's bounce update: if p_z < z_b and v_z < 0, apply the bounce map and inflate P."""
     model = config.model
     if not (x[2] < model.bounce_height_m and x[5] < 0.0):
         return x, P, False
-    J = bounce_jacobian(x[3:], model)
-    x_new = x.copy()
-    x_new[3:] = bounce_velocity(x[3:], model)
-    P_new = _inflate_for_bounce(J @ P @ J.T, config)
+    J = bounce_state_jacobian(x, model)
+    x_new = bounce_state(x, model)
+    P_new = _inflate_for_bounce(J @ P @ J.T, x, config)
     return x_new, 0.5 * (P_new + P_new.T), True
 
 
-def _inflate_for_bounce(P: np.ndarray, config: EkfConfig) -> np.ndarray:
+def _inflate_for_bounce(P: np.ndarray, x_contact: np.ndarray, config: EkfConfig) -> np.ndarray:
+    """Add the bounce's unknowns: the court spread at this contact, plus the fixed inflations."""
     P = P.copy()
+    n = P.shape[0]
+    if config.court is not None:
+        P += court_spread_covariance(x_contact[:n], config.model, config.court)
     P[:3, :3] += config.bounce_pos_inflation_m**2 * np.eye(3)
-    P[3:, 3:] += config.bounce_vel_inflation_mps**2 * np.eye(3)
+    P[3:6, 3:6] += config.bounce_vel_inflation_mps**2 * np.eye(3)
+    if n > FLIGHT_DIM:
+        P[6:, 6:] += config.bounce_spin_inflation_radps**2 * np.eye(3)
     return P
 
 
@@ -143,7 +193,8 @@ def _inflate_for_bounce(P: np.ndarray, config: EkfConfig) -> np.ndarray:
 class BallEstimate:
     """B_t = (p, v, c): the filtered ball state handed to prediction and planning.
 
-    t_s: time of the state [s]; x: [p, v] (6,) world frame [m, m/s]; P: covariance (6, 6);
+    t_s: time of the state [s]; x: [p, v, w] (9,) world frame [m, m/s, rad/s], or [p, v] (6,) for
+    the paper's spinless model; P: covariance (n, n);
     confidence: c in [0, 1]; n_updates: accepted measurements in this track;
     last_update_s: time of the last accepted measurement [s]; track_id: increments at each reset;
     bounces: ground contacts of this track up to t_s [-].
@@ -164,7 +215,12 @@ class BallEstimate:
 
     @property
     def v_world(self) -> np.ndarray:
-        return self.x[3:]
+        return self.x[3:6]
+
+    @property
+    def spin_world(self) -> np.ndarray:
+        """Estimated spin w (3,) [rad/s]; zeros for the spinless model."""
+        return self.x[6:9] if self.x.shape[0] > FLIGHT_DIM else np.zeros(3)
 
     @property
     def P_pos(self) -> np.ndarray:
@@ -219,7 +275,15 @@ class BallFilter:
         self._pending.clear()
 
     def set_config(self, config: EkfConfig) -> None:
-        """Apply a new config (live tuning); the track is kept."""
+        """Apply a new config (live tuning); the track is kept (spin switched on starts from its prior)."""
+        n = config.state_dim
+        if self._x is not None and self._x.shape[0] != n:
+            x, P = np.zeros(n), np.zeros((n, n))
+            m = min(n, self._x.shape[0])
+            x[:m], P[:m, :m] = self._x[:m], self._P[:m, :m]
+            if n > m:
+                P[m:, m:] = config.spin_init_sigma_radps**2 * np.eye(n - m)
+            self._x, self._P = x, P
         self.config = config
 
     def step(self, t_s: float, z_world: np.ndarray, R_world: np.ndarray | None = None) -> FilterStep:
@@ -307,11 +371,15 @@ class BallFilter:
         v = (z - z0) / dt
         # Finite difference gives the mean velocity over dt; move it to t_s with the model.
         v = v + 0.5 * ball_acceleration(v, model) * dt
-        x = np.concatenate([z, v])
-        P = np.zeros((STATE_DIM, STATE_DIM))
+        n = self.config.state_dim
+        x = np.zeros(n)
+        x[:3], x[3:6] = z, v
+        P = np.zeros((n, n))
         P[:3, :3] = R
-        P[:3, 3:] = P[3:, :3] = R / dt
-        P[3:, 3:] = (R + R0) / (dt * dt) + self.config.init_vel_sigma_floor_mps**2 * np.eye(3)
+        P[:3, 3:6] = P[3:6, :3] = R / dt
+        P[3:6, 3:6] = (R + R0) / (dt * dt) + self.config.init_vel_sigma_floor_mps**2 * np.eye(3)
+        if n > FLIGHT_DIM:
+            P[6:, 6:] = self.config.spin_init_sigma_radps**2 * np.eye(3)
         self._x, self._P, self._t = x, 0.5 * (P + P.T), t_s
         self._last_update_t = t_s
         self._n_updates = 2

@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.estimation.dynamics import BallModel, roots_in_interval, time_to_height
+from pipeline.estimation.bounce import bounce_state
+from pipeline.estimation.dynamics import FLIGHT_DIM, BallModel, roots_in_interval, time_to_height
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -95,6 +96,9 @@ class ExportDecision:
 def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionConfig, bounces_so_far: int = 0) -> Prediction:
     """Roll the flight model forward from (t0, x0) over the horizon, bounce included.
 
+    x0: [p, v] (6,) for the paper's spinless ball, or [p, v, w] (9,) with the spin w [rad/s]: its
+    Magnus acceleration k_M w x v bends the flight and the bounce couples spin and slip
+    (bounce.bounce_state, the model's nominal court).
     bounces_so_far: bounces the ball made before t0 (the filter's track knows them): a crossing is
     after the bounce if either it or the rollout bounced, and the playable count includes them.
 
@@ -103,9 +107,13 @@ def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionCon
     snapped to samples. Crossings come out in time order. Plain float arithmetic: this runs
     every planning cycle.
     """
-    px, py, pz, vx, vy, vz = (float(c) for c in x0)
+    x0 = np.asarray(x0, dtype=float)
+    spinning = x0.shape[0] > FLIGHT_DIM
+    px, py, pz, vx, vy, vz = (float(c) for c in x0[:6])
+    wx, wy, wz = (float(c) for c in x0[6:9]) if spinning else (0.0, 0.0, 0.0)
+    km = model.magnus_per_rad if spinning else 0.0
     g, k1, k2 = model.gravity_mps2, model.k1_per_s, model.k2_per_m
-    e, mu, grip, zb = model.restitution, model.bounce_friction, model.grip_ratio, model.bounce_height_m
+    zb = model.bounce_height_m
     heights = config.hit_heights_m
     dt = config.dt_s
     n = int(math.ceil(config.horizon_s / dt))
@@ -125,6 +133,10 @@ def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionCon
             speed = math.sqrt(vx * vx + vy * vy + vz * vz)
             c = k1 + k2 * speed
             ax, ay, az = -c * vx, -c * vy, -c * vz - g
+            if km:
+                ax += km * (wy * vz - wz * vy)
+                ay += km * (wz * vx - wx * vz)
+                az += km * (wx * vy - wy * vx)
             # Ground contact inside this (sub)step?
             tau_b = time_to_height(pz, vz, az, zb, remaining) if (vz < 0 or az < 0) else None
             if tau_b is not None and vz + az * tau_b >= 0.0:
@@ -168,12 +180,10 @@ def rollout(t0_s: float, x0: np.ndarray, model: BallModel, config: PredictionCon
                 if landing is None:
                     landing = Landing(t, np.array([px, py, pz]), np.array([vx, vy, vz]))
                 bounces.append(t)
-                vt = math.hypot(vx, vy)
-                if vt > 1e-9:
-                    scale = max(vt - mu * (1.0 + e) * abs(vz), grip * vt) / vt
-                    vx *= scale
-                    vy *= scale
-                vz = -e * vz
+                if spinning:
+                    _, _, _, vx, vy, vz, wx, wy, wz = (float(c) for c in bounce_state((px, py, pz, vx, vy, vz, wx, wy, wz), model))
+                else:
+                    _, _, _, vx, vy, vz = (float(c) for c in bounce_state((px, py, pz, vx, vy, vz), model))
         times[i] = t
         P[i] = (px, py, pz)
         V[i] = (vx, vy, vz)
