@@ -51,9 +51,15 @@ class CourtSpread:
             raise ValueError(f"need >= 2 grid points per range, got {self.restitution_points}, {self.friction_points}")
 
     def hypotheses(self) -> list[tuple[float, float]]:
-        """(e, mu) grid over the spread."""
-        es = np.linspace(*self.restitution_range, self.restitution_points)
-        mus = np.linspace(*self.friction_range, self.friction_points)
+        """(e, mu) grid over the spread: the mid-quantiles of uniform distributions on the ranges.
+
+        Points at (i + 1/2) / k of each range give the uniform's variance (range^2 / 12) to within 10 %.
+        """
+        def mid_quantiles(lo: float, hi: float, k: int) -> np.ndarray:
+            return lo + (hi - lo) * (np.arange(k) + 0.5) / k
+
+        es = mid_quantiles(*self.restitution_range, self.restitution_points)
+        mus = mid_quantiles(*self.friction_range, self.friction_points)
         return [(float(e), float(mu)) for e in es for mu in mus]
 
 

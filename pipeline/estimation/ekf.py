@@ -58,6 +58,8 @@ class EkfConfig:
         (a few per cent per second) and the lift model's error
     spin_init_sigma_radps: prior sigma of each spin component of a new track [rad/s]; ball
         machines impart 20-60 rev/s (125-380 rad/s)
+    spin_prior_probability: prior probability, in (0, 1), that a new track spins (the spinning
+        hypothesis against the paper's spinless one, BallFilter) [-]
     court: the restitution / friction ranges a bounce may have (bounce.CourtSpread); None keeps
         only the fixed inflations below (the paper's bounce update)
     gate_confidence: chi-square confidence of the Mahalanobis gate (3 dof) [-]
@@ -79,6 +81,7 @@ class EkfConfig:
     accel_psd: float = 0.01
     spin_psd: float = 100.0
     spin_init_sigma_radps: float = 250.0
+    spin_prior_probability: float = 0.5
     court: CourtSpread | None = field(default_factory=CourtSpread)
     gate_confidence: float = 0.997
     default_meas_sigma_m: float = 0.03
@@ -93,6 +96,8 @@ class EkfConfig:
     confidence_timescale_s: float = 0.25
 
     def __post_init__(self) -> None:
+        if not 0.0 < self.spin_prior_probability < 1.0:
+            raise ValueError(f"spin_prior_probability must lie in (0, 1), got {self.spin_prior_probability}")
         if self.accel_psd < 0 or self.spin_psd < 0 or self.spin_init_sigma_radps < 0:
             raise ValueError(
                 f"accel_psd, spin_psd and spin_init_sigma_radps must be >= 0, got "
@@ -197,7 +202,8 @@ class BallEstimate:
     the paper's spinless model; P: covariance (n, n);
     confidence: c in [0, 1]; n_updates: accepted measurements in this track;
     last_update_s: time of the last accepted measurement [s]; track_id: increments at each reset;
-    bounces: ground contacts of this track up to t_s [-].
+    bounces: ground contacts of this track up to t_s [-];
+    spin_probability: posterior probability that the ball spins (the 9-state hypothesis) [0, 1].
     """
 
     t_s: float
@@ -208,6 +214,7 @@ class BallEstimate:
     last_update_s: float
     track_id: int
     bounces: int = 0
+    spin_probability: float = 0.0
 
     @property
     def p_world(self) -> np.ndarray:
@@ -241,49 +248,64 @@ class FilterStep(NamedTuple):
     estimate: BallEstimate | None
 
 
+class _Hypothesis:
+    """One model of the ball inside a track: its state, covariance, bounces and log-likelihood."""
+
+    __slots__ = ("x", "P", "bounces", "loglik")
+
+    def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
+        self.x, self.P, self.bounces, self.loglik = x, P, 0, 0.0
+
+
 class BallFilter:
     """Stateful wrapper: track initialisation, gating, reset after a gap or repeated rejections.
+
+    With ``config.spin`` each track runs two hypotheses side by side, the paper's spinless ball
+    (6 states) and a spinning one (9 states), and reports the likelier (marginal likelihood of the
+    innovations, a static two-model multiple-model filter): a flat ball is not made noisier by a
+    spin it does not have (the spin model pays an Occam factor for its three extra states), and a
+    spinning ball's curvature and bounce soon make the spin model win.
 
     Not thread-safe: one owner (the perception loop) calls it; others read BallEstimate copies.
     """
 
     def __init__(self, config: EkfConfig | None = None) -> None:
         self.config = config or EkfConfig()
-        self._x: np.ndarray | None = None
-        self._P: np.ndarray | None = None
+        self._hyps: list[_Hypothesis] = []
         self._t: float | None = None
         self._last_update_t: float | None = None
         self._n_updates = 0
         self._rejections = 0
-        self._track_bounces = 0
         self._track_id = 0
         self._pending: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.counters = {"updates": 0, "gated": 0, "resets": 0, "invalid": 0, "bounces": 0}
 
     @property
     def initialised(self) -> bool:
-        return self._x is not None
+        return bool(self._hyps)
 
     def reset(self) -> None:
         """Drop the track; the next measurements start a new one."""
-        if self._x is not None:
+        if self._hyps:
             self.counters["resets"] += 1
-        self._x = self._P = self._t = self._last_update_t = None
+        self._hyps = []
+        self._t = self._last_update_t = None
         self._n_updates = 0
         self._rejections = 0
-        self._track_bounces = 0
         self._pending.clear()
 
     def set_config(self, config: EkfConfig) -> None:
         """Apply a new config (live tuning); the track is kept (spin switched on starts from its prior)."""
-        n = config.state_dim
-        if self._x is not None and self._x.shape[0] != n:
-            x, P = np.zeros(n), np.zeros((n, n))
-            m = min(n, self._x.shape[0])
-            x[:m], P[:m, :m] = self._x[:m], self._P[:m, :m]
-            if n > m:
-                P[m:, m:] = config.spin_init_sigma_radps**2 * np.eye(n - m)
-            self._x, self._P = x, P
+        if self._hyps and config.spin != self.config.spin:
+            if config.spin:
+                x, P = np.zeros(STATE_DIM), np.zeros((STATE_DIM, STATE_DIM))
+                x[:FLIGHT_DIM], P[:FLIGHT_DIM, :FLIGHT_DIM] = self._hyps[0].x, self._hyps[0].P
+                P[6:, 6:] = config.spin_init_sigma_radps**2 * np.eye(3)
+                spun = _Hypothesis(x, P)
+                spun.bounces, spun.loglik = self._hyps[0].bounces, self._hyps[0].loglik + math.log(_prior_odds(config))
+                self._hyps.append(spun)
+            else:
+                self._hyps = self._hyps[:1]
         self.config = config
 
     def step(self, t_s: float, z_world: np.ndarray, R_world: np.ndarray | None = None) -> FilterStep:
@@ -296,20 +318,27 @@ class BallFilter:
         if self._t is not None and t_s < self._t:
             self.counters["invalid"] += 1
             return FilterStep(False, "invalid", None, self.estimate())
-        if self._x is not None and self._last_update_t is not None and t_s - self._last_update_t > self.config.reset_gap_s:
+        if self._hyps and self._last_update_t is not None and t_s - self._last_update_t > self.config.reset_gap_s:
             self.reset()
-        if self._x is None:
+        if not self._hyps:
             return self._try_initialise(t_s, z, R)
-        x_prior, P_prior, bounced = predict(self._x, self._P, t_s - self._t, self.config)
-        self.counters["bounces"] += int(bounced)
-        self._track_bounces += int(bounced)
-        self._x, self._P, self._t = x_prior, P_prior, t_s
+        best = self._best()
+        dt = t_s - self._t
+        posts: list[UpdateResult] = []
         try:
-            post = update(x_prior, P_prior, z, R)  # one solve gives the gate's d^2 and the posterior
+            for h in self._hyps:
+                prior = predict(h.x, h.P, dt, self.config)
+                h.bounces += int(prior.bounced)
+                if h is best:
+                    self.counters["bounces"] += int(prior.bounced)
+                h.x, h.P = prior.x, prior.P
+                posts.append(update(prior.x, prior.P, z, R))  # one solve gives the gate's d^2 and the posterior
         except np.linalg.LinAlgError:
+            self._t = t_s
             self.counters["invalid"] += 1
             return FilterStep(False, "invalid", None, self.estimate())
-        d2 = post.mahalanobis_sq
+        self._t = t_s
+        d2 = posts[self._hyps.index(best)].mahalanobis_sq
         if d2 >= self.config.gate_threshold:
             self.counters["gated"] += 1
             self._rejections += 1
@@ -318,9 +347,14 @@ class BallFilter:
                 self._pending.append((t_s, z, R))
                 return FilterStep(False, "reset", d2, None)
             return FilterStep(False, "gated", d2, self.estimate())
-        x_post, P_post, b = apply_bounce_if_below(post.x, post.P, self.config)
-        self.counters["bounces"] += int(b)
-        self._x, self._P = x_post, P_post
+        for h, post in zip(self._hyps, posts):
+            # log N(r; 0, S) up to the constant both hypotheses share.
+            h.loglik += -0.5 * (post.mahalanobis_sq + math.log(max(np.linalg.det(post.S), 1e-300)))
+            h.x, h.P, b = apply_bounce_if_below(post.x, post.P, self.config)
+            h.bounces += int(b)
+            if h is best:
+                self.counters["bounces"] += int(b)
+        self._bound_log_odds()
         self._last_update_t = t_s
         self._n_updates += 1
         self._rejections = 0
@@ -328,26 +362,46 @@ class BallFilter:
         return FilterStep(True, "updated", d2, self.estimate())
 
     def estimate(self) -> BallEstimate | None:
-        """The posterior at the last processed time, or None without a track."""
-        if self._x is None:
+        """The posterior of the likelier hypothesis at the last processed time, or None without a track."""
+        if not self._hyps:
             return None
-        return self._make_estimate(self._t, self._x, self._P)
+        best = self._best()
+        return self._make_estimate(self._t, best.x, best.P, best.bounces)
 
     def predict_to(self, t_s: float) -> BallEstimate | None:
         """The estimate propagated (not stored) to t_s >= the filter time, for planning."""
-        if self._x is None:
+        if not self._hyps:
             return None
         if t_s <= self._t:
             return self.estimate()
-        x, P, bounced = predict(self._x, self._P, t_s - self._t, self.config)
-        return self._make_estimate(t_s, x, P, self._track_bounces + int(bounced))
+        best = self._best()
+        x, P, bounced = predict(best.x, best.P, t_s - self._t, self.config)
+        return self._make_estimate(t_s, x, P, best.bounces + int(bounced))
 
-    def _make_estimate(self, t_s: float, x: np.ndarray, P: np.ndarray, bounces: int | None = None) -> BallEstimate:
+    def spin_probability(self) -> float:
+        """Posterior probability of the spinning hypothesis [0, 1]; 0 without spin estimation or a track."""
+        if len(self._hyps) < 2:
+            return 0.0
+        d = self._hyps[0].loglik - self._hyps[1].loglik
+        return 1.0 / (1.0 + math.exp(d))
+
+    def _best(self) -> _Hypothesis:
+        return self._hyps[1] if self.spin_probability() > 0.5 else self._hyps[0]
+
+    def _bound_log_odds(self) -> None:
+        """Keep the log-odds within +-SPIN_LOG_ODDS_BOUND so that a bounce's evidence can still switch the model."""
+        if len(self._hyps) < 2:
+            return
+        d = self._hyps[1].loglik - self._hyps[0].loglik
+        if abs(d) > SPIN_LOG_ODDS_BOUND:
+            self._hyps[1].loglik = self._hyps[0].loglik + math.copysign(SPIN_LOG_ODDS_BOUND, d)
+
+    def _make_estimate(self, t_s: float, x: np.ndarray, P: np.ndarray, bounces: int) -> BallEstimate:
         cfg = self.config
         staleness = max(0.0, t_s - (self._last_update_t if self._last_update_t is not None else t_s))
         conf = min(1.0, self._n_updates / max(cfg.confidence_updates, 1)) * math.exp(-staleness / cfg.confidence_timescale_s)
-        bounces = self._track_bounces if bounces is None else bounces
-        return BallEstimate(t_s, x.copy(), P.copy(), conf, self._n_updates, self._last_update_t or t_s, self._track_id, bounces)
+        return BallEstimate(t_s, x.copy(), P.copy(), conf, self._n_updates, self._last_update_t or t_s, self._track_id,
+                            bounces, self.spin_probability())
 
     def _measurement_cov(self, R_world: np.ndarray | None) -> np.ndarray | None:
         if R_world is None:
@@ -371,20 +425,34 @@ class BallFilter:
         v = (z - z0) / dt
         # Finite difference gives the mean velocity over dt; move it to t_s with the model.
         v = v + 0.5 * ball_acceleration(v, model) * dt
-        n = self.config.state_dim
-        x = np.zeros(n)
-        x[:3], x[3:6] = z, v
-        P = np.zeros((n, n))
+        x = np.concatenate([z, v])
+        P = np.zeros((FLIGHT_DIM, FLIGHT_DIM))
         P[:3, :3] = R
         P[:3, 3:6] = P[3:6, :3] = R / dt
         P[3:6, 3:6] = (R + R0) / (dt * dt) + self.config.init_vel_sigma_floor_mps**2 * np.eye(3)
-        if n > FLIGHT_DIM:
-            P[6:, 6:] = self.config.spin_init_sigma_radps**2 * np.eye(3)
-        self._x, self._P, self._t = x, 0.5 * (P + P.T), t_s
+        P = 0.5 * (P + P.T)
+        self._hyps = [_Hypothesis(x, P)]
+        if self.config.spin:
+            xs, Ps = np.zeros(STATE_DIM), np.zeros((STATE_DIM, STATE_DIM))
+            xs[:FLIGHT_DIM], Ps[:FLIGHT_DIM, :FLIGHT_DIM] = x, P
+            Ps[6:, 6:] = self.config.spin_init_sigma_radps**2 * np.eye(3)
+            spun = _Hypothesis(xs, Ps)
+            spun.loglik = math.log(_prior_odds(self.config))
+            self._hyps.append(spun)
+        self._t = t_s
         self._last_update_t = t_s
         self._n_updates = 2
         self._rejections = 0
-        self._track_bounces = 0
         self._track_id += 1
         self._pending.clear()
         return FilterStep(True, "initialised", None, self.estimate())
+
+
+# Bound on |log-odds| of the spin hypotheses [nats]: evidence beyond e^20 to 1 adds nothing, and a
+# bounded lead lets a bounce that only the other model explains switch it within a few frames.
+SPIN_LOG_ODDS_BOUND = 20.0
+
+
+def _prior_odds(config: EkfConfig) -> float:
+    p = config.spin_prior_probability
+    return p / (1.0 - p)
