@@ -41,7 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="replay 3D measurements through the EKF and hit-plane prediction",
         description=(
             "Input: one JSON object per line (UTF-8), {\"t\": s, \"p\": [x, y, z] world m, \"R\": optional 3x3 m^2}. "
-            "Output: one JSON object per input line with t, accepted, reason, p, v, P_pos, bounces, crossings, landing. "
+            "Output: one JSON object per input line with t, accepted, reason, p, v, spin (estimated spin w [rad/s], world), "
+            "spin_rev_s (its magnitude [rev/s]), spin_probability, P_pos, bounces, crossings, landing. "
             "Exit status: 0 done, 1 a bad input line (or a diverged estimate), 2 bad parameters or files."
         ),
     )
@@ -51,6 +52,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--k1", type=_finite_float, default=None, help="linear drag k1 [1/s], >= 0 (default 0)")
     p.add_argument("--k2", type=_finite_float, default=None, help="quadratic drag k2 [1/m], >= 0 (default 0.0186)")
     p.add_argument("--restitution", type=_finite_float, default=None, help="bounce restitution e, in (0, 1) (default 0.75)")
+    p.add_argument("--bounce-friction", type=_finite_float, default=None,
+                   help="sliding friction mu ball-court, >= 0 (default 0.6; 0 is the paper's frictionless bounce)")
+    p.add_argument("--grip-ratio", type=_finite_float, default=None,
+                   help="horizontal speed kept by a spinless ball that rolls off the bounce, in [0, 1] (default 0.6)")
+    p.add_argument("--no-spin", action="store_true",
+                   help="the paper's spinless model: no spin estimate (spin is reported as 0)")
+    p.add_argument("--court-known", action="store_true",
+                   help="the court's e and mu are the given ones: no court-spread covariance at the bounce")
     p.add_argument("--horizon", type=_finite_float, default=None,
                    help=f"prediction horizon [s], in (0, {MAX_HORIZON_S:g}] (default 1.5)")
     p.add_argument("--skip-bad", action="store_true", help="skip malformed lines (counted on stderr) instead of failing")
@@ -146,14 +155,23 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.estimation.ekf import BallFilter, EkfConfig
     from pipeline.estimation.prediction import PredictionConfig, rollout
 
-    model_overrides = {k: v for k, v in (("k1_per_s", args.k1), ("k2_per_m", args.k2), ("restitution", args.restitution)) if v is not None}
+    model_overrides = {
+        k: v
+        for k, v in (
+            ("k1_per_s", args.k1), ("k2_per_m", args.k2), ("restitution", args.restitution),
+            ("bounce_friction", args.bounce_friction), ("grip_ratio", args.grip_ratio),
+        )
+        if v is not None
+    }
     pred_overrides = {k: v for k, v in (("hit_height_m", args.hit_height), ("horizon_s", args.horizon)) if v is not None}
     if args.horizon is not None and not 0.0 < args.horizon <= MAX_HORIZON_S:
         print(f"error: --horizon must lie in (0, {MAX_HORIZON_S:g}] s, got {args.horizon}", file=sys.stderr)
         return 2
     try:
         model = dataclasses.replace(BallModel(), **model_overrides)
-        ekf_config = EkfConfig(model=model)
+        ekf_config = EkfConfig(model=model, spin=not args.no_spin)
+        if args.court_known:
+            ekf_config = dataclasses.replace(ekf_config, court=None)
         pred_config = dataclasses.replace(PredictionConfig(), **pred_overrides)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -233,10 +251,13 @@ def _encode(line_no: int, record: dict) -> str:
 
 
 def _record(t, step, model, pred_config, rollout_fn) -> dict:
+    import numpy as np
+
     est = step.estimate
     record: dict[str, Any] = {"t": t, "accepted": bool(step.accepted), "reason": step.reason}
     if est is None:
-        record.update(p=None, v=None, P_pos=None, bounces=0, crossings=[], landing=None)
+        record.update(p=None, v=None, spin=None, spin_rev_s=None, spin_probability=None, P_pos=None, bounces=0,
+                      crossings=[], landing=None)
         return record
     # The runtime's call (pipeline/core.py): the track's seen bounces make the crossings of the
     # post-bounce arc `after_bounce` and drop those past the playable bounce count.
@@ -244,6 +265,9 @@ def _record(t, step, model, pred_config, rollout_fn) -> dict:
     record.update(
         p=est.p_world.tolist(),
         v=est.v_world.tolist(),
+        spin=est.spin_world.tolist(),
+        spin_rev_s=float(np.linalg.norm(est.spin_world)) / (2.0 * math.pi),
+        spin_probability=float(est.spin_probability),
         P_pos=est.P_pos.tolist(),
         bounces=int(est.bounces),
         crossings=[
