@@ -60,6 +60,23 @@ def time_filter(cfg: EkfConfig, n: int = 20000) -> float:
     return float(np.median(samples) * 1e6)
 
 
+def time_filter_step(cfg: EkfConfig, n: int = 3000) -> float:
+    """Median BallFilter.step [us] on a 90 Hz track (both hypotheses when spin is on)."""
+    filt = BallFilter(cfg)
+    R = 1e-4 * np.eye(3)
+    samples = np.empty(n)
+    x = np.array([20.0, 0.0, 1.5, -15.0, 0.0, 2.0])
+    for i in range(n):
+        t = (i % 60) / 90.0
+        if i % 60 == 0:
+            filt.reset()
+        z = x[:3] + x[3:] * t + np.array([0.0, 0.0, -4.9 * t * t])
+        t0 = time.perf_counter()
+        filt.step(t + i // 60 * 10.0, z, R)
+        samples[i] = time.perf_counter() - t0
+    return float(np.median(samples) * 1e6)
+
+
 def time_rollout(spin: bool, n: int = 2000) -> float:
     """Median rollout + crossings [ms] over the default horizon, with one bounce."""
     model, cfg = BallModel(), PredictionConfig()
@@ -206,6 +223,8 @@ def main(trials: int = 40, seed: int = 0, rate_hz: float = 90.0, hit_height_m: f
           f"python {platform.python_version()}; estimator {estimator}")
     print(f"predict+update median: {time_filter(base):.1f} us (spin {'on' if spin else 'off'}); "
           f"paper's 6-state: {time_filter(EkfConfig(spin=False)):.1f} us")
+    print(f"BallFilter.step median: {time_filter_step(base):.1f} us (this estimator); "
+          f"paper's: {time_filter_step(ESTIMATORS['paper']):.1f} us")
     print(f"rollout+crossings median: {time_rollout(spin=True):.3f} ms with spin, {time_rollout(spin=False):.3f} ms without "
           f"(horizon {PredictionConfig().horizon_s} s, dt {PredictionConfig().dt_s} s)")
     print(f"camera {rate_hz:.0f} Hz, D455 depth noise, 1 px; contact = first post-bounce rising crossing of z0 = {hit_height_m} m")

@@ -164,3 +164,59 @@ def test_crossings_of_the_post_bounce_arc_are_after_the_bounce(tmp_path):
     for r in with_crossings:
         assert all(c["after_bounce"] for c in r["crossings"]), r
         assert all(c["t"] > t_bounce for c in r["crossings"])
+
+
+def write_reference_track(path, x0, court=(0.75, 0.6), duration_s=1.2, until=None):
+    """Measurements (exact positions at ~90 Hz) of the independent reference ball (spin, court)."""
+    from tests.spin_reference import spin_trajectory
+
+    ts, xs = spin_trajectory(np.array(x0, dtype=float), duration_s, court=court, h=5e-4)
+    stride = 22  # 11 ms
+    keep = [k for k in range(0, len(ts), stride) if until is None or ts[k] <= until]
+    path.write_text("".join(json.dumps({"t": float(ts[k]), "p": xs[k, :3].tolist()}) + "\n" for k in keep))
+    return ts, xs
+
+
+def test_estimate_reports_the_spin_of_a_topspin_track_and_none_with_no_spin(tmp_path):
+    from tests.spin_reference import topspin
+
+    v0 = np.array([-17.0, 0.3, 2.5])
+    src = tmp_path / "m.jsonl"
+    write_reference_track(src, np.r_[20.0, -0.3, 1.0, v0, topspin(v0, 40.0)], until=0.5)  # before the bounce
+    out = tmp_path / "o.jsonl"
+    assert main(["estimate", "--input", str(src), "--output", str(out)]) == 0
+    last = read_records(out)[-1]
+    assert last["spin_probability"] > 0.99
+    assert last["spin"][1] < 0  # topspin of a ball flying -x: w_y < 0 (its lift points down)
+    assert 20.0 < last["spin_rev_s"] < 80.0  # 40 rev/s launched; the spin along the flight is not seen
+    out_plain = tmp_path / "plain.jsonl"
+    assert main(["estimate", "--input", str(src), "--output", str(out_plain), "--no-spin"]) == 0
+    plain = read_records(out_plain)[-1]
+    assert plain["spin"] == [0.0, 0.0, 0.0] and plain["spin_probability"] == 0.0 and plain["spin_rev_s"] == 0.0
+
+
+def test_bounce_friction_given_predicts_the_frictionless_court(tmp_path):
+    """The paper's frictionless bounce given as --bounce-friction 0: the post-bounce contact is predicted."""
+    x0 = (16.0, 0.0, 1.2, -15.0, 0.0, 0.5)
+    src = tmp_path / "m.jsonl"
+    ts, xs = write_reference_track(src, np.r_[x0, 0.0, 0.0, 0.0], court=(0.75, 0.0), until=0.4)
+    b = int(np.argmax(np.r_[False, (xs[1:, 5] > 0) & (xs[:-1, 5] < 0)]))
+    assert ts[b] > 0.5  # every measurement is before the bounce
+    k = next(k for k in range(b, len(ts)) if xs[k, 2] >= 0.6)
+    truth = xs[k, :3]
+    errors = {}
+    for name, extra in (("given", ["--bounce-friction", "0", "--court-known"]), ("default", [])):
+        out = tmp_path / f"{name}.jsonl"
+        assert main(["estimate", "--input", str(src), "--output", str(out), "--hit-height", "0.6", *extra]) == 0
+        rising = [c for c in read_records(out)[-1]["crossings"] if c["after_bounce"] and c["v"][2] > 0]
+        errors[name] = float(np.linalg.norm(np.array(rising[0]["p"]) - truth))
+    assert errors["given"] < 0.05, errors
+    assert errors["default"] > 0.2, errors  # the default court (mu 0.6) slows the ball at the bounce
+
+
+@pytest.mark.parametrize("option, value", [("--bounce-friction", "-0.1"), ("--grip-ratio", "1.5")])
+def test_invalid_bounce_parameters_are_refused(tmp_path, capsys, option, value):
+    src = tmp_path / "m.jsonl"
+    write_track(src)
+    assert main(["estimate", "--input", str(src), option, value]) == 2
+    assert option.lstrip("-").replace("-", "_") in capsys.readouterr().err
