@@ -139,3 +139,21 @@ def test_no_spin_is_the_papers_spinless_model():
     _, ref = rk4_trajectory(est.x, 0.3, k2=model.k2_per_m, h=1e-4, bounce=bounce)
     assert pred.bounce_times_s  # the rollout crosses the bounce, with the paper's slide-or-grip map
     np.testing.assert_allclose(pred.p_world[-1], ref[-1, :3], atol=1e-2)
+
+
+def test_switching_spin_estimation_live_keeps_the_track():
+    """Live tuning (set_config) turns spin estimation off and on without dropping the track."""
+    ts, xs = spin_trajectory(launch((-15.0, 0.0, 2.0), rev_per_s=30.0), 0.6, h=H_S)
+    filt = BallFilter(EkfConfig())
+    rng = np.random.default_rng(8)
+    steps = list(range(0, len(ts), STRIDE))
+    for i, k in enumerate(steps):
+        if i == len(steps) // 3:
+            filt.set_config(EkfConfig(spin=False))
+            assert filt.estimate().x.shape == (6,)
+        if i == 2 * len(steps) // 3:
+            filt.set_config(EkfConfig())
+        res = filt.step(ts[k], xs[k, :3] + rng.normal(0, 0.01, 3), 1e-4 * np.eye(3))
+        assert res.reason in ("pending_init", "initialised", "updated"), (i, res.reason)
+    assert filt.estimate().track_id == 1
+    np.testing.assert_allclose(filt.estimate().p_world, xs[k, :3], atol=0.03)
