@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from pipeline.estimation.bounce import WIDE_COURT_SPREAD  # noqa: E402
 from pipeline.estimation.dynamics import BallModel  # noqa: E402
 from pipeline.estimation.ekf import BallFilter, EkfConfig, predict, update  # noqa: E402
 from pipeline.estimation.prediction import PredictionConfig, rollout  # noqa: E402
@@ -152,8 +153,9 @@ def trial_setup(cls: str, rng: np.random.Generator, base: EkfConfig) -> tuple[fl
     """(spin rev/s, the trial's true court (e, mu), the estimator's config) of one trial of a class."""
     if cls == "flat":
         return 0.0, NOMINAL_COURT, base
-    if cls == "flat_court_spread":
-        return 0.0, (rng.uniform(0.70, 0.82), rng.uniform(0.0, 0.9)), base
+    if cls == "flat_court_spread":  # the estimator is told the spread (not the court): WIDE_COURT_SPREAD
+        court = (rng.uniform(0.70, 0.82), rng.uniform(0.0, 0.9))
+        return 0.0, court, base if base.court is None else dataclasses.replace(base, court=WIDE_COURT_SPREAD)
     if cls == "frictionless_given":  # the paper's model: the court is given to the estimator as parameters
         model = dataclasses.replace(base.model, bounce_friction=0.0)
         return 0.0, (0.75, 0.0), dataclasses.replace(base, model=model, court=None)

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.estimation.bounce import CourtSpread, bounce_state, bounce_state_jacobian, court_spread_covariance
+from pipeline.estimation.bounce import WIDE_COURT_SPREAD, CourtSpread, bounce_state, bounce_state_jacobian, court_spread_covariance
 from pipeline.estimation.dynamics import BallModel, bounce_velocity
 
 MODEL = BallModel()
@@ -65,7 +65,7 @@ def test_bounce_jacobian_matches_finite_differences_of_the_map():
 
 
 def test_court_spread_covariance_covers_every_court_in_the_spread():
-    spread = CourtSpread()
+    spread = WIDE_COURT_SPREAD
     x = np.array([0.0, 0.0, R, -15.0, 0.5, -6.0])
     C = court_spread_covariance(x, MODEL, spread)
     nominal = bounce_state(x, MODEL)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+from pipeline.estimation.bounce import WIDE_COURT_SPREAD
 from pipeline.estimation.dynamics import BallModel
 from pipeline.estimation.ekf import BallFilter, EkfConfig
 from pipeline.estimation.prediction import PredictionConfig, rollout
@@ -41,7 +42,7 @@ def test_the_true_post_bounce_ball_is_not_gated_out_on_any_court_of_the_spread(c
     b = bounce_index(xs)
     rng = np.random.default_rng(11)
     sigma = 0.01
-    filt = BallFilter(EkfConfig())
+    filt = BallFilter(EkfConfig(court=WIDE_COURT_SPREAD))
     reasons_after = []
     for k in range(0, len(ts), STRIDE):
         step = filt.step(ts[k], xs[k, :3] + rng.normal(0, sigma, 3), sigma**2 * np.eye(3))

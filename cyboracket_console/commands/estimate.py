@@ -59,7 +59,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-spin", action="store_true",
                    help="the paper's spinless model: no spin estimate (spin is reported as 0)")
     p.add_argument("--court-known", action="store_true",
-                   help="the court's e and mu are the given ones: no court-spread covariance at the bounce")
+                   help="the court's e and mu are the given ones: no court-spread covariance at the bounce "
+                        "(default: any real court, e 0.73-0.81, mu 0.4-0.9)")
     p.add_argument("--horizon", type=_finite_float, default=None,
                    help=f"prediction horizon [s], in (0, {MAX_HORIZON_S:g}] (default 1.5)")
     p.add_argument("--skip-bad", action="store_true", help="skip malformed lines (counted on stderr) instead of failing")

@@ -11,7 +11,9 @@ slide-or-grip map (dynamics.bounce_velocity). References: R. Cross, "Grip-slip b
 bouncing ball", Am. J. Phys. 70 (2002); H. Brody, "That's how the ball bounces", Phys. Teach. 1984.
 
 Court spread: restitution and sliding friction differ between courts (hard, clay, grass) and
-between balls; issue #17 gives e 0.70-0.82 and mu 0-0.9. The filter does not know them, so the
+between balls: e 0.73-0.81 for a ball within ITF limits, sliding friction about 0.4-0.9 (issue #17,
+the default CourtSpread); a wider spread (e 0.70-0.82, mu 0-0.9, the issue's benchmark) is a
+parameter. The filter does not know them, so the
 post-bounce covariance gets the outcome's spread over a grid of (e, mu) court hypotheses, along
 exactly the directions those parameters move the state (court_spread_covariance).
 """
@@ -29,14 +31,17 @@ from pipeline.estimation.dynamics import FLIGHT_DIM, BallModel
 class CourtSpread:
     """The courts a bounce may happen on, as ranges the filter's bounce covariance must cover.
 
+    Defaults: real courts (ITF ball restitution 0.73-0.81, sliding friction 0.4-0.9, issue #17).
+    WIDE_COURT_SPREAD adds the frictionless extreme and more restitution spread.
+
     restitution_range: (min, max) vertical coefficient of restitution e [-], inside (0, 1)
     friction_range: (min, max) sliding friction mu ball-court [-], >= 0
     restitution_points / friction_points: grid hypotheses per range (>= 2); the covariance is the
         mean outer product of the outcomes' deviations from the nominal court's outcome [-]
     """
 
-    restitution_range: tuple[float, float] = (0.70, 0.82)
-    friction_range: tuple[float, float] = (0.0, 0.9)
+    restitution_range: tuple[float, float] = (0.73, 0.81)
+    friction_range: tuple[float, float] = (0.4, 0.9)
     restitution_points: int = 3
     friction_points: int = 4
 
@@ -61,6 +66,9 @@ class CourtSpread:
         es = mid_quantiles(*self.restitution_range, self.restitution_points)
         mus = mid_quantiles(*self.friction_range, self.friction_points)
         return [(float(e), float(mu)) for e in es for mu in mus]
+
+
+WIDE_COURT_SPREAD = CourtSpread(restitution_range=(0.70, 0.82), friction_range=(0.0, 0.9))
 
 
 def bounce_state(

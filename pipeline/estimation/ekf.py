@@ -60,7 +60,8 @@ class EkfConfig:
         machines impart 20-60 rev/s (125-380 rad/s)
     spin_prior_probability: prior probability, in (0, 1), that a new track spins (the spinning
         hypothesis against the paper's spinless one, BallFilter) [-]
-    court: the restitution / friction ranges a bounce may have (bounce.CourtSpread); None keeps
+    court: the restitution / friction ranges a bounce may have (bounce.CourtSpread, real courts by
+        default; bounce.WIDE_COURT_SPREAD adds mu down to 0); None keeps
         only the fixed inflations below (the paper's bounce update)
     gate_confidence: chi-square confidence of the Mahalanobis gate (3 dof) [-]
     default_meas_sigma_m: isotropic measurement sigma when a measurement has no R [m]
