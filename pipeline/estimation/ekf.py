@@ -56,8 +56,12 @@ class EkfConfig:
         spread, the linear Magnus model's error, wind
     spin_psd: random-walk spectral density of the spin [(rad/s)^2/s]: its decay in flight
         (a few per cent per second) and the lift model's error
-    spin_init_sigma_radps: prior sigma of each spin component of a new track [rad/s]; ball
-        machines impart 20-60 rev/s (125-380 rad/s)
+    spin_init_sigma_radps: prior sigma of the spin components across the flight of a new track
+        [rad/s]; ball machines impart 20-60 rev/s (125-380 rad/s)
+    spin_init_gyro_sigma_radps: prior sigma of the spin along the flight direction [rad/s]: a
+        wheel machine or a stroke spins the ball about an axis across its path, and this
+        component has no Magnus effect, so nothing but the prior bounds it (it slips the ball
+        sideways at the bounce)
     spin_prior_probability: prior probability, in (0, 1), that a new track spins (the spinning
         hypothesis against the paper's spinless one, BallFilter) [-]
     court: the restitution / friction ranges a bounce may have (bounce.CourtSpread, real courts by
@@ -82,6 +86,7 @@ class EkfConfig:
     accel_psd: float = 0.01
     spin_psd: float = 100.0
     spin_init_sigma_radps: float = 250.0
+    spin_init_gyro_sigma_radps: float = 60.0
     spin_prior_probability: float = 0.5
     court: CourtSpread | None = field(default_factory=CourtSpread)
     gate_confidence: float = 0.997
@@ -99,11 +104,20 @@ class EkfConfig:
     def __post_init__(self) -> None:
         if not 0.0 < self.spin_prior_probability < 1.0:
             raise ValueError(f"spin_prior_probability must lie in (0, 1), got {self.spin_prior_probability}")
-        if self.accel_psd < 0 or self.spin_psd < 0 or self.spin_init_sigma_radps < 0:
+        if min(self.accel_psd, self.spin_psd, self.spin_init_sigma_radps, self.spin_init_gyro_sigma_radps) < 0:
             raise ValueError(
-                f"accel_psd, spin_psd and spin_init_sigma_radps must be >= 0, got "
-                f"{self.accel_psd}, {self.spin_psd}, {self.spin_init_sigma_radps}"
+                f"accel_psd, spin_psd, spin_init_sigma_radps and spin_init_gyro_sigma_radps must be >= 0, got "
+                f"{self.accel_psd}, {self.spin_psd}, {self.spin_init_sigma_radps}, {self.spin_init_gyro_sigma_radps}"
             )
+
+    def spin_prior_covariance(self, v_world: np.ndarray) -> np.ndarray:
+        """(3, 3) prior covariance of the spin of a ball flying at v_world: wide across the path, narrow along it."""
+        speed = float(np.linalg.norm(v_world))
+        if speed < 1e-6:
+            return self.spin_init_sigma_radps**2 * np.eye(3)
+        d = np.asarray(v_world, dtype=float) / speed
+        along = np.outer(d, d)
+        return self.spin_init_sigma_radps**2 * (np.eye(3) - along) + self.spin_init_gyro_sigma_radps**2 * along
 
     @property
     def state_dim(self) -> int:
@@ -301,7 +315,7 @@ class BallFilter:
             if config.spin:
                 x, P = np.zeros(STATE_DIM), np.zeros((STATE_DIM, STATE_DIM))
                 x[:FLIGHT_DIM], P[:FLIGHT_DIM, :FLIGHT_DIM] = self._hyps[0].x, self._hyps[0].P
-                P[6:, 6:] = config.spin_init_sigma_radps**2 * np.eye(3)
+                P[6:, 6:] = config.spin_prior_covariance(x[3:6])
                 spun = _Hypothesis(x, P)
                 spun.bounces, spun.loglik = self._hyps[0].bounces, self._hyps[0].loglik + math.log(_prior_odds(config))
                 self._hyps.append(spun)
@@ -436,7 +450,7 @@ class BallFilter:
         if self.config.spin:
             xs, Ps = np.zeros(STATE_DIM), np.zeros((STATE_DIM, STATE_DIM))
             xs[:FLIGHT_DIM], Ps[:FLIGHT_DIM, :FLIGHT_DIM] = x, P
-            Ps[6:, 6:] = self.config.spin_init_sigma_radps**2 * np.eye(3)
+            Ps[6:, 6:] = self.config.spin_prior_covariance(v)
             spun = _Hypothesis(xs, Ps)
             spun.loglik = math.log(_prior_odds(self.config))
             self._hyps.append(spun)
