@@ -127,8 +127,11 @@ def true_contact(ts: np.ndarray, xs: np.ndarray, z0: float) -> tuple[float, np.n
     return None
 
 
-def observe(truth_t, truth_x, rate_hz, rng, intr, T_world_camera):
-    """Camera measurements (t, p_world, R_world) of a reference trajectory: pixel noise 1 px, D455 depth noise."""
+def observe(truth_t, truth_x, rate_hz, rng, intr, T_world_camera, noise_scale=1.0):
+    """Camera measurements (t, p_world, R_world) of a reference trajectory: pixel noise 1 px, D455 depth noise.
+
+    noise_scale scales the noise drawn (0: exact measurements), not the R handed to the filter.
+    """
     T_camera_world = np.linalg.inv(T_world_camera)
     h = truth_t[1] - truth_t[0]
     stride = max(1, int(round(1.0 / (rate_hz * h))))
@@ -141,7 +144,7 @@ def observe(truth_t, truth_x, rate_hz, rng, intr, T_world_camera):
         if not (0 <= u < intr.width and 0 <= v < intr.height):
             continue
         sz = d455_depth_sigma_m(z, focal_px=intr.fx)
-        meas = (u + rng.normal(0, 1.0), v + rng.normal(0, 1.0), z + rng.normal(0, sz))
+        meas = (u + noise_scale * rng.normal(0, 1.0), v + noise_scale * rng.normal(0, 1.0), z + noise_scale * rng.normal(0, sz))
         if meas[2] <= 0.4:
             continue
         p_w, R_w = measurement_to_world(*meas, (1.0, 1.0, sz), intr, T_world_camera)
@@ -166,7 +169,8 @@ def trial_setup(cls: str, rng: np.random.Generator, base: EkfConfig) -> tuple[fl
     raise ValueError(f"unknown ball class {cls!r}; choose from {CLASSES}")
 
 
-def run_class(cls: str, trials: int, rng: np.random.Generator, base: EkfConfig, z0: float, rate_hz: float):
+def run_class(cls: str, trials: int, rng: np.random.Generator, base: EkfConfig, z0: float, rate_hz: float,
+              noise_scale: float = 1.0):
     intr = CameraIntrinsics.d455(848, 480)
     T_world_torso = make_transform(np.eye(3), np.array([0.0, 0.0, 0.79 + 0.044]))
     T_world_camera = T_world_torso @ CameraMount().T_parent_camera()
@@ -185,7 +189,7 @@ def run_class(cls: str, trials: int, rng: np.random.Generator, base: EkfConfig, 
         if contact is None:
             continue
         t_cross, p_cross = contact
-        meas = observe(ts, xs, rate_hz, rng, intr, T_world_camera)
+        meas = observe(ts, xs, rate_hz, rng, intr, T_world_camera, noise_scale)
         used += 1
         filt = BallFilter(cfg)
         mi = 0
@@ -218,7 +222,7 @@ ESTIMATORS = {
 
 
 def main(trials: int = 40, seed: int = 0, rate_hz: float = 90.0, hit_height_m: float = 0.6, estimator: str = "default",
-         classes: tuple[str, ...] = CLASSES) -> None:
+         classes: tuple[str, ...] = CLASSES, noise_scale: float = 1.0) -> None:
     base = ESTIMATORS[estimator]
     spin = base.spin
     print(f"# estimation benchmark, {time.strftime('%Y-%m-%d')}, {platform.machine()} {platform.processor() or ''} "
@@ -229,11 +233,11 @@ def main(trials: int = 40, seed: int = 0, rate_hz: float = 90.0, hit_height_m: f
           f"paper's: {time_filter_step(ESTIMATORS['paper']):.1f} us")
     print(f"rollout+crossings median: {time_rollout(spin=True):.3f} ms with spin, {time_rollout(spin=False):.3f} ms without "
           f"(horizon {PredictionConfig().horizon_s} s, dt {PredictionConfig().dt_s} s)")
-    print(f"camera {rate_hz:.0f} Hz, D455 depth noise, 1 px; contact = first post-bounce rising crossing of z0 = {hit_height_m} m")
+    print(f"camera {rate_hz:.0f} Hz, D455 depth noise, 1 px (noise x {noise_scale:g}); contact = first post-bounce rising crossing of z0 = {hit_height_m} m")
     print("class               | n  | hit-point median / p90 [cm] at 0.5 | 0.3 | 0.1 s    | hit-time median [ms] at 0.5 | 0.3 | 0.1 s")
     for i, cls in enumerate(classes):
         rng = np.random.default_rng([seed, i])
-        used, pe, te = run_class(cls, trials, rng, base, hit_height_m, rate_hz)
+        used, pe, te = run_class(cls, trials, rng, base, hit_height_m, rate_hz, noise_scale)
         cells = " | ".join(f"{np.median(pe[l]) * 100:5.1f} / {np.percentile(pe[l], 90) * 100:5.1f}" for l in LEADS_S)
         tcells = " | ".join(f"{np.median(te[l]) * 1e3:5.1f}" for l in LEADS_S)
         print(f"{cls:19s} | {used:2d} | {cells} | {tcells}", flush=True)
@@ -248,7 +252,9 @@ if __name__ == "__main__":
     parser.add_argument("--hit-height", type=float, default=0.6, help="hit plane z0 [m]")
     parser.add_argument("--estimator", choices=sorted(ESTIMATORS), default="default",
                         help="default (spin + court spread), no-spin (court spread only), paper (neither: main before #17)")
+    parser.add_argument("--noise-scale", type=float, default=1.0,
+                        help="scale of the measurement noise drawn (0: exact measurements; the filter's R is unchanged)")
     parser.add_argument("--classes", default=",".join(CLASSES), help=f"comma-separated subset of {','.join(CLASSES)}")
     a = parser.parse_args()
     main(trials=a.trials, seed=a.seed, rate_hz=a.rate, hit_height_m=a.hit_height, estimator=a.estimator,
-         classes=tuple(c for c in a.classes.split(",") if c))
+         classes=tuple(c for c in a.classes.split(",") if c), noise_scale=a.noise_scale)
