@@ -224,6 +224,7 @@ class GaitGenerator:
         self._hip_to_ankle_dy = float(abs(p_ankle[1] - p_hip[1]))
         self.stance_width_m = cfg.stance_width_m if cfg.stance_width_m is not None else float(2 * abs(p_ankle[1]))
         q_ready = kin.ready_q()
+        self._q_ready = q_ready.copy()  # the waist and arms a reset stands in (until update gives the current ones)
         self._q_body = q_ready.copy()
         self._wb_model = whole_body_model(kin)  # with the racket, for the CoM
         self._wb_data = self._wb_model.createData()
@@ -270,8 +271,10 @@ class GaitGenerator:
 
     # --- lifecycle ----------------------------------------------------------------------------------
     def reset(self, base_ref: BaseReference, t_s: float = 0.0) -> None:
-        """Stand with both feet planted under the base reference; forget all motion."""
+        """Stand with both feet planted under the base reference; forget all motion, the last trial's waist and arms
+        included (the CoM correction below is settled with the ready posture, as in a new generator)."""
         p, yaw = self._check_ref(base_ref)
+        self._q_body = self._q_ready.copy()
         self._feet = {s: FootState(self.planner.nominal_foot(s, p, yaw), yaw) for s in SIDES}
         self._t = t_s
         self._stepping = False
