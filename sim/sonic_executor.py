@@ -171,6 +171,7 @@ class SonicExecutor(WholeBodyExecutor):
     def reset(self, p_world_base_xy: np.ndarray | None = None, yaw_rad: float = 0.0) -> None:
         self.base.reset(p_world_base_xy, yaw_rad, t_s=self.world.t_s)
         self.monitor.reset()
+        self.feasibility_state = None  # as a new executor: no stale ZMP margin shown before the monitor's next update
         self._gait_reset_pending = True  # the gait stands up under the new base at the next write
         self._monitor_count = 0
         self._gait_count = 0
