@@ -107,7 +107,9 @@ def test_falls_are_counted_in_the_summary():
     from sim.evaluation import TrialResult, summarize
     from sim.referee import Verdict
 
-    launch = type("L", (), {"to_dict": lambda self: {}, "speed_mps": 10.0})()
+    from sim.ball_machine import explicit_launch
+
+    launch = explicit_launch([-11.0, 0.0, 1.0], [10.0, 0.0, 2.0])
     fell = TrialResult(index=0, launch=launch, verdict=Verdict(hit=False, returned=False, reason="fell", t_hit_s=None,
                        p_landing_world=None), sim_time_s=1.0, wall_time_s=1.0, measurements=3, lateral_offset_m=0.0, fell=True)  # fmt: skip
     ok = TrialResult(index=1, launch=launch, verdict=Verdict(hit=False, returned=False, reason="late", t_hit_s=None,
