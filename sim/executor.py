@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from pipeline.frames import invert_transform, matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
+from pipeline.frames import invert_transform, make_transform, matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, wrap_angle, yaw_of_matrix
 from pipeline.kinematics.g1 import WAIST_JOINT_NAMES, G1Kinematics, IkConfig, arm_joint_names
 from pipeline.planning.command import LocomotionMode
 from pipeline.planning.intercept import CONTACT_ARM_POSTURE
@@ -310,17 +310,16 @@ class WholeBodyExecutor:
                  else np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))  # fmt: skip
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quats))):
             return self.q_target.copy()
-        targets = []
-        for i in range(3):
-            T = np.eye(4)
-            T[:3, :3] = quat_wxyz_to_matrix(quats[i])
-            T[:3, 3] = pos[i]
-            targets.append(T)
+        targets = [make_transform(quat_wxyz_to_matrix(quats[i]), pos[i]) for i in range(3)]
+        return self._solve_vr_targets(targets)
+
+    def _solve_vr_targets(self, targets: list[np.ndarray]) -> np.ndarray:
+        """Joints (29,) for the VR points' pelvis-frame targets (4, 4) [left wrist, right wrist, head]: the waist to
+        the head point, the right arm (held while its target is fixed to the torso), the left arm."""
         q = self.q_target.copy()
         q = self._solve_waist(q, targets[2])
         q = self._solve_right_arm(q, targets[1])
-        q = self.kin.solve_arm_ik("left", targets[0], q, config=self.config.ik).q_joints
-        return q
+        return self.kin.solve_arm_ik("left", targets[0], q, config=self.config.ik).q_joints
 
     def _solve_right_arm(self, q: np.ndarray, T_pelvis_target: np.ndarray) -> np.ndarray:
         """Right arm joints for a wrist target, given the waist already in ``q``: held while the target is

@@ -125,20 +125,8 @@ class SonicExecutor(WholeBodyExecutor):
     def _rest_q(self) -> np.ndarray:
         return self.sim_kin.ready_q()
 
-    def _solve_upper_body(self) -> np.ndarray:
-        """Waist to the head point, right arm (held while its target is fixed to the torso), left arm."""
-        msg = self.active
-        if msg is None or not msg.has_vr:
-            if msg is None:
-                self._arm_anchor = None
-                return self._rest_q()
-            return self.q_target.copy()
-        pos = np.asarray(msg.vr_position, dtype=float).reshape(3, 3)
-        quats = (np.asarray(msg.vr_orientation, dtype=float).reshape(3, 4) if msg.vr_orientation is not None
-                 else np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))  # fmt: skip
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quats))):
-            return self.q_target.copy()
-        targets = [make_transform(quat_wxyz_to_matrix(quats[i]), pos[i]) for i in range(3)]
+    def _solve_vr_targets(self, targets: list[np.ndarray]) -> np.ndarray:
+        """As the stand-in's, with the executor's own kinematics (sim.sonic_kinematics), not the pipeline's."""
         sk, cfg = self.sim_kin, self.sonic_config
         q = sk.solve_dls("sonic_head", targets[2], self.q_target.copy(), self._ik_waist, cfg.waist_ik).q_joints
         q = self._solve_right_arm(q, targets[1])
