@@ -95,9 +95,14 @@ def test_replay_with_the_session_parameters_sends_the_same_plan(sim_session):
     assert ball["replay_error"]["dp_hit_m"] < 1e-6 and ball["replay_error"]["dbase_m"] < 1e-6
 
 
+NARROW_GATE = {"export_max_sigma": 0.01, "reaction_window_min": 1.0}
+
+
 def test_replay_with_a_narrow_export_gate_loses_the_plan(sim_session):
-    """A 1 cm position-sigma export threshold is below what the D455-like noise ever gives at range: no plan."""
-    report = replay_plans(sim_session, {"export_max_sigma": 0.01})
+    """A 1 cm position-sigma export gate with plans accepted only 1 s or more before contact: the ball is then
+    still over 10 m out, where one D455 depth reading is off by decimetres (the depth error grows as z^2), so
+    the estimate is never that sure in time: no plan. (Near the robot the sigma does fall below 1 cm.)"""
+    report = replay_plans(sim_session, NARROW_GATE)
     (ball,) = report.balls
     assert ball["sent"]["valid"] and not ball["changed"]["valid"]
     assert ball["diff"]["validity"] == "lost the plan"
@@ -116,7 +121,7 @@ def test_resimulation_pairs_each_ball_on_the_same_noise(sim_session):
 def test_cli_prints_a_per_ball_table_and_json(sim_session, capsys):
     from cyboracket_console.cli import main
 
-    assert main(["replay", str(sim_session.path), "--set", "export_max_sigma=0.01"]) == 0
+    assert main(["replay", str(sim_session.path), "--set", "export_max_sigma=0.01,reaction_window_min=1.0"]) == 0
     out = capsys.readouterr().out
     assert "lost the plan" in out and "1 sent -> 0 with the changes" in out
     assert main(["replay", str(sim_session.path), "--set", "hit_height=0.95", "--json"]) == 0
