@@ -48,8 +48,9 @@ def _report(label: str, rt: Runtime, wall_s: float) -> None:
           f"(targets 10 / 20 ms)")  # fmt: skip
 
 
-def _realtime(label: str, reach, *, perception: str, seed: int, realtime_s: float, replan_off_loop: bool) -> None:
-    backend = SimBackend(SimBackendConfig(perception=perception, seed=seed))
+def _realtime(label: str, reach, *, perception: str, seed: int, realtime_s: float, replan_off_loop: bool,
+              executor: str) -> None:  # fmt: skip
+    backend = SimBackend(SimBackendConfig(perception=perception, seed=seed, executor=executor))
     with Runtime(backend, reach=reach, realtime=True, replan_off_loop=replan_off_loop) as rt:
         rt.submit(C.Start())
         rt.submit(C.Launch(preset="standard", count=max(1, int(realtime_s / 2.0)), interval_s=0.5))
@@ -61,17 +62,20 @@ def _realtime(label: str, reach, *, perception: str, seed: int, realtime_s: floa
 
 
 def main(*, launches: int = 4, realtime_s: float = 8.0, perception: str = "noisy", seed: int = 0, repeats: int = 2,
-         switch_interval_s: float | None = None) -> None:  # fmt: skip
+         switch_interval_s: float | None = None, executor: str = "sonic") -> None:  # fmt: skip
     """launches: balls in the lockstep run; realtime_s: length of each paced run [s]; perception: truth|noisy;
-    repeats: before/after pairs in real time; switch_interval_s: sys.setswitchinterval for the runs (None: keep)."""
+    repeats: before/after pairs in real time; switch_interval_s: sys.setswitchinterval for the runs (None: keep);
+    executor: the simulated executor in this process, sonic|ideal. On the robot SONIC runs on its own computer;
+    here the simulation shares the core with the pipeline, and the sonic executor alone needs more than one core
+    to keep real time, so the pipeline's latency on one core is measured with the light ``ideal`` executor."""
     logging.basicConfig(level=logging.WARNING)
     if switch_interval_s is not None:
         sys.setswitchinterval(switch_interval_s)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"runtime benchmark on {platform.processor() or platform.machine()} ({cores} core(s) usable), "
-          f"python {platform.python_version()}, perception {perception}, "
+          f"python {platform.python_version()}, perception {perception}, executor {executor}, "
           f"switch interval {sys.getswitchinterval() * 1e3:.1f} ms")  # fmt: skip
-    backend = SimBackend(SimBackendConfig(perception=perception, seed=seed))
+    backend = SimBackend(SimBackendConfig(perception=perception, seed=seed, executor=executor))
     reach = racket_reach_region(backend.kinematics)
     with Runtime(backend, reach=reach) as rt:
         rt.submit(C.Start())
@@ -83,7 +87,7 @@ def main(*, launches: int = 4, realtime_s: float = 8.0, perception: str = "noisy
         for off_loop in (False, True):
             where = "planning on its own thread (after)" if off_loop else "planning inside the tick (before)"
             _realtime(f"real time #{k + 1}, {where}", reach, perception=perception, seed=seed + 1 + k,
-                      realtime_s=realtime_s, replan_off_loop=off_loop)  # fmt: skip
+                      realtime_s=realtime_s, replan_off_loop=off_loop, executor=executor)  # fmt: skip
 
 
 if __name__ == "__main__":
@@ -93,7 +97,8 @@ if __name__ == "__main__":
     parser.add_argument("--perception", choices=("truth", "noisy"), default="noisy")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=2, help="before/after pairs in real time")
+    parser.add_argument("--executor", choices=("sonic", "ideal"), default="sonic")
     parser.add_argument("--switch-interval-ms", type=float, default=None, help="sys.setswitchinterval [ms]")
     a = parser.parse_args()
     main(launches=a.launches, realtime_s=a.realtime_s, perception=a.perception, seed=a.seed, repeats=a.repeats,
-         switch_interval_s=None if a.switch_interval_ms is None else a.switch_interval_ms * 1e-3)  # fmt: skip
+         switch_interval_s=None if a.switch_interval_ms is None else a.switch_interval_ms * 1e-3, executor=a.executor)  # fmt: skip

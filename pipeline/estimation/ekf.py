@@ -17,7 +17,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+
 from pipeline.estimation.bounce import CourtSpread, bounce_state, bounce_state_jacobian, court_spread_covariance
+from pipeline.estimation.chi2 import chi2_ppf
 from pipeline.estimation.dynamics import (
     FLIGHT_DIM,
     STATE_DIM,
@@ -40,9 +42,7 @@ def chi2_gate_threshold(confidence: float, dof: int = 3) -> float:
     """Chi-square quantile tau for a Mahalanobis gate: d^2 < tau accepts `confidence` of true points."""
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"gate confidence must lie in (0, 1), got {confidence}")
-    from scipy.stats import chi2
-
-    return float(chi2.ppf(confidence, dof))
+    return chi2_ppf(confidence, dof)
 
 
 @dataclass(frozen=True, kw_only=True)
