@@ -349,38 +349,50 @@ def pursuit_trajectory(
     v = np.zeros(2) if v_world_xy is None else np.asarray(v_world_xy, dtype=float)[:2].copy()
     if not (math.isfinite(t_s) and t_s > 0.0):
         return p[None, :], v[None, :]
-    goal = np.asarray(p_world_to_xy, dtype=float)[:2]
+    # Scalar arithmetic on the planar components: the planner calls this for every candidate each cycle, and
+    # numpy's per-call overhead on 2-vectors was most of its cost.
+    gx, gy = (float(c) for c in np.asarray(p_world_to_xy, dtype=float)[:2])
+    px, py = float(p[0]), float(p[1])
+    vx, vy = float(v[0]), float(v[1])
     n = max(int(math.ceil(t_s / dt_s - 1e-9)), 1)
     h = t_s / n
     delay = int(round(model.command_delay_s / h))
-    queue = [v.copy() for _ in range(delay)]
-    v_ref = v.copy()
+    queue = [(vx, vy)] * delay
+    rx, ry = vx, vy  # the lagged velocity reference
     k_lag = 1.0 if model.velocity_lag_s <= 0.0 else 1.0 - math.exp(-h / model.velocity_lag_s)
-    delta0 = goal - p
-    heading = yaw_rad if yaw_rad is not None else (math.atan2(delta0[1], delta0[0]) if np.hypot(*delta0) > 1e-6 else 0.0)
-    ps, vs = np.empty((n + 1, 2)), np.empty((n + 1, 2))
-    ps[0], vs[0] = p, v
-    for k in range(n):
-        delta = goal - p
-        d = float(math.hypot(delta[0], delta[1]))
+    d0x, d0y = gx - px, gy - py
+    heading = yaw_rad if yaw_rad is not None else (math.atan2(d0y, d0x) if math.hypot(d0x, d0y) > 1e-6 else 0.0)
+    c, s = math.cos(heading), math.sin(heading)
+    a_fwd, a_back, a_lat = model.max_accel_forward_mps2, model.max_accel_backward_mps2, model.max_accel_lateral_mps2
+    v_cap = model.max_speed_mps
+    rows = [(px, py, vx, vy)]
+    for _ in range(n):
+        dx, dy = gx - px, gy - py
+        d = math.hypot(dx, dy)
         if d > arrive_tolerance_m:
-            u = delta / d
-            speed = nav_speed(d, float(v @ u), limits, arrive_tolerance_m)
-            cmd = u * model.realised_speed(speed, model_band(model, speed))
+            ux, uy = dx / d, dy / d
+            speed = nav_speed(d, vx * ux + vy * uy, limits, arrive_tolerance_m)
+            r = model.realised_speed(speed, model_band(model, speed))
+            cmd = (ux * r, uy * r)
         else:
-            cmd = np.zeros(2)
+            cmd = (0.0, 0.0)
         if delay:
             queue.append(cmd)
             cmd = queue.pop(0)
-        v_ref = v_ref + k_lag * (cmd - v_ref)
-        v_new = v + accel_bound(model, heading, (v_ref - v) / h) * h
-        speed = float(math.hypot(v_new[0], v_new[1]))
-        if speed > model.max_speed_mps:
-            v_new *= model.max_speed_mps / speed
-        p = p + 0.5 * (v + v_new) * h
-        v = v_new
-        ps[k + 1], vs[k + 1] = p, v
-    return ps, vs
+        rx, ry = rx + k_lag * (cmd[0] - rx), ry + k_lag * (cmd[1] - ry)
+        # accel_bound: the wanted rate (v_ref - v) / h clipped per heading-frame axis to the envelope.
+        wx, wy = (rx - vx) / h, (ry - vy) / h
+        fwd = min(max(c * wx + s * wy, -a_back), a_fwd)
+        lat = min(max(-s * wx + c * wy, -a_lat), a_lat)
+        nx, ny = vx + (c * fwd - s * lat) * h, vy + (s * fwd + c * lat) * h
+        speed = math.hypot(nx, ny)
+        if speed > v_cap:
+            nx, ny = nx * (v_cap / speed), ny * (v_cap / speed)
+        px, py = px + 0.5 * (vx + nx) * h, py + 0.5 * (vy + ny) * h
+        vx, vy = nx, ny
+        rows.append((px, py, vx, vy))
+    out = np.array(rows)
+    return out[:, :2].copy(), out[:, 2:].copy()
 
 
 def model_band(model: ExecutorModel, speed_mps: float) -> tuple[float, float]:

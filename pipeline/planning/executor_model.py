@@ -124,7 +124,7 @@ class ExecutorModel:
         """The speed [m/s] the executor realises for a command inside a mode's band (clamped, then capped)."""
         if speed_mps <= 0.0:
             return 0.0
-        return min(float(np.clip(speed_mps, band[0], band[1])), self.max_speed_mps)
+        return min(min(max(float(speed_mps), band[0]), band[1]), self.max_speed_mps)
 
     def base_limits(self) -> "BaseMotionLimits":
         """BaseMotionLimits for the time-optimal feasibility check: the speed cap, the smallest acceleration of
