@@ -130,6 +130,7 @@ class ParamRegistry:
             if pair.low not in self._specs or pair.high not in self._specs:
                 raise ValueError(f"range pair {pair.low}/{pair.high} names a parameter the registry lacks")
         self.pairs = pairs
+        self._last_values: tuple[PipelineConfig, dict[str, float | int]] | None = None
 
     @property
     def specs(self) -> tuple[ParamSpec, ...]:
@@ -203,12 +204,17 @@ class ParamRegistry:
         return new
 
     def values(self, config: PipelineConfig) -> dict[str, float | int]:
-        """Current value of every parameter in a config."""
+        """Current value of every parameter in a config (a new dict; the last config's values are remembered,
+        since configs are frozen and the snapshot asks for them at every publication)."""
+        last = self._last_values
+        if last is not None and last[0] is config:
+            return dict(last[1])
         out: dict[str, float | int] = {}
         for spec in self._specs.values():
             v = get_path(config, spec.path)
             out[spec.name] = int(v) if spec.integer else float(v)
-        return out
+        self._last_values = (config, out)
+        return dict(out)
 
     def defaults(self) -> dict[str, float | int]:
         return {s.name: (int(s.default) if s.integer else s.default) for s in self._specs.values()}

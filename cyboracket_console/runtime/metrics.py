@@ -83,8 +83,14 @@ class LoopClock:
         """Median and p99 of the compute per run [ms] (None before the first run)."""
         if not self.compute_s:
             return None, None
-        c = np.asarray(self.compute_s) * 1e3
-        return float(np.median(c)), float(np.percentile(c, 99))
+        med, p99 = _median_p99(self.compute_s)
+        return med * 1e3, p99 * 1e3
+
+
+def _median_p99(samples) -> tuple[float, float]:
+    """Median and 99th percentile (numpy's linear interpolation) of a non-empty sample series, in one pass."""
+    med, p99 = np.percentile(np.fromiter(samples, dtype=float, count=len(samples)), (50.0, 99.0))
+    return float(med), float(p99)
 
 
 class MetricsTracker:
@@ -105,23 +111,23 @@ class MetricsTracker:
             clock.clear()
 
     def metrics(self) -> LoopMetrics:
-        lat = np.asarray(self.latency_ms)
-        comp = np.asarray(self.compute_latency_ms)
+        lat_med, lat_p99 = _median_p99(self.latency_ms) if self.latency_ms else (None, None)
+        comp_med, comp_p99 = _median_p99(self.compute_latency_ms) if self.compute_latency_ms else (None, None)
         counters = dict(self.counters)
         compute = {name: loop.compute_ms() for name, loop in self.loops.items()}
         for name, (med, p99) in compute.items():
             if med is not None:
                 counters[f"{name}_compute_us_median"] = int(med * 1e3)
                 counters[f"{name}_compute_us_p99"] = int(p99 * 1e3)
-        if comp.size:
-            counters["compute_latency_us_median"] = int(np.median(comp) * 1e3)
-            counters["compute_latency_us_p99"] = int(np.percentile(comp, 99) * 1e3)
+        if comp_med is not None:
+            counters["compute_latency_us_median"] = int(comp_med * 1e3)
+            counters["compute_latency_us_p99"] = int(comp_p99 * 1e3)
         return LoopMetrics(
             rates_hz={n: round(lp.rate_hz(), 3) for n, lp in self.loops.items()},
             targets_hz={n: lp.target_hz for n, lp in self.loops.items()},
             jitter_ms={n: round(lp.jitter_ms(), 4) for n, lp in self.loops.items()},
-            latency_ms_median=float(np.median(lat)) if lat.size else None,
-            latency_ms_p99=float(np.percentile(lat, 99)) if lat.size else None,
+            latency_ms_median=lat_med,
+            latency_ms_p99=lat_p99,
             counters=counters,
             real_time_factor=self.real_time_factor,
             wall_rates_hz={n: round(lp.wall_rate_hz(), 3) for n, lp in self.loops.items()},
@@ -129,6 +135,6 @@ class MetricsTracker:
             compute_ms_p99={n: None if p99 is None else round(p99, 4) for n, (_, p99) in compute.items()},
             missed_period={n: lp.misses_period() for n, lp in self.loops.items()},
             paced=any(lp.paced for lp in self.loops.values()),
-            compute_latency_ms_median=float(np.median(comp)) if comp.size else None,
-            compute_latency_ms_p99=float(np.percentile(comp, 99)) if comp.size else None,
+            compute_latency_ms_median=comp_med,
+            compute_latency_ms_p99=comp_p99,
         )
