@@ -46,6 +46,9 @@ def ballistic_state(p0: np.ndarray, v0: np.ndarray, t: float) -> tuple[np.ndarra
     return pb + vb * dt + 0.5 * np.array([0, 0, -g]) * dt**2, vb + np.array([0, 0, -g]) * dt, t_b
 
 
+FAKE_GATE_D2 = 13.93  # the chi-square 3-dof quantile of the default gate confidence 0.997
+
+
 class FakeRuntime:
     """Implements submit / snapshot / metrics / start / stop / close like cyboracket_console.runtime."""
 
@@ -65,6 +68,7 @@ class FakeRuntime:
         self._ball: tuple[float, np.ndarray, np.ndarray] | None = None
         self._measured: list[np.ndarray] = []
         self._d2: list[float] = []
+        self._d2_t: list[float] = []
         self._stats = SessionStats()
         self._rate_measured = 0.0
         self._ticks: list[float] = []
@@ -156,13 +160,16 @@ class FakeRuntime:
     def _step(self) -> None:
         if self._ball is None and self._launches and self._launches[0][0] <= self._t_s:
             self._ball = self._launches.pop(0)
-            self._measured, self._d2 = [], []
+            self._measured, self._d2, self._d2_t = [], [], []
         if self._ball is None:
             return
         t0, p0, v0 = self._ball
         p, _, _ = ballistic_state(p0, v0, self._t_s - t0)
         self._measured.append(p + self._rng.normal(0, 0.01, 3))
-        self._d2.append(float(self._rng.chisquare(3)))
+        # Every 12th measurement an outlier far beyond the gate (some beyond the plot's range); the rest chi-square.
+        outlier = len(self._d2) % 12 == 11
+        self._d2.append(float(20.0 + 4.0 * self._rng.chisquare(3)) if outlier else float(self._rng.chisquare(3)))
+        self._d2_t.append(self._t_s)
         if p[0] < -2.0 or self._t_s - t0 > 4.0:
             hit = bool(self._rng.random() < 0.7)
             misses = dict(self._stats.misses)
@@ -194,7 +201,9 @@ class FakeRuntime:
             P = np.diag([sigma**2, (0.7 * sigma) ** 2, (0.4 * sigma) ** 2])
             ball = BallView(measured_world=np.array(self._measured[-60:]), rejected_world=np.zeros((0, 3)),
                             p_world=p, v_world=v, P_pos=P, confidence=0.9,
-                            mahalanobis_sq=np.array(self._d2[-30:]), truth_world=p)  # fmt: skip
+                            mahalanobis_sq=np.array(self._d2[-30:]), truth_world=p,
+                            mahalanobis_t_s=np.array(self._d2_t[-30:]),
+                            mahalanobis_accepted=np.array(self._d2[-30:]) < FAKE_GATE_D2)  # fmt: skip
             ts = np.linspace(tau, tau + 1.5, 76)
             traj = np.array([ballistic_state(p0, v0, t)[0] for t in ts])
             landing = ballistic_state(p0, v0, t_b)[0] if t_b > tau else None

@@ -95,6 +95,17 @@ def test_dashboard_receives_telemetry(browser, stack, tmp_path):
     assert link.get_attribute("href") == console_url
     last = page.evaluate("window.cyboracketDashboard.last")
     assert last["state"] == runtime.snapshot().state.value and "lat_med" in last
+    # The Mahalanobis plot: each measurement once, accepted ones (series 0) below the gate, gated ones apart.
+    from cyboracket_console.runtime import commands as C
+
+    runtime.submit(C.Start())
+    runtime.submit(C.Launch())
+    page.wait_for_function("window.cyboracketDashboard.plots.d2.series[1].t.length >= 2", timeout=20_000)
+    accepted, gated = page.evaluate("window.cyboracketDashboard.plots.d2.series.map((s) => [s.t, s.y])")
+    assert len(accepted[0]) > 10 * len(gated[0]) / 2
+    assert max(accepted[1]) < 13.93 < min(gated[1])
+    times = accepted[0] + gated[0]
+    assert len(set(times)) == len(times)
     page.screenshot(path=str(tmp_path / "dashboard.png"))
     page.close()
 

@@ -46,7 +46,24 @@ class Plot {
       ctx.beginPath(); ctx.moveTo(pad, Y(this.opts.hline)); ctx.lineTo(w - 6, Y(this.opts.hline)); ctx.stroke();
       ctx.setLineDash([]);
     }
+    const styles = this.opts.styles || [];
     this.series.forEach((s, k) => {
+      const style = styles[k] || {};
+      if (style.marker) {  // one mark per sample; beyond the range a triangle at the edge says "off the scale"
+        ctx.strokeStyle = ctx.fillStyle = style.color || COLORS[k % COLORS.length]; ctx.lineWidth = 1.6;
+        for (let i = 0; i < s.t.length; i++) {
+          if (s.t[i] < t0) continue;
+          const x = X(s.t[i]), y = Y(s.y[i]), r = 3.5;
+          if (s.y[i] > ymax) {
+            ctx.beginPath(); ctx.moveTo(x - r, y + r + 2); ctx.lineTo(x + r, y + r + 2); ctx.lineTo(x, y); ctx.fill();
+          } else if (style.marker === "cross") {
+            ctx.beginPath(); ctx.moveTo(x - r, y - r); ctx.lineTo(x + r, y + r); ctx.moveTo(x - r, y + r); ctx.lineTo(x + r, y - r); ctx.stroke();
+          } else {
+            ctx.beginPath(); ctx.arc(x, y, 2.2, 0, 2 * Math.PI); ctx.fill();
+          }
+        }
+        return;
+      }
       ctx.strokeStyle = COLORS[k % COLORS.length]; ctx.lineWidth = 1.6; ctx.beginPath();
       let started = false;
       for (let i = 0; i < s.t.length; i++) {
@@ -61,10 +78,12 @@ class Plot {
 
 const plots = {
   latency: new Plot("plot-latency", 2, { ymin: 0, digits: 1 }),
-  d2: new Plot("plot-d2", 1, { ymin: 0, ymax: 30, digits: 1 }),
+  // Series 0: accepted measurements, 1: gated ones, on the runtime clock [s], one mark per measurement.
+  d2: new Plot("plot-d2", 2, { ymin: 0, ymax: 30, digits: 1, window: 10,
+    styles: [{ marker: "dot", color: "#4fc3f7" }, { marker: "cross", color: "#ff5252" }] }),
   rates: new Plot("plot-rates", 2, { ymin: 0, ymax: 1, digits: 2 }),
 };
-window.cyboracketDashboard = { plots, frames: 0, last: null };
+window.cyboracketDashboard = { plots, frames: 0, last: null, lastD2T: -Infinity };
 
 function setPill(id, text, cls) {
   const el = document.getElementById(id);
@@ -104,7 +123,13 @@ function onFrame(f) {
   const t = f.wall;
   plots.latency.series[0].push(t, f.lat_med);
   plots.latency.series[1].push(t, f.lat_p99);
-  plots.d2.series[0].push(t, f.d2);
+  // Each measurement once (frames overlap: each carries the last few), accepted and gated apart.
+  if (d.lastD2T > (f.t ?? Infinity)) { d.lastD2T = -Infinity; plots.d2.series.forEach((s) => { s.t = []; s.y = []; }); }  // clock reset
+  for (const [tm, d2, ok] of f.d2_recent || []) {
+    if (tm <= d.lastD2T) continue;
+    plots.d2.series[ok ? 0 : 1].push(tm, d2);
+    d.lastD2T = tm;
+  }
   if (typeof f.gate_d2 === "number") {
     plots.d2.opts.hline = f.gate_d2;
     document.getElementById("gate-d2").textContent = f.gate_d2.toFixed(2);

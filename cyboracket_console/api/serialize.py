@@ -79,7 +79,8 @@ def snapshot_to_state(snap: Snapshot) -> dict[str, Any]:
             "sigma_pos_m": to_jsonable(sigma), "confidence": to_jsonable(b.confidence),
             "n_measured": int(np.asarray(b.measured_world).reshape(-1, 3).shape[0]),
             "n_rejected": int(np.asarray(b.rejected_world).reshape(-1, 3).shape[0]),
-            "mahalanobis_sq": to_jsonable(b.mahalanobis_sq), "truth_world": to_jsonable(b.truth_world),
+            "mahalanobis_sq": to_jsonable(b.mahalanobis_sq), "mahalanobis_t_s": to_jsonable(b.mahalanobis_t_s),
+            "mahalanobis_accepted": [bool(x) for x in b.mahalanobis_accepted], "truth_world": to_jsonable(b.truth_world),
         }  # fmt: skip
     pred = None
     if snap.prediction is not None:
@@ -104,19 +105,29 @@ def snapshot_to_state(snap: Snapshot) -> dict[str, Any]:
     }  # fmt: skip
 
 
+D2_RECENT = 20  # measurements per telemetry frame: 60 Hz of measurements over > 0.3 s, several frames' worth
+
+
 def snapshot_to_telemetry(snap: Snapshot) -> dict[str, Any]:
     """A compact frame for the dashboard: timing, ball, plan, phase, Mahalanobis distances, rates, stats.
 
     rates are on the runtime clock, wall_rates on the wall clock; missed marks a loop paced to the
-    wall clock that runs more than 10 % below its target there; compute_p99 is per loop [ms]."""
+    wall clock that runs more than 10 % below its target there; compute_p99 is per loop [ms]; d2 is the newest
+    measurement's Mahalanobis d^2 and d2_recent the last D2_RECENT measurements as [t_s, d^2, accepted]
+    (the dashboard plots each once, accepted and gated apart, so nothing is held between measurements)."""
     b, m = snap.ball, snap.metrics
     plan = snap.plans.current
     d2 = None if b is None or len(np.asarray(b.mahalanobis_sq)) == 0 else np.asarray(b.mahalanobis_sq)[-1]
+    recent = []
+    if b is not None and len(b.mahalanobis_t_s) == len(b.mahalanobis_sq) == len(b.mahalanobis_accepted):
+        for t_m, d2_m, ok in list(zip(b.mahalanobis_t_s, b.mahalanobis_sq, b.mahalanobis_accepted))[-D2_RECENT:]:
+            if np.isfinite(t_m) and np.isfinite(d2_m):
+                recent.append([round(float(t_m), 4), round(float(d2_m), 3), bool(ok)])
     return {
         "seq": snap.seq, "t": to_jsonable(snap.t_s, 3), "wall": to_jsonable(snap.wall_time_s, 3),
         "state": snap.state.value, "phase": snap.swing.phase,
         "p": None if b is None else to_jsonable(b.p_world, 3),
-        "d2": to_jsonable(d2, 3),
+        "d2": to_jsonable(d2, 3), "d2_recent": recent,
         "gate_d2": to_jsonable(_gate_threshold(snap.params), 3),
         "plan": None if plan is None or not getattr(plan, "valid", False) else {
             "t_hit": to_jsonable(plan.t_hit_s, 3), "p_hit": to_jsonable(plan.p_world_hit, 3)},

@@ -38,7 +38,9 @@ class BallView:
 
     measured_world: recent accepted measurements (N, 3) [m]; rejected_world: gated ones (M, 3);
     p_world, v_world (3,), P_pos (3, 3) of the EKF estimate, or None without a track;
-    mahalanobis_sq: recent d^2 values (K,); truth_world (3,) only in simulation.
+    mahalanobis_sq: recent d^2 values (K,) of the measurements the filter gated, accepted or not;
+    mahalanobis_t_s: their measurement times (K,) [s] (empty where unknown); mahalanobis_accepted (K,) bool:
+    whether each passed the gate; truth_world (3,) only in simulation.
     """
 
     measured_world: np.ndarray
@@ -49,6 +51,8 @@ class BallView:
     confidence: float
     mahalanobis_sq: np.ndarray
     truth_world: np.ndarray | None = None
+    mahalanobis_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    mahalanobis_accepted: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
 @dataclass(frozen=True)

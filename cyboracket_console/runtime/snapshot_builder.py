@@ -80,6 +80,8 @@ class SnapshotBuilder:
         self.measured: deque[np.ndarray] = deque(maxlen=60)
         self.rejected: deque[np.ndarray] = deque(maxlen=30)
         self.d2: deque[float] = deque(maxlen=60)
+        self.d2_t_s: deque[float] = deque(maxlen=60)  # the measurement time of each d^2 [s]
+        self.d2_accepted: deque[bool] = deque(maxlen=60)  # whether that measurement passed the gate
         self.swing_events: deque[Any] = deque(maxlen=20)
         self._camera: CameraView | None = None
         self._truth: np.ndarray | None = None
@@ -108,10 +110,13 @@ class SnapshotBuilder:
             conf = float(result.tracked.confidence)
         self._camera = CameraView(t_s=sample.t_s, rgb=small, box=box, track_centre=centre, confidence=conf, scale=scale)
 
-    def note_measurement(self, p_world: np.ndarray, step) -> None:
+    def note_measurement(self, p_world: np.ndarray, step, t_s: float = math.nan) -> None:
+        """A measurement p_world (3,) [m] taken at t_s [s] and what the filter did with it (FilterStep)."""
         (self.measured if step.accepted else self.rejected).append(np.asarray(p_world, dtype=float).copy())
         if step.mahalanobis_sq is not None:
             self.d2.append(float(step.mahalanobis_sq))
+            self.d2_t_s.append(float(t_s))
+            self.d2_accepted.append(bool(step.accepted))
 
     def note_swing_event(self, ev) -> None:
         self.swing_events.append({"t_s": ev.t_s, "from_phase": ev.from_phase.name, "to_phase": ev.to_phase.name,
@@ -142,6 +147,8 @@ class SnapshotBuilder:
             p_world=None if est is None else _frozen(est.p_world), v_world=None if est is None else _frozen(est.v_world),
             P_pos=None if est is None else _frozen(est.P_pos), confidence=0.0 if est is None else float(est.confidence),
             mahalanobis_sq=_frozen(np.array(self.d2)), truth_world=_frozen(self._truth),
+            mahalanobis_t_s=_frozen(np.array(self.d2_t_s, dtype=float)),
+            mahalanobis_accepted=_frozen(np.array(self.d2_accepted, dtype=bool)),
         )  # fmt: skip
         prediction = None
         plans = PlanView(current=None, fallback=view.fallback)

@@ -133,7 +133,7 @@ class LoopSteps:
                 rt.session.record("/perception/detection", t, P.dropped_detection_payload(s.frame_id, "non-finite"))
                 continue
             rt.tracker.count(f"ekf_{step.reason}")
-            rt.builder.note_measurement(p, step)
+            rt.builder.note_measurement(p, step, s.t_s)
             self._pending_latency.append((s.t_arrival_s, t_poll, rt.scheduler.wall_of(s.t_arrival_s) if paced else None))
             rt.session.record("/perception/detection", t, P.detection_payload(s.frame_id, p, R, step.reason, s.t_s))
             rt.session.record("/ekf/state", t, P.ekf_payload(step))
