@@ -259,11 +259,12 @@ def predict_pursuit(
     Unlike reachable_pose this keeps what the feasibility check ignores: a base running at the target too fast
     to stop there (stopping distance v^2 / (2 a) beyond it, plus v times the latency) overshoots it and walks
     back, and one running across the line drifts sideways while it turns. Forward Euler (trapezoidal position)
-    at dt_s. With an executor model on the limits, the base follows that model instead (predict_pursuit_model,
+    at dt_s. With an executor model on the limits, the base follows that model instead (the end of pursuit_trajectory,
     its acceleration envelope in the frame of the heading yaw_rad [rad]; None: the line to the target)."""
     if limits.executor is not None:
-        return predict_pursuit_model(p_world_xy, v_world_xy, p_world_to_xy, t_s, limits, arrive_tolerance_m,
-                                     dt_s=max(dt_s, 0.02), yaw_rad=yaw_rad)  # fmt: skip
+        p, v = pursuit_trajectory(p_world_xy, v_world_xy, p_world_to_xy, t_s, limits, arrive_tolerance_m,
+                                  dt_s=max(dt_s, 0.02), yaw_rad=yaw_rad)  # fmt: skip
+        return p[-1].copy(), v[-1].copy()
     if not (math.isfinite(t_s) and t_s > 0.0):
         p = np.asarray(p_world_xy, dtype=float)[:2]
         v = np.zeros(2) if v_world_xy is None else np.asarray(v_world_xy, dtype=float)[:2]
@@ -308,21 +309,6 @@ def nav_speed(distance_m: float, v_towards_mps: float, limits: BaseMotionLimits,
         return 0.0
     d_brake = distance_m - arrive_tolerance_m - max(v_towards_mps, 0.0) * limits.command_latency_s
     return min(limits.max_speed_mps, math.sqrt(2.0 * limits.max_accel_mps2 * max(d_brake, 0.0)))
-
-
-def predict_pursuit_model(
-    p_world_xy: np.ndarray,
-    v_world_xy: np.ndarray | None,
-    p_world_to_xy: np.ndarray,
-    t_s: float,
-    limits: BaseMotionLimits,
-    arrive_tolerance_m: float = 0.05,
-    dt_s: float = 0.02,
-    yaw_rad: float | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """predict_pursuit under the limits' executor model: the end of pursuit_trajectory (position, velocity (2,))."""
-    p, v = pursuit_trajectory(p_world_xy, v_world_xy, p_world_to_xy, t_s, limits, arrive_tolerance_m, dt_s, yaw_rad)
-    return p[-1].copy(), v[-1].copy()
 
 
 def pursuit_trajectory(
