@@ -64,7 +64,10 @@ def _rate(arrivals: list, t0: float, t1: float) -> float:
     return sum(1 for t in arrivals if t0 <= t < t1) / (t1 - t0)
 
 
-def main(*, seconds: float = 10.0, telemetry_clients: int = 5, console_clients: int = 2, warmup_s: float = 2.0) -> None:
+def main(*, seconds: float = 10.0, telemetry_clients: int = 5, console_clients: int = 2, warmup_s: float = 2.0,
+         idle_s: float = 10.0, executor: str = "sonic") -> None:  # fmt: skip
+    """seconds: measuring window with the clients [s]; idle_s: the idle console's CPU window before any client
+    attaches and before Start (0: skip) [s]; executor: the simulated executor (sonic|ideal)."""
     from cyboracket_console.api import ApiConfig, create_app
     from cyboracket_console.api.server import ApiServer
     from cyboracket_console.runtime import commands as cmd
@@ -81,16 +84,22 @@ def main(*, seconds: float = 10.0, telemetry_clients: int = 5, console_clients: 
           f"{seconds:.0f} s measured after {warmup_s:.0f} s")  # fmt: skip
     tmp = Path(tempfile.mkdtemp(prefix="console_load_"))
     config = PipelineConfig()
-    runtime = Runtime(SimBackend(SimBackendConfig(perception="noisy"), config), config, realtime=True)
+    runtime = Runtime(SimBackend(SimBackendConfig(perception="noisy", executor=executor), config), config, realtime=True)
     console_config = ConsoleConfig(port=_free_port(), params_dir=tmp / "params", sessions_dir=tmp / "sessions")
     console = ConsoleApp(runtime, console_config, mj_model=build_scene(SceneConfig())[0])
     api_config = ApiConfig(sessions_dir=tmp / "sessions", console_url=console.url)
     port = _free_port()
     api = ApiServer(create_app(runtime, api_config), "127.0.0.1", port).start()
     runtime.start_background()
+    console.start()
+    idle_cpu = None
+    if idle_s > 0:
+        time.sleep(2.0)  # the console's first scene build
+        c0, w0 = time.process_time(), time.perf_counter()
+        time.sleep(idle_s)
+        idle_cpu = 100 * (time.process_time() - c0) / (time.perf_counter() - w0)
     runtime.submit(cmd.Start())
     runtime.submit(cmd.Launch(preset="standard", count=max(1, int((seconds + warmup_s) / 2.5)), interval_s=2.5))
-    console.start()
     stop = threading.Event()
     errors: list = []
     tele = [[] for _ in range(telemetry_clients)]
@@ -125,6 +134,9 @@ def main(*, seconds: float = 10.0, telemetry_clients: int = 5, console_clients: 
     print(f"runtime: real-time factor {(sim1 - sim0) / wall:.2f}; loop rates (simulated time) "
           + ", ".join(f"{k} {metrics.rates_hz.get(k, float('nan')):.1f}/{v:.0f} Hz" for k, v in metrics.targets_hz.items()))
     print(f"process CPU: {100 * (cpu1 - cpu0) / wall:.0f} % of one core (runtime, console, API and the clients)")
+    if idle_cpu is not None:
+        print(f"idle console (runtime idle, the simulated robot standing, no client), {idle_s:.0f} s: "
+              f"{idle_cpu:.0f} % of one core (target <= 15 %)")  # fmt: skip
     if errors:
         print(f"client errors: {errors}")
 
@@ -134,5 +146,8 @@ if __name__ == "__main__":
     ap.add_argument("--seconds", type=float, default=10.0, help="measuring window [s]")
     ap.add_argument("--telemetry-clients", type=int, default=5, help="telemetry WebSocket clients")
     ap.add_argument("--console-clients", type=int, default=2, help="viser (3D console) clients")
+    ap.add_argument("--idle-s", type=float, default=10.0, help="idle-console CPU window before any client [s] (0: skip)")
+    ap.add_argument("--executor", choices=("sonic", "ideal"), default="sonic")
     a = ap.parse_args()
-    main(seconds=a.seconds, telemetry_clients=a.telemetry_clients, console_clients=a.console_clients)
+    main(seconds=a.seconds, telemetry_clients=a.telemetry_clients, console_clients=a.console_clients, idle_s=a.idle_s,
+         executor=a.executor)

@@ -98,6 +98,13 @@ class Scheduler:
 
         return self._rt.session.state == SessionState.PAUSED and self._rt.backend.simulated
 
+    def _holding_simulation(self) -> bool:
+        """Real time: the simulated world holds while paused, and while idle before a session starts (the robot
+        stands and nothing is commanded, so stepping MuJoCo and the executor would only spend a core)."""
+        from cyboracket_console.runtime.snapshot import SessionState
+
+        return self._rt.backend.simulated and self._rt.session.state in (SessionState.PAUSED, SessionState.IDLE)
+
     # ------------------------------------------------------------------ lockstep
     def run_for(self, duration_s: float) -> None:
         """Lockstep: run the ticks over duration_s of backend time without waiting."""
@@ -149,7 +156,7 @@ class Scheduler:
                     if rt.backend is not paced_backend:  # switched: pace against the new clock
                         paced_backend = rt.backend
                         self._pace(rt.backend.now_s())
-                    if self._paused_in_simulation():
+                    if self._holding_simulation():
                         self._pace(rt.backend.now_s())
                         rt.publish_snapshot()
                         t_next = None
