@@ -99,7 +99,9 @@ def snapshot_to_state(snap: Snapshot) -> dict[str, Any]:
         "swing": {"phase": snap.swing.phase, "progress": to_jsonable(snap.swing.progress),
                   "events": to_jsonable(snap.swing.events[-10:])},
         "targets": to_jsonable(snap.targets), "robot": None if snap.robot is None else {
-            "q_joints": to_jsonable(snap.robot.q_joints), "T_world_pelvis": to_jsonable(snap.robot.T_world_pelvis)},
+            "q_joints": to_jsonable(snap.robot.q_joints), "T_world_pelvis": to_jsonable(snap.robot.T_world_pelvis),
+            "feet_planted": [{"side": side, "p_world": list(p), "yaw_rad": yaw} for side, p, yaw in snap.robot.feet_planted],
+            "feet_planned": [{"side": side, "p_world": list(p)} for side, p in snap.robot.feet_planned]},
         "stats": stats_dict(snap.stats), "metrics": metrics_dict(snap.metrics), "params": to_jsonable(snap.params, 6),
         "errors": list(snap.errors), "recording_path": snap.recording_path,
     }  # fmt: skip

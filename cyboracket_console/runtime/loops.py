@@ -171,6 +171,7 @@ class Runtime:
             hit_height_m=float(self.config.prediction.hit_height_m), metrics=self.tracker.metrics(),
             params=self.registry.values(self.config), errors=tuple(self.session.errors),
             recording_path=None if self.recorder is None else str(self.recorder.path),
+            footsteps=self.backend.footsteps() if hasattr(self.backend, "footsteps") else None,
         )  # fmt: skip
 
     def publish_snapshot(self) -> None:

@@ -24,12 +24,18 @@ class SessionState(str, Enum):
 
 @dataclass(frozen=True)
 class RobotView:
-    """Robot state for display. q_joints (29,) MuJoCo order [rad]; poses (4, 4) world frame."""
+    """Robot state for display. q_joints (29,) MuJoCo order [rad]; poses (4, 4) world frame.
+
+    feet_planted: the stance feet of a simulated stepping gait, ((side, (x, y, z) [m], yaw [rad]), ...) of
+    the ankle-roll links, world frame; feet_planned: its next footholds ((side, (x, y, z) [m]), ...); both
+    empty where the backend does not know them (a real G1: SONIC does not publish its footsteps)."""
 
     q_joints: np.ndarray
     T_world_pelvis: np.ndarray
     T_world_camera: np.ndarray
     T_world_racket: np.ndarray | None = None
+    feet_planted: tuple = ()
+    feet_planned: tuple = ()
 
 
 @dataclass(frozen=True)

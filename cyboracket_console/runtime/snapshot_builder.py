@@ -52,7 +52,9 @@ class RuntimeView:
     (or None); last_plan / last_command: the core's latest cycles (immutable, or None); fallback:
     the planner's fallback plan (or None); swing_phase: the swing machine's phase name;
     hit_height_m: the hit plane's height [m]; metrics: frozen LoopMetrics; params: the registry's
-    values of the live config; errors: recent error lines; recording_path: the MCAP file, or None.
+    values of the live config; errors: recent error lines; recording_path: the MCAP file, or None;
+    footsteps: the backend's planted and planned feet ({"planted": [...], "planned": [...]}, see RobotView),
+    or None where it has none.
     """
 
     t_s: float
@@ -70,6 +72,23 @@ class RuntimeView:
     params: dict[str, Any]
     errors: tuple[str, ...]
     recording_path: str | None
+    footsteps: dict | None = None
+
+
+def _feet(footsteps: dict | None) -> tuple[tuple, tuple]:
+    """(planted, planned) as RobotView keeps them, from a backend's footsteps dict; finite entries only."""
+    if not footsteps:
+        return (), ()
+    planted, planned = [], []
+    for side, p, yaw in footsteps.get("planted", ()):
+        p = tuple(float(c) for c in p)
+        if len(p) == 3 and all(math.isfinite(c) for c in p) and math.isfinite(float(yaw)):
+            planted.append((str(side), p, float(yaw)))
+    for side, p in footsteps.get("planned", ()):
+        p = tuple(float(c) for c in p)
+        if len(p) == 3 and all(math.isfinite(c) for c in p):
+            planned.append((str(side), p))
+    return tuple(planted), tuple(planned)
 
 
 class SnapshotBuilder:
@@ -138,8 +157,10 @@ class SnapshotBuilder:
         robot = None
         r = view.robot
         if r is not None:
+            planted, planned = _feet(view.footsteps)
             robot = RobotView(q_joints=_frozen(r.q_joints), T_world_pelvis=_frozen(r.T_world_pelvis),
-                              T_world_camera=_frozen(r.T_world_camera), T_world_racket=_frozen(r.T_world_racket))  # fmt: skip
+                              T_world_camera=_frozen(r.T_world_camera), T_world_racket=_frozen(r.T_world_racket),
+                              feet_planted=planted, feet_planned=planned)  # fmt: skip
         est = view.estimate
         ball = BallView(
             measured_world=_frozen(np.array(self.measured)) if self.measured else _EMPTY3,

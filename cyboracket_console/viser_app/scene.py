@@ -51,6 +51,7 @@ class SceneStyle:
     trajectory_px / footprint_px: on-screen widths of the predicted trajectory and the planned footprint [px]
     measured_point_m: drawn size of a measured ball point [m]
     footprint_m: (length, width) of the base ghost footprint [m]
+    feet_planted / feet_planned: the simulated gait's stance soles (solid) and next footholds (dashed)
     camera_fov_rad / camera_aspect: head-camera frustum (vertical FOV [rad], width / height)
     frustum_scale_m: drawn frustum depth [m]; max_ball_points: measured points kept on screen
     """
@@ -64,6 +65,8 @@ class SceneStyle:
     landing: tuple[int, int, int] = (230, 30, 200)
     hit_plane: tuple[int, int, int] = (150, 70, 255)  # violet: reads on the light-blue court and the green surround
     plan: tuple[int, int, int] = (0, 210, 255)
+    feet_planted: tuple[int, int, int] = (25, 25, 35)  # near-black soles: read on the light-blue court and its lines
+    feet_planned: tuple[int, int, int] = (70, 70, 90)
     fallback: tuple[int, int, int] = (255, 140, 0)
     hit_plane_opacity: float = 0.22
     ellipsoid_scale: float = 3.0
@@ -147,6 +150,20 @@ def _dashed_rectangle(centre: np.ndarray, yaw_rad: float, length_m: float, width
         for k in range(0, 2 * dashes, 2):
             segments.append((a + (b - a) * ts[k], a + (b - a) * ts[k + 1]))
     return np.asarray(segments, dtype=np.float32)
+
+
+# The G1's sole about its ankle-roll origin (sim.feasibility.FootGeometry, from Unitree's contact spheres):
+# heel 0.05 m behind, toe 0.12 m ahead, 0.05-0.06 m wide.
+SOLE_HEEL_M, SOLE_TOE_M, SOLE_HALF_WIDTH_M = 0.05, 0.12, 0.03
+SOLE_LIFT_M = 0.005  # drawn just above the floor so the court does not hide it
+
+
+def _sole_outline(p_ankle_world: np.ndarray, yaw_rad: float, dashes: int) -> np.ndarray:
+    """Segments (N, 2, 3) of a sole outline on the ground under an ankle at p_ankle_world, heading yaw_rad."""
+    length = SOLE_HEEL_M + SOLE_TOE_M
+    centre_local = np.array([(SOLE_TOE_M - SOLE_HEEL_M) / 2.0, 0.0, 0.0])
+    centre = np.array([p_ankle_world[0], p_ankle_world[1], SOLE_LIFT_M]) + rot_z(yaw_rad) @ centre_local
+    return _dashed_rectangle(centre, yaw_rad, length, 2.0 * SOLE_HALF_WIDTH_M, dashes)
 
 
 def draw_camera_overlay(camera: CameraView) -> np.ndarray | None:
@@ -259,6 +276,8 @@ class ConsoleScene:
         self.fallback_footprint = sc.add_line_segments(
             "/plan/fallback_footprint", _dashed_rectangle(np.array(HIDDEN_POSITION), 0.0, *s.footprint_m, 4),
             colors=s.fallback, thickness=0.75 * s.footprint_px, thickness_units="screen")  # fmt: skip
+        self.feet = sc.add_line_segments("/robot/feet", _polyline_segments(np.zeros((0, 3))), colors=s.feet_planted,
+                                         thickness=3.0, thickness_units="screen")  # fmt: skip
         self.fallback_hit = sc.add_icosphere("/plan/fallback_hit", radius=0.05, color=s.fallback, wireframe=True,
                                              position=HIDDEN_POSITION)  # fmt: skip
         self.targets = {
@@ -324,6 +343,7 @@ class ConsoleScene:
             self._update_prediction(snap.prediction)
             self._update_plans(snap.plans)
             self._update_targets(snap.targets)
+            self._update_feet(snap.robot if draw_robot else None)
             self._update_camera(snap)
         self.last_seq = snap.seq
         self.updates += 1
@@ -425,6 +445,25 @@ class ConsoleScene:
             T = np.asarray(T, dtype=float)
             handle.position = T[:3, 3]
             handle.wxyz = _wxyz(T[:3, :3])
+
+    def _update_feet(self, robot) -> None:
+        """The stance soles (solid) and planned footholds (dashed, at the pelvis heading) on the ground."""
+        segs, colours = [], []
+        if robot is not None:
+            yaw_pelvis = float(math.atan2(robot.T_world_pelvis[1, 0], robot.T_world_pelvis[0, 0]))
+            for _, p, yaw in robot.feet_planted:
+                segs.append(_sole_outline(np.asarray(p, dtype=float), yaw, 1))
+                colours.append(self.style.feet_planted)
+            for _, p in robot.feet_planned:
+                segs.append(_sole_outline(np.asarray(p, dtype=float), yaw_pelvis, 3))
+                colours.append(self.style.feet_planned)
+        if not segs:
+            _set_segments(self.feet, np.zeros((1, 2, 3)) + np.asarray(HIDDEN_POSITION), self.style.feet_planted)
+            return
+        points = np.concatenate(segs).astype(np.float32)
+        rgb = np.concatenate([np.broadcast_to(np.asarray(c, np.uint8), (len(g), 2, 3)) for g, c in zip(segs, colours)])
+        self.feet.points = points
+        self.feet.colors = rgb.copy()
 
     def _update_camera(self, snap: Snapshot) -> None:
         if snap.robot is None or not _finite(snap.robot.T_world_camera):
