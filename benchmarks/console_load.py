@@ -5,7 +5,8 @@ thread) and the HTTP API on free loopback ports, attaches telemetry WebSocket cl
 clients, and prints over the measuring window: telemetry frames/s per client (the push rate is
 ApiConfig.telemetry_hz), viser messages/s per client, the console's scene draws/s against
 ConsoleConfig.scene_hz, the runtime's loop rates (simulated time) and real-time factor, and this
-process's CPU use. These are the figures tests/test_console_load.py does not assert (they depend
+process's CPU use (the clients run in a second process, as browsers would), and the idle console's CPU use
+before any client attaches. These are the figures tests/test_console_load.py does not assert (they depend
 on the machine). ``python benchmarks/console_load.py --seconds 10``.
 """
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import multiprocessing
 import os
 import platform
 import socket
@@ -60,6 +62,25 @@ def _console_client(url: str, stop: threading.Event, arrivals: list, errors: lis
         errors.append(repr(exc))
 
 
+def _client_process(tele_url: str, view_url: str, n_tele: int, n_view: int, stop, out) -> None:
+    """The clients in their own process, as browsers are: the console's process pays only for serving them.
+    Puts (telemetry arrivals per client, viser arrivals per client, errors) on ``out`` once ``stop`` is set;
+    the arrival times are perf_counter values (CLOCK_MONOTONIC, the same clock in every process)."""
+    halt = threading.Event()
+    errors: list = []
+    tele = [[] for _ in range(n_tele)]
+    view = [[] for _ in range(n_view)]
+    threads = [threading.Thread(target=_telemetry_client, args=(tele_url, halt, a, errors)) for a in tele]
+    threads += [threading.Thread(target=_console_client, args=(view_url, halt, a, errors)) for a in view]
+    for t in threads:
+        t.start()
+    stop.wait()
+    halt.set()
+    for t in threads:
+        t.join(timeout=5)
+    out.put((tele, view, errors))
+
+
 def _rate(arrivals: list, t0: float, t1: float) -> float:
     return sum(1 for t in arrivals if t0 <= t < t1) / (t1 - t0)
 
@@ -100,26 +121,27 @@ def main(*, seconds: float = 10.0, telemetry_clients: int = 5, console_clients: 
         idle_cpu = 100 * (time.process_time() - c0) / (time.perf_counter() - w0)
     runtime.submit(cmd.Start())
     runtime.submit(cmd.Launch(preset="standard", count=max(1, int((seconds + warmup_s) / 2.5)), interval_s=2.5))
-    stop = threading.Event()
-    errors: list = []
-    tele = [[] for _ in range(telemetry_clients)]
-    view = [[] for _ in range(console_clients)]
-    threads = [threading.Thread(target=_telemetry_client, args=(f"ws://127.0.0.1:{port}/api/telemetry", stop, a, errors))
-               for a in tele]  # fmt: skip
-    threads += [threading.Thread(target=_console_client, args=(console.url.replace("http://", "ws://"), stop, a, errors))
-                for a in view]  # fmt: skip
+    ctx = multiprocessing.get_context("spawn")
+    stop, out = ctx.Event(), ctx.Queue()
+    clients = ctx.Process(target=_client_process, args=(f"ws://127.0.0.1:{port}/api/telemetry",
+                                                        console.url.replace("http://", "ws://"), telemetry_clients,
+                                                        console_clients, stop, out), daemon=True)  # fmt: skip
+    tele, view, errors = [[] for _ in range(telemetry_clients)], [[] for _ in range(console_clients)], []
     try:
-        for t in threads:
-            t.start()
+        clients.start()
         time.sleep(warmup_s)
         t0, sim0, frames0, cpu0 = time.perf_counter(), runtime.snapshot().t_s, console.frames_drawn, time.process_time()
         time.sleep(seconds)
         t1, sim1, frames1, cpu1 = time.perf_counter(), runtime.snapshot().t_s, console.frames_drawn, time.process_time()
         metrics, draw_errors = runtime.metrics(), console.draw_errors
+        draw_ms = sorted(console.draw_ms)
     finally:
         stop.set()
-        for t in threads:
-            t.join(timeout=5)
+        try:
+            tele, view, errors = out.get(timeout=20)
+        except Exception as exc:  # noqa: BLE001  (reported below)
+            errors = [f"client process returned nothing: {exc!r}"]
+        clients.join(timeout=5)
         api.stop()
         console.stop()
         runtime.close()
@@ -130,10 +152,12 @@ def main(*, seconds: float = 10.0, telemetry_clients: int = 5, console_clients: 
           f"frames/s (push rate {api_config.telemetry_hz:.0f} Hz)")  # fmt: skip
     print("viser messages per client: " + ", ".join(f"{r:.1f}/s" for r in view_hz))
     print(f"scene draws: {(frames1 - frames0) / wall:.1f} /s wall (target {console_config.scene_hz:.0f} Hz), "
-          f"draw errors {draw_errors}")  # fmt: skip
+          f"draw errors {draw_errors}; draw time median {statistics.median(draw_ms) if draw_ms else float('nan'):.1f} ms, "
+          f"p99 {draw_ms[int(0.99 * (len(draw_ms) - 1))] if draw_ms else float('nan'):.1f} ms")  # fmt: skip
     print(f"runtime: real-time factor {(sim1 - sim0) / wall:.2f}; loop rates (simulated time) "
           + ", ".join(f"{k} {metrics.rates_hz.get(k, float('nan')):.1f}/{v:.0f} Hz" for k, v in metrics.targets_hz.items()))
-    print(f"process CPU: {100 * (cpu1 - cpu0) / wall:.0f} % of one core (runtime, console, API and the clients)")
+    print(f"process CPU: {100 * (cpu1 - cpu0) / wall:.0f} % of one core (runtime, console and API; the clients run "
+          f"in a process of their own)")  # fmt: skip
     if idle_cpu is not None:
         print(f"idle console (runtime idle, the simulated robot standing, no client), {idle_s:.0f} s: "
               f"{idle_cpu:.0f} % of one core (target <= 15 %)")  # fmt: skip

@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -125,6 +126,7 @@ class ConsoleApp:
         self.frames_drawn = 0
         self.draw_errors = 0
         self.last_draw_ms = 0.0
+        self.draw_ms: deque[float] = deque(maxlen=600)  # recent draw durations [ms] (wall clock)
 
     @property
     def url(self) -> str:
@@ -195,6 +197,7 @@ class ConsoleApp:
                 self.draw_errors += 1
                 log.exception("console draw failed (%d so far)", self.draw_errors)
             self.last_draw_ms = (time.perf_counter() - now) * 1e3
+            self.draw_ms.append(self.last_draw_ms)
             last, tick = now, tick + 1
             next_t += period
             delay = next_t - time.perf_counter()
