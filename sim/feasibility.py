@@ -96,37 +96,52 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1])
 
 
+def _edges(hull_xy: np.ndarray) -> list[tuple[float, float, float, float]]:
+    """(ax, ay, ex, ey) of each edge a -> b of a polygon (k, 2), as Python floats (the polygons here have <= 8
+    vertices: scalar arithmetic is several times faster than numpy's per-call overhead)."""
+    pts = hull_xy.tolist()
+    n = len(pts)
+    return [(pts[i][0], pts[i][1], pts[(i + 1) % n][0] - pts[i][0], pts[(i + 1) % n][1] - pts[i][1]) for i in range(n)]
+
+
 def signed_distance_to_polygon(p_xy: np.ndarray, hull_xy: np.ndarray) -> float:
     """Signed distance [m] of a point to a convex CCW polygon: negative inside, positive outside."""
-    p = np.asarray(p_xy, dtype=float)[:2]
+    px, py = float(p_xy[0]), float(p_xy[1])
     if len(hull_xy) < 3:
         if len(hull_xy) == 0:
             return math.inf
-        return float(np.min(np.linalg.norm(hull_xy - p, axis=1)))
-    a = hull_xy
-    b = np.roll(hull_xy, -1, axis=0)
-    edge = b - a
-    length = np.linalg.norm(edge, axis=1)
-    normal_out = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / length[:, None]  # right of a CCW edge
-    side = np.einsum("ij,ij->i", p - a, normal_out)
-    if np.all(side <= 0):
-        return float(np.max(side))
-    s = np.clip(np.einsum("ij,ij->i", p - a, edge) / length**2, 0.0, 1.0)
-    closest = a + s[:, None] * edge
-    return float(np.min(np.linalg.norm(closest - p, axis=1)))
+        return float(np.min(np.linalg.norm(hull_xy - np.array([px, py]), axis=1)))
+    edges = _edges(hull_xy)
+    sides, lengths = [], []
+    for ax, ay, ex, ey in edges:
+        length = math.sqrt(ex * ex + ey * ey)
+        lengths.append(length)
+        sides.append((px - ax) * (ey / length) + (py - ay) * (-ex / length))  # along the outward normal (right of a CCW edge)
+    if max(sides) <= 0.0:
+        return max(sides)
+    best = math.inf
+    for (ax, ay, ex, ey), length in zip(edges, lengths):
+        s = min(max(((px - ax) * ex + (py - ay) * ey) / (length * length), 0.0), 1.0)
+        dx, dy = ax + s * ex - px, ay + s * ey - py
+        best = min(best, math.sqrt(dx * dx + dy * dy))
+    return best
 
 
 def project_to_polygon(p_xy: np.ndarray, hull_xy: np.ndarray) -> np.ndarray:
     """The point itself if inside the convex CCW polygon, else its nearest point on the boundary (2,)."""
-    p = np.asarray(p_xy, dtype=float)[:2]
+    p = np.array(p_xy[:2], dtype=float)
     if signed_distance_to_polygon(p, hull_xy) <= 0.0:
-        return p.copy()
-    a = hull_xy
-    b = np.roll(hull_xy, -1, axis=0)
-    edge = b - a
-    s = np.clip(np.einsum("ij,ij->i", p - a, edge) / np.einsum("ij,ij->i", edge, edge), 0.0, 1.0)
-    closest = a + s[:, None] * edge
-    return closest[int(np.argmin(np.linalg.norm(closest - p, axis=1)))]
+        return p
+    px, py = float(p[0]), float(p[1])
+    best, closest = math.inf, (px, py)
+    for ax, ay, ex, ey in _edges(hull_xy):
+        e2 = ex * ex + ey * ey
+        s = 0.0 if e2 == 0.0 else min(max(((px - ax) * ex + (py - ay) * ey) / e2, 0.0), 1.0)
+        cx, cy = ax + s * ex, ay + s * ey
+        d = math.sqrt((cx - px) * (cx - px) + (cy - py) * (cy - py))
+        if d < best:
+            best, closest = d, (cx, cy)
+    return np.array(closest)
 
 
 def shrink_polygon(hull_xy: np.ndarray, margin_m: float) -> np.ndarray:
@@ -234,6 +249,8 @@ class FeasibilityMonitor:
         self.model = whole_body_model(kin, self.config)
         self.data = self.model.createData()
         self.mass_kg = float(pin.computeTotalMass(self.model))
+        self._hull_key: bytes | None = None
+        self._hull = np.zeros((0, 2))
         self.reset()
 
     def reset(self) -> None:
@@ -243,6 +260,22 @@ class FeasibilityMonitor:
         self._t_prev: float | None = None
         self.fell = False
         self.fall_time_s: float | None = None
+
+    def _support_polygon(self, T_world_planted_feet: Sequence[np.ndarray]) -> np.ndarray:
+        """Convex hull of the planted soles; the last one is kept while the same feet stay planted (a stance foot
+        does not move between touchdown and lift-off: the hull is recomputed only when a pose's bytes change)."""
+        feet = [np.asarray(Tf, dtype=float) for Tf in T_world_planted_feet]
+        key = b"".join(T.tobytes() for T in feet)
+        if key == self._hull_key:
+            return self._hull
+        if not feet:
+            hull = np.zeros((0, 2))
+        else:
+            pts = np.concatenate([self.foot.contact_points_world(T) for T in feet])
+            hull = convex_hull(pts[:, :2])
+        hull.flags.writeable = False  # shared by the states that report it
+        self._hull_key, self._hull = key, hull
+        return hull
 
     def centroidal(self, q_pin: np.ndarray, v: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """CoM (3,), CoM acceleration (3,) and rate of angular momentum about the CoM (3,) for q, v, a."""
@@ -275,11 +308,7 @@ class FeasibilityMonitor:
         """One step from an explicit Pinocchio state (q, v, a), e.g. an analytic trajectory."""
         c, a_com, dL = self.centroidal(q_pin, v, a)
         zmp = zmp_from_centroidal(c, a_com, dL, self.mass_kg, self.config.gravity_mps2)
-        if not T_world_planted_feet:
-            hull = np.zeros((0, 2))
-        else:
-            pts = np.concatenate([self.foot.contact_points_world(np.asarray(Tf)) for Tf in T_world_planted_feet])
-            hull = convex_hull(pts[:, :2])
+        hull = self._support_polygon(T_world_planted_feet)
         dist = math.inf if not np.all(np.isfinite(zmp)) else signed_distance_to_polygon(zmp, hull)
         dt = 0.0 if self._t_prev is None else t_s - self._t_prev
         self._t_prev = t_s

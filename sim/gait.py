@@ -29,7 +29,8 @@ import pinocchio as pin
 
 from pipeline.frames import GRAVITY_MPS2, make_transform, rot_z
 from pipeline.kinematics.g1 import G1Kinematics
-from sim.feasibility import FootGeometry, convex_hull, pinocchio_configuration, whole_body_model, zmp_from_centroidal
+from sim.feasibility import (FootGeometry, convex_hull, pinocchio_configuration, shrink_polygon, whole_body_model,
+                             zmp_from_centroidal)  # fmt: skip
 from sim.gait_com import LipmState, dcm_reference
 from sim.gait_footsteps import FootstepPlanner, other_side
 from sim.gait_legs import BENT_KNEE_SEED, LEG_JOINT_NAMES, SIDES, LegIk, Side, rot_x, rot_y
@@ -305,6 +306,7 @@ class GaitGenerator:
         self._steps = 0
         self.dcm_bound_hits = 0  # steps where the DCM error had to be bounded (see LipmState.bound_error)
         self._footholds: tuple[tuple[Side, np.ndarray], ...] = ()
+        self._hull_key: tuple | None = None  # the planted feet of the cached support polygon (_support_hull)
         for _ in range(5):
             T_pelvis = self._pelvis_pose(base_ref, 0.0)
             self._q_legs = self.legs.solve(T_pelvis, self._foot_poses(0.0), self._q_legs)[0]
@@ -398,11 +400,19 @@ class GaitGenerator:
     def _omega(self) -> float:
         return math.sqrt(GRAVITY_MPS2 / max(self._z + self._p_pelvis_com[2], 0.2))
 
-    def _support_hull(self, t_s: float) -> np.ndarray:
-        poses = self._foot_poses(self._phase(t_s))
-        planted = [poses[s] for s in SIDES if not (self._lifted(t_s) and s == self._swing)]
-        pts = np.concatenate([self.foot.contact_points_world(T) for T in planted])
-        return convex_hull(pts[:, :2])
+    def _support_hull(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The planted soles' convex hull and that hull shrunk by ``zmp_inner_margin_m``. A planted foot does not
+        move until it lifts, so both are recomputed only when the planted feet change (touchdown, lift-off)."""
+        lifted = self._lifted(t_s)
+        key = tuple((s, float(self._feet[s].p_xy[0]), float(self._feet[s].p_xy[1]), float(self._feet[s].yaw))
+                    for s in SIDES if not (lifted and s == self._swing))  # fmt: skip
+        if key != self._hull_key:
+            planted = [foot_pose(self._feet[s[0]], self.foot.sole_depth_m) for s in key]
+            pts = np.concatenate([self.foot.contact_points_world(T) for T in planted])
+            hull = convex_hull(pts[:, :2])
+            shrunk = shrink_polygon(hull, self.config.zmp_inner_margin_m) if len(hull) >= 3 else hull
+            self._hull_key, self._hull, self._hull_shrunk = key, hull, shrunk
+        return self._hull, self._hull_shrunk
 
     def _zmp_plan(self, t_s: float, ref: BaseReference, p: np.ndarray, yaw: float, v: np.ndarray,
                   speed: float) -> tuple[np.ndarray, list]:  # fmt: skip
@@ -453,9 +463,11 @@ class GaitGenerator:
             p_ref = xi_ref = p + rot_z(yaw)[:2, :2] @ self._p_pelvis_com[:2]
             self._footholds = ()
         self._xi_ref = xi_ref
-        hull = self._support_hull(t_s)
-        d = self._zmp_deviation if cfg.zmp_feedback else np.zeros(2)
-        zmp = self._lipm.control(p_ref, xi_ref, omega, cfg.dcm_gain_per_s, hull - d, cfg.zmp_inner_margin_m)
+        hull, shrunk = self._support_hull(t_s)
+        if cfg.zmp_feedback:
+            zmp = self._lipm.control(p_ref, xi_ref, omega, cfg.dcm_gain_per_s, hull - self._zmp_deviation, cfg.zmp_inner_margin_m)
+        else:
+            zmp = self._lipm.control_in(p_ref, xi_ref, omega, cfg.dcm_gain_per_s, shrunk)
         self._lipm.advance(zmp, omega, dt)
         if self._lipm.bound_error(xi_ref, cfg.max_dcm_error_m):
             self.dcm_bound_hits += 1

@@ -61,9 +61,18 @@ class LipmState:
     def control(self, p_ref: np.ndarray, xi_ref: np.ndarray, omega: float, gain_per_s: float,
                 support_hull: np.ndarray, margin_m: float) -> np.ndarray:  # fmt: skip
         """ZMP (2,) of the DCM tracking law, clipped into the support polygon shrunk by ``margin_m``."""
-        p = np.asarray(p_ref, float) + (1.0 + gain_per_s / omega) * (self.xi - np.asarray(xi_ref, float))
         if len(support_hull) >= 3:
-            p = project_to_polygon(p, shrink_polygon(support_hull, margin_m))
+            support_hull = shrink_polygon(support_hull, margin_m)
+        return self.control_in(p_ref, xi_ref, omega, gain_per_s, support_hull)
+
+    def control_in(self, p_ref: np.ndarray, xi_ref: np.ndarray, omega: float, gain_per_s: float,
+                   polygon: np.ndarray) -> np.ndarray:  # fmt: skip
+        """``control`` with the support polygon already shrunk by the margin (or fewer than 3 points: no clip)."""
+        k = 1.0 + gain_per_s / omega
+        p = np.array([float(p_ref[0]) + k * (float(self.xi[0]) - float(xi_ref[0])),
+                      float(p_ref[1]) + k * (float(self.xi[1]) - float(xi_ref[1]))])  # fmt: skip
+        if len(polygon) >= 3:
+            p = project_to_polygon(p, polygon)
         return p
 
     def bound_error(self, xi_ref: np.ndarray, max_error_m: float) -> bool:

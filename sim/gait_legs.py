@@ -27,11 +27,20 @@ BENT_KNEE_SEED = np.tile([-0.2, 0.0, 0.0, 0.4, -0.2, 0.0], 2)
 _IK_WEIGHTS = np.array([1.0, 1.0, 1.0, 0.3, 0.3, 0.3])
 
 
+class LegIkError(ValueError):
+    """Bad input to the leg IK (non-finite joints) or a model without the G1's 12 leg joints."""
+
+
 class LegIk:
     """Both legs' IK on a G1 kinematics object (its ``model``, ``to_pinocchio_q``, ``joint_index``).
 
     max_iterations: Newton iterations per leg and call [-]
     tolerance_m: a leg stops below this pose error (position + 0.1 m/rad x rotation) [m]
+
+    The ankle poses in the pelvis frame depend on the 12 leg joints alone, so the Newton iterations run on a reduced
+    Pinocchio model of just those joints (the base, waist and arms locked at the model's neutral configuration): the
+    same joint placements composed in the same order as on the full model, i.e. the same poses and Jacobians
+    (tests/test_gait_equivalence.py), without the kinematics of the other 17 joints and 60 frames at every iteration.
     """
 
     def __init__(self, kin, max_iterations: int = 8, tolerance_m: float = 1e-7) -> None:
@@ -47,6 +56,19 @@ class LegIk:
         self._q_lo = self.model.lowerPositionLimit[self._idx_q]
         self._q_hi = self.model.upperPositionLimit[self._idx_q]
         self._ankle_fid = {s: self.model.getFrameId(f"{s}_ankle_roll_link") for s in SIDES}
+        leg_ids = {self.model.getJointId(n) for n in LEG_JOINT_NAMES}
+        locked = [j for j in range(1, self.model.njoints) if j not in leg_ids]
+        self.leg_model = pin.buildReducedModel(self.model, locked, pin.neutral(self.model))
+        self.leg_data = self.leg_model.createData()
+        leg_joints = [self.leg_model.joints[self.leg_model.getJointId(n)] for n in LEG_JOINT_NAMES]
+        self._leg_iq = np.array([j.idx_q for j in leg_joints])  # LEG_JOINT_NAMES order -> reduced q
+        self._leg_iv = np.array([j.idx_v for j in leg_joints])
+        if self.leg_model.nq != 12 or not np.array_equal(self._leg_iq, np.arange(12)):
+            raise LegIkError("the reduced leg model must hold the 12 leg joints in LEG_JOINT_NAMES order")
+        self._leg_fid = tuple(self.leg_model.getFrameId(f"{s}_ankle_roll_link") for s in SIDES)
+        self._cols = tuple(self._leg_iv[6 * k : 6 * k + 6] for k in range(2))
+        self._bounds = tuple((self._q_lo[6 * k : 6 * k + 6], self._q_hi[6 * k : 6 * k + 6]) for k in range(2))
+        self._damping = 1e-6 * np.eye(6)
 
     def apply(self, q_joints: np.ndarray, q_legs: np.ndarray) -> np.ndarray:
         """A copy of the 29-vector with the 12 leg joints replaced."""
@@ -58,39 +80,61 @@ class LegIk:
         """Leg joints (12,) putting both ankle-roll links at ``feet`` (world (4, 4) poses), and the worst remaining
         error (position + 0.1 m/rad x rotation) [m]."""
         T_pelvis_world = invert_transform(T_world_pelvis)
-        targets = {s: pin.SE3(T_pelvis_world @ feet[s]) for s in SIDES}
-        q_pin = self.kin.to_pinocchio_q(self.apply(np.zeros(29), q_legs_init))
+        targets = []
+        for s in SIDES:
+            T = T_pelvis_world @ feet[s]
+            targets.append((T[:3, 3].copy(), T[:3, :3].copy()))
+        q = np.array(q_legs_init, dtype=float, copy=True).reshape(-1)
+        if q.shape != (12,) or not np.all(np.isfinite(q)):
+            raise LegIkError(f"q_legs_init must be 12 finite leg joints, got shape {q.shape}")
+        model, data, tol, lwa = self.leg_model, self.leg_data, self.tolerance_m, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        fids = self._leg_fid
+        errors = [0.0, 0.0]
+        converged = False
+        J = np.zeros((2, 6, 6))  # a converged leg keeps its last (or a zero) Jacobian: its step is not applied
+        e = np.zeros((2, 6))
         for _ in range(self.max_iterations):
-            pin.computeJointJacobians(self.model, self.data, q_pin)
-            pin.updateFramePlacements(self.model, self.data)
-            done = True
-            for k, side in enumerate(SIDES):
-                fid = self._ankle_fid[side]
-                current = self.data.oMf[fid]
-                e_pos = targets[side].translation - current.translation
-                e_rot = pin.log3(targets[side].rotation @ current.rotation.T)
-                if float(np.linalg.norm(e_pos) + 0.1 * np.linalg.norm(e_rot)) < self.tolerance_m:
+            pin.computeJointJacobians(model, data, q)
+            active = []
+            for k in range(2):
+                current = pin.updateFramePlacement(model, data, fids[k])
+                p_t, R_t = targets[k]
+                e_pos = p_t - current.translation
+                e_rot = pin.log3(R_t @ current.rotation.T)
+                err = math.sqrt(e_pos.dot(e_pos)) + 0.1 * math.sqrt(e_rot.dot(e_rot))  # np.linalg.norm's arithmetic
+                errors[k] = err
+                if err < tol:
                     continue
-                done = False
-                cols = self._idx_v[6 * k : 6 * k + 6]
-                J = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:, cols]
-                Jw = _IK_WEIGHTS[:, None] * J
-                dq = np.linalg.solve(Jw.T @ Jw + 1e-6 * np.eye(6), Jw.T @ (_IK_WEIGHTS * np.concatenate([e_pos, e_rot])))
-                step = float(np.max(np.abs(dq)))
-                if step > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
-                    dq *= 0.3 / step
-                iq = self._idx_q[6 * k : 6 * k + 6]
-                q_pin[iq] = np.clip(q_pin[iq] + dq, self._q_lo[6 * k : 6 * k + 6], self._q_hi[6 * k : 6 * k + 6])
-            if done:
+                active.append(k)
+                J[k] = pin.getFrameJacobian(model, data, fids[k], lwa)[:, 6 * k : 6 * k + 6]
+                e[k, :3] = e_pos
+                e[k, 3:] = e_rot
+            if not active:
+                converged = True  # q is unchanged since the errors above were measured
                 break
-        pin.framesForwardKinematics(self.model, self.data, q_pin)
+            # Both legs' damped Newton steps at once (a leg that has converged keeps its joints).
+            Jw = _IK_WEIGHTS[:, None] * J
+            JwT = Jw.transpose(0, 2, 1)
+            dq = np.linalg.solve(JwT @ Jw + self._damping, (JwT @ (_IK_WEIGHTS * e)[:, :, None]))[:, :, 0]
+            step = np.max(np.abs(dq), axis=1)
+            for k in active:
+                d = dq[k]
+                if step[k] > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
+                    d = d * (0.3 / float(step[k]))
+                lo, hi = self._bounds[k]
+                q[6 * k : 6 * k + 6] = np.minimum(np.maximum(q[6 * k : 6 * k + 6] + d, lo), hi)
+        if not converged:
+            pin.forwardKinematics(model, data, q)
+            for k in range(2):
+                current = pin.updateFramePlacement(model, data, self._leg_fid[k])
+                p_t, R_t = targets[k]
+                e_pos = p_t - current.translation
+                e_rot = pin.log3(R_t @ current.rotation.T)
+                errors[k] = math.sqrt(e_pos.dot(e_pos)) + 0.1 * math.sqrt(e_rot.dot(e_rot))
         worst = 0.0
-        for side in SIDES:
-            current = self.data.oMf[self._ankle_fid[side]]
-            e = float(np.linalg.norm(targets[side].translation - current.translation)
-                      + 0.1 * np.linalg.norm(pin.log3(targets[side].rotation @ current.rotation.T)))  # fmt: skip
+        for e in errors:
             worst = max(worst, e)
-        return q_pin[self._idx_q].copy(), worst
+        return q, worst
 
 
 def rot_x(a: float) -> np.ndarray:
