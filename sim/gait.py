@@ -31,7 +31,7 @@ from pipeline.frames import GRAVITY_MPS2, make_transform, rot_z
 from pipeline.kinematics.g1 import G1Kinematics
 from sim.feasibility import (FootGeometry, convex_hull, pinocchio_configuration, shrink_polygon, whole_body_model,
                              zmp_from_centroidal)  # fmt: skip
-from sim.gait_com import LipmState, dcm_reference
+from sim.gait_com import LipmState, dcm_reference_xy
 from sim.gait_footsteps import FootstepPlanner, other_side
 from sim.gait_legs import BENT_KNEE_SEED, LEG_JOINT_NAMES, SIDES, LegIk, Side, rot_x, rot_y
 from sim.gait_swing import FootState, foot_pose, minimum_jerk, swing_foot_pose
@@ -415,37 +415,40 @@ class GaitGenerator:
         return self._hull, self._hull_shrunk
 
     def _zmp_plan(self, t_s: float, ref: BaseReference, p: np.ndarray, yaw: float, v: np.ndarray,
-                  speed: float) -> tuple[np.ndarray, list]:  # fmt: skip
-        """ZMP segments (a, b, tau) from now through the planned footholds, and the footholds (Englsberger 2014)."""
+                  speed: float) -> tuple[list, tuple[float, float], list]:  # fmt: skip
+        """ZMP segments (ax, ay, bx, by, tau) [m, s] from now through the planned footholds, the DCM at the plan's end
+        (x, y) [m], and the footholds (Englsberger 2014). Planar vectors as floats: this runs at every gait step."""
         cfg = self.config
         stance = self._feet[other_side(self._swing)]
-        r_st = self.planner.sole_centre(stance)
+        rx, ry = self.planner.sole_centre_xy(stance)
         t_ds_end = self._t0 + self._T_ds
         t_end = t_ds_end + self._T_ss
         segments = []
         if t_s < t_ds_end:
             s = (t_s - self._t0) / max(self._T_ds, 1e-9)
-            segments.append((self._p_ds_start + s * (r_st - self._p_ds_start), r_st, t_ds_end - t_s))
-            segments.append((r_st, r_st, self._T_ss))
+            sx, sy = float(self._p_ds_start[0]), float(self._p_ds_start[1])
+            segments.append((sx + s * (rx - sx), sy + s * (ry - sy), rx, ry, t_ds_end - t_s))
+            segments.append((rx, ry, rx, ry, self._T_ss))
         else:
-            segments.append((r_st, r_st, max(t_end - t_s, 0.0)))
+            segments.append((rx, ry, rx, ry, max(t_end - t_s, 0.0)))
         T = self.planner.step_time_s(speed)
         t_ds, t_ss = cfg.double_support_fraction * T, (1.0 - cfg.double_support_fraction) * T
-        prev_r, foot, side = r_st, self._target, self._swing
-        footholds = [(side, np.array([foot.p_xy[0], foot.p_xy[1], self.foot.sole_depth_m]))]
-        soles = [r_st]
+        prev, foot, side = (rx, ry), self._target, self._swing
+        depth = self.foot.sole_depth_m
+        footholds = [(side, np.array([foot.p_xy[0], foot.p_xy[1], depth]))]
+        soles = [(rx, ry)]
         remaining = max(t_end - t_s, 0.0)
         for j in range(cfg.dcm_horizon_steps - 1):
             if j > 0:
                 side = other_side(side)
                 remaining += T
                 foot = self.planner.foothold(side, foot, p, yaw, v, ref.yaw_rate_radps, remaining, T)
-                footholds.append((side, np.array([foot.p_xy[0], foot.p_xy[1], self.foot.sole_depth_m])))
-            r = self.planner.sole_centre(foot)
-            segments += [(prev_r, r, t_ds), (r, r, t_ss)]
+                footholds.append((side, np.array([foot.p_xy[0], foot.p_xy[1], depth])))
+            r = self.planner.sole_centre_xy(foot)
+            segments += [(prev[0], prev[1], r[0], r[1], t_ds), (r[0], r[1], r[0], r[1], t_ss)]
             soles.append(r)
-            prev_r = r
-        xi_end = 0.5 * (soles[-1] + soles[-2])
+            prev = r
+        xi_end = (0.5 * (soles[-1][0] + soles[-2][0]), 0.5 * (soles[-1][1] + soles[-2][1]))
         return segments, xi_end, footholds
 
     def _advance_com(self, t_s: float, dt: float, ref: BaseReference, p: np.ndarray, yaw: float, v: np.ndarray,
@@ -456,8 +459,8 @@ class GaitGenerator:
         omega = self._omega()
         if self._stepping:
             segments, xi_end, footholds = self._zmp_plan(t_s, ref, p, yaw, v, speed)
-            xi_ref = dcm_reference(segments, xi_end, omega)
-            p_ref = segments[0][0]
+            xi_ref = np.array(dcm_reference_xy(segments, xi_end, omega))
+            p_ref = segments[0][:2]
             self._footholds = tuple(footholds)
         else:
             p_ref = xi_ref = p + rot_z(yaw)[:2, :2] @ self._p_pelvis_com[:2]

@@ -47,6 +47,20 @@ def dcm_reference(segments: Sequence[tuple[np.ndarray, np.ndarray, float]], xi_e
     return xi
 
 
+def dcm_reference_xy(segments: Sequence[tuple[float, float, float, float, float]], xi_end: tuple[float, float],
+                     omega: float) -> tuple[float, float]:  # fmt: skip
+    """``dcm_reference`` on floats: segments (ax, ay, bx, by, tau) [m, s], xi_end (x, y) [m]; the same arithmetic."""
+    x, y = xi_end
+    for ax, ay, bx, by, tau in reversed(segments):
+        if tau <= 1e-9:
+            continue
+        dx, dy = (bx - ax) / tau, (by - ay) / tau
+        e = math.exp(-omega * tau)
+        x = ax + dx / omega + e * (x - bx - dx / omega)
+        y = ay + dy / omega + e * (y - by - dy / omega)
+    return x, y
+
+
 class LipmState:
     """The pendulum's CoM c (2,) and DCM xi (2,) [m], with the last applied ZMP p (2,) [m]."""
 

@@ -9,6 +9,8 @@
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pipeline.frames import rot_z, wrap_angle
@@ -47,7 +49,14 @@ class FootstepPlanner:
 
     def sole_centre(self, foot: FootState) -> np.ndarray:
         """Centre of a foot's sole on the ground (2,) [m]: its nominal ZMP."""
-        return foot.p_xy + rot_z(foot.yaw)[:2, :2] @ np.array([self.sole_centre_x_m, 0.0])
+        x, y = self.sole_centre_xy(foot)
+        return np.array([x, y])
+
+    def sole_centre_xy(self, foot: FootState) -> tuple[float, float]:
+        """``sole_centre`` as two floats (the gait calls it several times per step: scalar math, no arrays)."""
+        yaw = float(foot.yaw)
+        return (float(foot.p_xy[0]) + math.cos(yaw) * self.sole_centre_x_m,
+                float(foot.p_xy[1]) + math.sin(yaw) * self.sole_centre_x_m)  # fmt: skip
 
     def needs_step(self, feet: dict[Side, FootState], p: np.ndarray, yaw: float, speed: float, yaw_rate: float) -> Side | None:
         """Which foot should step now (None: stand): moving, turning, or a foot too far from its place."""
@@ -66,25 +75,33 @@ class FootstepPlanner:
     def step_width(self, yaw: float, v: np.ndarray, step_time_s: float) -> float:
         """Lateral ankle distance at touchdown [m]: the stance width widened by one step's sideways travel, so that
         stepping sideways the trailing foot's closing step still leaves a full stance width."""
-        return self.stance_width_m + abs(float(rot_z(yaw)[:2, 1] @ v)) * step_time_s
+        return self.stance_width_m + abs(math.cos(yaw) * float(v[1]) - math.sin(yaw) * float(v[0])) * step_time_s
 
     def foothold(self, side: Side, stance: FootState, p: np.ndarray, yaw: float, v: np.ndarray, yaw_rate: float,
                  remaining_s: float, step_time_s: float) -> FootState:  # fmt: skip
         """Foothold of ``side`` landing in ``remaining_s`` [s], given the other foot's ``stance`` and the base reference
-        (position p, heading yaw, velocity v, yaw rate) now."""
+        (position p, heading yaw, velocity v, yaw rate) now. Scalar arithmetic on the planar vectors (called a few
+        times per gait step)."""
         cfg = self.config
         yaw_land = yaw + yaw_rate * remaining_s
-        foot_yaw = stance.yaw + float(np.clip(wrap_angle(yaw_land - stance.yaw), -cfg.max_step_yaw_rad, cfg.max_step_yaw_rad))
+        stance_yaw = float(stance.yaw)
+        foot_yaw = stance_yaw + min(max(wrap_angle(yaw_land - stance_yaw), -cfg.max_step_yaw_rad), cfg.max_step_yaw_rad)
         sign = 1.0 if side == "left" else -1.0
-        R_land = rot_z(yaw_land)[:2, :2]
+        cl, sl = math.cos(yaw_land), math.sin(yaw_land)
+        px, py, vx, vy = float(p[0]), float(p[1]), float(v[0]), float(v[1])
+        comx, comy = float(self.p_pelvis_com[0]), float(self.p_pelvis_com[1])
         # CoM at mid-stance: after the double support and half the swing of the next step.
         mid_stance_s = (0.5 + 0.5 * self.config.double_support_fraction) * step_time_s
-        c_land = p + v * remaining_s + R_land @ self.p_pelvis_com[:2] + v * mid_stance_s
-        sole = c_land + R_land[:, 1] * (sign * 0.5 * self.step_width(yaw_land, v, step_time_s))
-        target = sole - rot_z(foot_yaw)[:2, :2] @ np.array([self.sole_centre_x_m, 0.0])
-        R = rot_z(stance.yaw)[:2, :2]
-        rel = R.T @ (target - stance.p_xy)
-        rel[0] = float(np.clip(rel[0], -cfg.max_step_length_m, cfg.max_step_length_m))
-        lateral = float(np.clip(sign * rel[1], cfg.min_foot_separation_m, self.stance_width_m + cfg.max_lateral_step_m))
-        rel[1] = sign * lateral
-        return FootState(stance.p_xy + R @ rel, foot_yaw)
+        cx = px + vx * remaining_s + (cl * comx - sl * comy) + vx * mid_stance_s
+        cy = py + vy * remaining_s + (sl * comx + cl * comy) + vy * mid_stance_s
+        half = sign * 0.5 * (self.stance_width_m + abs(cl * vy - sl * vx) * step_time_s)
+        sole_x, sole_y = cx - sl * half, cy + cl * half
+        cf, sf = math.cos(foot_yaw), math.sin(foot_yaw)
+        dx = sole_x - cf * self.sole_centre_x_m - float(stance.p_xy[0])
+        dy = sole_y - sf * self.sole_centre_x_m - float(stance.p_xy[1])
+        c, s = math.cos(stance_yaw), math.sin(stance_yaw)
+        rel0 = min(max(c * dx + s * dy, -cfg.max_step_length_m), cfg.max_step_length_m)
+        lateral = min(max(sign * (c * dy - s * dx), cfg.min_foot_separation_m), self.stance_width_m + cfg.max_lateral_step_m)
+        rel1 = sign * lateral
+        return FootState(np.array([float(stance.p_xy[0]) + (c * rel0 - s * rel1), float(stance.p_xy[1]) + (s * rel0 + c * rel1)]),
+                         foot_yaw)  # fmt: skip

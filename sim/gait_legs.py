@@ -26,6 +26,12 @@ LEG_JOINT_NAMES: tuple[str, ...] = tuple(
 BENT_KNEE_SEED = np.tile([-0.2, 0.0, 0.0, 0.4, -0.2, 0.0], 2)
 _IK_WEIGHTS = np.array([1.0, 1.0, 1.0, 0.3, 0.3, 0.3])
 
+try:  # the LAPACK gufunc np.linalg.solve calls (the same gesv), without its ~5 us of Python per call; a singular
+    # system (impossible here: the damping makes it positive definite) would give non-finite joints, checked in solve
+    from numpy.linalg._umath_linalg import solve1 as _solve
+except ImportError:  # pragma: no cover - numpy without the private module
+    _solve = np.linalg.solve
+
 
 class LegIkError(ValueError):
     """Bad input to the leg IK (non-finite joints) or a model without the G1's 12 leg joints."""
@@ -88,14 +94,16 @@ class LegIk:
         if q.shape != (12,) or not np.all(np.isfinite(q)):
             raise LegIkError(f"q_legs_init must be 12 finite leg joints, got shape {q.shape}")
         model, data, tol, lwa = self.leg_model, self.leg_data, self.tolerance_m, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        fids = self._leg_fid
+        fids, damping, w_rows = self._leg_fid, self._damping, _IK_WEIGHTS[:, None]
+        lo, hi = self._q_lo, self._q_hi
         errors = [0.0, 0.0]
         converged = False
-        J = np.zeros((2, 6, 6))  # a converged leg keeps its last (or a zero) Jacobian: its step is not applied
-        e = np.zeros((2, 6))
+        e = np.empty(6)
+        dq = np.zeros(12)  # this iteration's steps of both legs (zero for a leg that has converged)
         for _ in range(self.max_iterations):
             pin.computeJointJacobians(model, data, q)
-            active = []
+            done = True
+            dq[:] = 0.0
             for k in range(2):
                 current = pin.updateFramePlacement(model, data, fids[k])
                 p_t, R_t = targets[k]
@@ -105,24 +113,22 @@ class LegIk:
                 errors[k] = err
                 if err < tol:
                     continue
-                active.append(k)
-                J[k] = pin.getFrameJacobian(model, data, fids[k], lwa)[:, 6 * k : 6 * k + 6]
-                e[k, :3] = e_pos
-                e[k, 3:] = e_rot
-            if not active:
+                done = False
+                Jw = w_rows * pin.getFrameJacobian(model, data, fids[k], lwa)[:, 6 * k : 6 * k + 6]
+                JwT = Jw.T
+                e[:3] = e_pos
+                e[3:] = e_rot
+                d = _solve(JwT @ Jw + damping, JwT @ (_IK_WEIGHTS * e))
+                step = max(abs(x) for x in d.tolist())
+                if step > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
+                    d *= 0.3 / step
+                dq[6 * k : 6 * k + 6] = d
+            if done:
                 converged = True  # q is unchanged since the errors above were measured
                 break
-            # Both legs' damped Newton steps at once (a leg that has converged keeps its joints).
-            Jw = _IK_WEIGHTS[:, None] * J
-            JwT = Jw.transpose(0, 2, 1)
-            dq = np.linalg.solve(JwT @ Jw + self._damping, (JwT @ (_IK_WEIGHTS * e)[:, :, None]))[:, :, 0]
-            step = np.max(np.abs(dq), axis=1)
-            for k in active:
-                d = dq[k]
-                if step[k] > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
-                    d = d * (0.3 / float(step[k]))
-                lo, hi = self._bounds[k]
-                q[6 * k : 6 * k + 6] = np.minimum(np.maximum(q[6 * k : 6 * k + 6] + d, lo), hi)
+            # Both legs' steps at once: the Jacobians above were all taken before either leg moved, and a leg that
+            # converged adds zero (its joints stay inside their limits: they were clipped or warm-started there).
+            q = np.minimum(np.maximum(q + dq, lo), hi)
         if not converged:
             pin.forwardKinematics(model, data, q)
             for k in range(2):
@@ -131,9 +137,11 @@ class LegIk:
                 e_pos = p_t - current.translation
                 e_rot = pin.log3(R_t @ current.rotation.T)
                 errors[k] = math.sqrt(e_pos.dot(e_pos)) + 0.1 * math.sqrt(e_rot.dot(e_rot))
+        if not np.isfinite(q).all():
+            raise LegIkError("leg IK diverged to non-finite joints")
         worst = 0.0
-        for e in errors:
-            worst = max(worst, e)
+        for err in errors:
+            worst = max(worst, err)
         return q, worst
 
 
