@@ -114,6 +114,15 @@ class ExecutorConfig:
     arm_reseed_cost: float = 0.03
 
 
+def contiguous(index: np.ndarray) -> slice | np.ndarray:
+    """A slice selecting the same elements as an integer index array when they are consecutive and increasing,
+    else the array itself."""
+    idx = np.asarray(index, dtype=int).reshape(-1)
+    if len(idx) > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
+
+
 def planar_velocity_command(msg: PlannerMessage) -> np.ndarray:
     """Desired planar velocity (2,) [m/s]: movement direction times the speed clipped to the mode's band."""
     try:
@@ -159,6 +168,11 @@ class WholeBodyExecutor:
         self._dadr_upper = np.asarray(world.joint_dadr[self._upper])
         self._qacc_scratch = np.zeros(world.model.nv)
         self._Mqdd = np.zeros(world.model.nv)
+        # The same index sets as slices where they are contiguous (they are in Unitree's MJCF): the servo targets run
+        # at 1 kHz, and a basic slice costs a fraction of a fancy index.
+        self._up_ix = contiguous(self._upper)
+        self._dadr_up_ix = contiguous(self._dadr_upper)
+        self._act_ix = contiguous(self._act)
         self._right = np.array([self.kin.joint_index(n) for n in arm_joint_names("right")])
         self._left = np.array([self.kin.joint_index(n) for n in arm_joint_names("left")])
         self._waist = np.array([self.kin.joint_index(n) for n in WAIST_JOINT_NAMES])
@@ -233,7 +247,7 @@ class WholeBodyExecutor:
             self._dq_target = dq_new
             self.q_target = q_new
             self._t_ik_s = t
-        world.data.ctrl[self._act] = self._servo_targets(world, t, period)
+        world.data.ctrl[self._act_ix] = self._servo_targets(world, t, period)
 
     def _servo_targets(self, world, t: float, period: float) -> np.ndarray:
         """Position targets of the upper-body servos: second-order hold of the IK reference, the
@@ -242,20 +256,21 @@ class WholeBodyExecutor:
         A position servo applies kp (ctrl - q) - kv qd, so ctrl = q_ref + kv/kp qd_ref + tau_ff/kp
         gives kp (q_ref - q) + kv (qd_ref - qd) + tau_ff.
         """
-        up = self._upper
+        up = self._up_ix
         hold = min(max(t - self._t_ik_s, 0.0), period)
         ddq = self._ddq_target[up]
-        dq_ref = self._dq_target[up] + hold * ddq
-        q_ref = self.q_target[up] + hold * self._dq_target[up] + 0.5 * hold * hold * ddq
+        dq_target = self._dq_target[up]
+        dq_ref = dq_target + hold * ddq
+        q_ref = self.q_target[up] + hold * dq_target + 0.5 * hold * hold * ddq
         ctrl = q_ref + self._kv_over_kp * dq_ref
         if self.config.torque_feedforward:
             d = world.data
-            self._qacc_scratch[:] = 0.0
-            self._qacc_scratch[self._dadr_upper] = ddq
+            da = self._dadr_up_ix
+            self._qacc_scratch[da] = ddq  # the other entries stay zero
             mujoco.mj_mulM(world.model, d, self._Mqdd, self._qacc_scratch)
             # qfrc_bias holds Coriolis, centrifugal and gravity; the servos' gravity compensation
             # (actgravcomp) already supplies qfrc_gravcomp, the racket's weight is left to the feed-forward.
-            tau = self._Mqdd[self._dadr_upper] + d.qfrc_bias[self._dadr_upper] - d.qfrc_gravcomp[self._dadr_upper]
+            tau = self._Mqdd[da] + d.qfrc_bias[da] - d.qfrc_gravcomp[da]
             ctrl = ctrl + tau / self._kp
         return ctrl
 

@@ -123,8 +123,22 @@ class TorqueSpeedLimiter:
         self.dof_adr = np.asarray(dof_adr)
         self.stall = np.array([m.stall_torque_nm for m in motors])
         self.no_load = np.array([m.no_load_speed_radps for m in motors])
+        self._neg_stall = -self.stall
+        # Slices where the ids are consecutive (they are in Unitree's MJCF): this runs at 1 kHz.
+        self._jnt = _contiguous(self.joint_ids)
+        self._dof = _contiguous(self.dof_adr)
 
     def apply(self, model, data) -> None:
-        lower, upper = torque_bounds(self.stall, self.no_load, data.qvel[self.dof_adr])
-        model.jnt_actfrcrange[self.joint_ids, 0] = lower
-        model.jnt_actfrcrange[self.joint_ids, 1] = upper
+        """torque_bounds' curve, written into the joint clamps (the same arithmetic, fewer temporaries)."""
+        dq = data.qvel[self._dof]
+        frac = np.minimum(np.maximum(1.0 - np.abs(dq) / self.no_load, -1.0), 1.0)
+        driving = self.stall * frac
+        model.jnt_actfrcrange[self._jnt, 0] = np.where(dq < 0, -driving, self._neg_stall)
+        model.jnt_actfrcrange[self._jnt, 1] = np.where(dq > 0, driving, self.stall)
+
+
+def _contiguous(index: np.ndarray) -> slice | np.ndarray:
+    idx = np.asarray(index, dtype=int).reshape(-1)
+    if len(idx) > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx

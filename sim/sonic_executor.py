@@ -224,7 +224,7 @@ class SonicExecutor(WholeBodyExecutor):
             self.q_target = q_new
             self._t_ik_s = t
         self._limiter.apply(world.model, world.data)
-        world.data.ctrl[self._act] = self._servo_targets(world, t, period)
+        world.data.ctrl[self._act_ix] = self._servo_targets(world, t, period)
         if not gait_step:
             return
         self._monitor_count += 1
