@@ -223,6 +223,7 @@ class GaitGenerator:
         self._hip_z = float(-p_hip[2])  # hip pitch joint below the pelvis origin [m]
         self._p_pelvis_hip = {s: p_hip * np.array([1.0, 1.0 if s == "left" else -1.0, 1.0]) for s in SIDES}
         self._hip_to_ankle_dy = float(abs(p_ankle[1] - p_hip[1]))
+        self._p_pelvis_hip_f = {s: tuple(float(x) for x in self._p_pelvis_hip[s]) for s in SIDES}
         self.stance_width_m = cfg.stance_width_m if cfg.stance_width_m is not None else float(2 * abs(p_ankle[1]))
         q_ready = kin.ready_q()
         self._q_ready = q_ready.copy()  # the waist and arms a reset stands in (until update gives the current ones)
@@ -230,6 +231,11 @@ class GaitGenerator:
         self._wb_model = whole_body_model(kin)  # with the racket, for the CoM
         self._wb_data = self._wb_model.createData()
         self._p_pelvis_com = np.asarray(pin.centerOfMass(self._wb_model, self._wb_data, kin.to_pinocchio_q(q_ready))).copy()
+        self._p_pelvis_com_f = tuple(float(x) for x in self._p_pelvis_com)
+        # The Pinocchio configuration of the CoM correction, filled in place (base at the identity: pelvis frame).
+        self._q_pin_com = kin.to_pinocchio_q(q_ready)
+        self._iq_body = np.array([self.model.joints[self.model.getJointId(n)].idx_q for n in kin.joint_names])
+        self._iq_legs = self._iq_body[self.legs.leg_idx]
         self.mass_kg = float(pin.computeTotalMass(self.model))
         self.mass_kg_whole = float(pin.computeTotalMass(self._wb_model))  # with the racket
         self.planner = FootstepPlanner(cfg, self._p_pelvis_com, float(self.foot.p_ankle_sole_centre[0]), self.stance_width_m)
@@ -255,14 +261,14 @@ class GaitGenerator:
     def walking_height_m(self, ref: BaseReference) -> float:
         """Pelvis height [m] the gait settles at under a reference: the reference's, lowered (knees bent) so that in
         double support a leg reaches a foot half a step (plus a margin) from under its hip."""
-        v = np.asarray(ref.v_world_xy, dtype=float)
-        speed = float(np.linalg.norm(v))
+        vx, vy = float(ref.v_world_xy[0]), float(ref.v_world_xy[1])
+        speed = math.sqrt(vx * vx + vy * vy)
         if speed <= self.config.start_speed_mps and not self._stepping:
             return min(ref.height_m, self.pelvis_height_cap_m())
         T = self.planner.step_time_s(speed)
-        v_base = rot_z(ref.yaw_rad)[:2, :2].T @ v
-        forward = min(abs(float(v_base[0])) * T, self.config.max_step_length_m)
-        lateral = abs(float(v_base[1])) * T
+        c, s = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
+        forward = min(abs(c * vx + s * vy) * T, self.config.max_step_length_m)  # the velocity in the base frame
+        lateral = abs(c * vy - s * vx) * T
         cap = self.pelvis_height_cap_m(0.5 * forward + self.config.walking_reach_margin_m, 0.5 * lateral)
         return min(ref.height_m, cap)
 
@@ -308,8 +314,9 @@ class GaitGenerator:
         self._footholds: tuple[tuple[Side, np.ndarray], ...] = ()
         self._hull_key: tuple | None = None  # the planted feet of the cached support polygon (_support_hull)
         for _ in range(5):
-            T_pelvis = self._pelvis_pose(base_ref, 0.0)
-            self._q_legs = self.legs.solve(T_pelvis, self._foot_poses(0.0), self._q_legs)[0]
+            feet = self._foot_poses(0.0)
+            T_pelvis = self._pelvis_pose(base_ref, 0.0, feet)
+            self._q_legs = self.legs.solve(T_pelvis, feet, self._q_legs)[0]
             self._correct_com(T_pelvis)
 
     # --- per step -----------------------------------------------------------------------------------
@@ -330,7 +337,7 @@ class GaitGenerator:
         dt = t_s - self._t
         self._t = t_s
         v = np.asarray(base_ref.v_world_xy, dtype=float)
-        speed = float(np.linalg.norm(v))
+        speed = math.sqrt(float(v.dot(v)))  # np.linalg.norm's arithmetic
         self._schedule(t_s, base_ref, p, yaw, v, speed)
         phase = self._phase(t_s)
         if self._stepping and not self._frozen:
@@ -341,8 +348,8 @@ class GaitGenerator:
                 self._frozen = True
         self._advance_height(base_ref, dt)
         self._advance_com(t_s, dt, base_ref, p, yaw, v, speed)
-        T_pelvis = self._pelvis_pose(base_ref, phase)
         feet = self._foot_poses(phase)
+        T_pelvis = self._pelvis_pose(base_ref, phase, feet)  # reads the feet before the swing foot's lift below
         self._lift_swing_foot(T_pelvis, feet)
         self._q_legs, ik_err = self.legs.solve(T_pelvis, feet, self._q_legs)
         self._correct_com(T_pelvis)
@@ -475,10 +482,13 @@ class GaitGenerator:
         if self._lipm.bound_error(xi_ref, cfg.max_dcm_error_m):
             self.dcm_bound_hits += 1
         if dt > 0.0:
-            a_base = rot_z(yaw)[:2, :2].T @ self._lipm.acceleration(omega)
-            lean = np.array([math.atan(a_base[0] / GRAVITY_MPS2), -math.atan(a_base[1] / GRAVITY_MPS2)]) * cfg.tilt_gain
+            ax, ay = self._lipm.acceleration(omega).tolist()
+            c, s = math.cos(yaw), math.sin(yaw)
+            lean_pitch = math.atan((c * ax + s * ay) / GRAVITY_MPS2) * cfg.tilt_gain  # acceleration in the base frame
+            lean_roll = -math.atan((c * ay - s * ax) / GRAVITY_MPS2) * cfg.tilt_gain
             alpha = 1.0 - math.exp(-dt / cfg.tilt_time_constant_s)
-            self._tilt = self._tilt + alpha * (lean - self._tilt)
+            pitch, roll = self._tilt.tolist()
+            self._tilt = np.array([pitch + alpha * (lean_pitch - pitch), roll + alpha * (lean_roll - roll)])
 
     def _advance_height(self, ref: BaseReference, dt: float) -> None:
         """Critically damped filter of the pelvis height towards the walking height (exact for a held target)."""
@@ -498,20 +508,26 @@ class GaitGenerator:
         one behind), with the hips where the pendulum's CoM will be then (c + c_dot t) [m]."""
         omega = self._omega()
         remaining = max(self._t0 + self._T_ds + self._T_ss - self._t, 0.0)
-        c_dot = omega * (self._lipm.xi - self._lipm.c)
-        R = rot_z(ref.yaw_rad)
-        p_pelvis = self._lipm.c + c_dot * remaining - (R @ self._p_pelvis_com)[:2] + self._com_correction
+        (c0, c1), (x0, x1) = self._lipm.c.tolist(), self._lipm.xi.tolist()
+        c, s = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
+        mx, my, _ = self._p_pelvis_com_f
+        px = c0 + omega * (x0 - c0) * remaining - (c * mx - s * my) + float(self._com_correction[0])
+        py = c1 + omega * (x1 - c1) * remaining - (s * mx + c * my) + float(self._com_correction[1])
         margin = self.config.walking_reach_margin_m
         heights = []
         for side, foot in ((self._swing, self._target), (other_side(self._swing), self._feet[other_side(self._swing)])):
-            d = p_pelvis + (R @ self._p_pelvis_hip[side])[:2] - foot.p_xy
-            heights.append(self.pelvis_height_cap_m(float(np.linalg.norm(d)) + margin) + 0.0)
+            hx, hy, _ = self._p_pelvis_hip_f[side]
+            dx = px + (c * hx - s * hy) - float(foot.p_xy[0])
+            dy = py + (s * hx + c * hy) - float(foot.p_xy[1])
+            heights.append(self.pelvis_height_cap_m(math.sqrt(dx * dx + dy * dy) + margin) + 0.0)
         return min(heights)
 
     def _correct_com(self, T_world_pelvis: np.ndarray) -> None:
         """Shift the pelvis by the gap between the pendulum's CoM and the whole-body CoM (racket included) of this
         step's configuration; the next step's pelvis uses it (a one-step lag of a slowly varying shift)."""
-        q_pin = self.kin.to_pinocchio_q(self.apply_legs(self._q_body, self._q_legs))
+        q_pin = self._q_pin_com
+        q_pin[self._iq_body] = self._q_body  # both checked finite (update, LegIk.solve)
+        q_pin[self._iq_legs] = self._q_legs
         c_pelvis = np.asarray(pin.centerOfMass(self._wb_model, self._wb_data, q_pin))
         c_world = T_world_pelvis[:3, :3] @ c_pelvis + T_world_pelvis[:3, 3]
         dt = self._t - self._t_correction
@@ -563,28 +579,36 @@ class GaitGenerator:
         self._zmp_deviation = self._zmp_deviation + alpha * (dev - self._zmp_deviation)
 
     # --- pelvis and feet ----------------------------------------------------------------------------
-    def _pelvis_pose(self, ref: BaseReference, phase: float) -> np.ndarray:
+    def _pelvis_pose(self, ref: BaseReference, phase: float, feet: dict[Side, np.ndarray] | None = None) -> np.ndarray:
         """Pelvis on the pendulum's CoM (corrected so the whole-body CoM lands there), leaning into its acceleration,
-        at the filtered walking height unless a leg could not reach its foot from there."""
+        at the filtered walking height unless a leg could not reach its foot from there. ``feet``: this step's
+        ``_foot_poses(phase)`` when the caller has them."""
         pitch, roll = self._tilt
         R = rot_z(ref.yaw_rad) @ rot_y(pitch) @ rot_x(roll)
-        p_xy = self._lipm.c - (R @ self._p_pelvis_com)[:2] + self._com_correction
-        feet = self._foot_poses(phase)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        cx, cy, cz = self._p_pelvis_com_f
+        px = float(self._lipm.c[0]) - (r00 * cx + r01 * cy + r02 * cz) + float(self._com_correction[0])
+        py = float(self._lipm.c[1]) - (r10 * cx + r11 * cy + r12 * cz) + float(self._com_correction[1])
+        if feet is None:
+            feet = self._foot_poses(phase)
         # A leg reaches at most leg_extension_max of its length; the swing leg's bound is relaxed by up to
         # swing_knee_slack_m in mid-swing. A soft minimum (scale 1 cm, below the true minimum) keeps the height smooth.
         reach = self.config.leg_extension_max * self.leg_length_m
         terms = [self._z + self._corr_z]
+        lifted = self._lifted(self._t)
         for side in SIDES:
-            p_hip = R @ self._p_pelvis_hip[side]
-            d_xy = p_xy + p_hip[:2] - feet[side][:2, 3]
-            h = self.foot.sole_depth_m - p_hip[2] + math.sqrt(max(reach * reach - float(d_xy @ d_xy), 0.0))
-            if self._lifted(self._t) and side == self._swing:
+            hx, hy, hz = self._p_pelvis_hip_f[side]
+            foot = feet[side]
+            dx = px + (r00 * hx + r01 * hy + r02 * hz) - float(foot[0, 3])
+            dy = py + (r10 * hx + r11 * hy + r12 * hz) - float(foot[1, 3])
+            h = self.foot.sole_depth_m - (r20 * hx + r21 * hy + r22 * hz) + math.sqrt(max(reach * reach - (dx * dx + dy * dy), 0.0))
+            if lifted and side == self._swing:
                 h += self.config.swing_knee_slack_m * 4.0 * min(phase, 1.0 - phase) ** 2
             terms.append(h)
         k = 0.01
         m = min(terms)
         z = m - k * math.log(sum(math.exp(-(t - m) / k) for t in terms))
-        return make_transform(R, np.array([p_xy[0], p_xy[1], z]))
+        return make_transform(R, np.array([px, py, z]))
 
     def _lift_swing_foot(self, T_world_pelvis: np.ndarray, feet: dict[Side, np.ndarray]) -> None:
         """Raise the swing foot above its profile where the pelvis is too high for the leg to reach it lower."""
