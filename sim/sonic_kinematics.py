@@ -12,6 +12,8 @@ world pelvis pose is given.
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -19,6 +21,11 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+
+try:  # the LAPACK gufunc np.linalg.solve calls (the same gesv) without its Python overhead
+    from numpy.linalg._umath_linalg import solve1 as _solve
+except ImportError:  # pragma: no cover - numpy without the private module
+    _solve = np.linalg.solve
 
 # SONIC's VR 3-point targets: (parent body, offset in its frame [m]) (SONIC's deploy; docs/SONIC_INTERFACE.md).
 SONIC_VR_FRAMES: MappingProxyType[str, tuple[str, tuple[float, float, float]]] = MappingProxyType({
@@ -156,24 +163,35 @@ class SimG1Kinematics:
         fid = self.model.getFrameId(frame)
         q = np.clip(np.asarray(q_init, dtype=float), self.q_lower, self.q_upper)
         w = np.array([1.0, 1.0, 1.0] + [settings.rotation_weight] * 3)
+        w_rows = w[:, None]
+        damping = settings.damping**2 * np.eye(6)
         cols = self._idx_v[joints]
+        lo, hi = self.q_lower[joints], self.q_upper[joints]
+        q_pin = self.to_pinocchio_q(q)  # validated once; then only ``joints`` change, written in place
+        iq = self._idx_q[joints]
+        model, data, lwa = self.model, self.data, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         best = None
         for it in range(settings.max_iterations + 1):
-            J = self._jacobian(self.to_pinocchio_q(q), fid)
-            cur = self.data.oMf[fid]
+            pin.computeJointJacobians(model, data, q_pin)
+            cur = pin.updateFramePlacement(model, data, fid)  # the one frame this IK reads
+            J = pin.getFrameJacobian(model, data, fid, lwa)
             e_pos = T_pelvis_target[:3, 3] - cur.translation
             e_rot = pin.log3(T_pelvis_target[:3, :3] @ cur.rotation.T)
-            pe, re = float(np.linalg.norm(e_pos)), float(np.linalg.norm(e_rot))
+            pe, re = math.sqrt(e_pos.dot(e_pos)), math.sqrt(e_rot.dot(e_rot))  # np.linalg.norm's arithmetic
             cost = pe + settings.rotation_weight * re
             if best is None or cost < best[0]:
                 best = (cost, q.copy(), pe, re)
             if (pe < settings.position_tolerance_m and re < settings.rotation_tolerance_rad) or it == settings.max_iterations:
                 break
-            A = w[:, None] * J[:, cols]
-            dq = A.T @ np.linalg.solve(A @ A.T + settings.damping**2 * np.eye(6), w * np.concatenate([e_pos, e_rot]))
-            step = float(np.max(np.abs(dq)))
+            A = w_rows * J[:, cols]
+            dq = A.T @ _solve(A @ A.T + damping, w * np.concatenate([e_pos, e_rot]))
+            step = max(abs(x) for x in dq.tolist())
             if step > settings.max_step_rad:
                 dq *= settings.max_step_rad / step
-            q[joints] = np.clip(q[joints] + dq, self.q_lower[joints], self.q_upper[joints])
+            q_joints = np.minimum(np.maximum(q[joints] + dq, lo), hi)
+            if not np.isfinite(q_joints).all():
+                raise SimKinematicsError(f"IK of {frame!r} diverged to non-finite joints")
+            q[joints] = q_joints
+            q_pin[iq] = q_joints
         _, q_best, pe, re = best
         return ArmIkResult(q_best, pe, re)
