@@ -250,6 +250,8 @@ class FeasibilityMonitor:
         self.data = self.model.createData()
         self.mass_kg = float(pin.computeTotalMass(self.model))
         self._hull_key: bytes | None = None
+        self._zeros_v = np.zeros(self.model.nv)
+        self._zeros_v.flags.writeable = False
         self._hull = np.zeros((0, 2))
         self.reset()
 
@@ -292,8 +294,7 @@ class FeasibilityMonitor:
         if self._t_prev is not None and t_s <= self._t_prev:
             raise FeasibilityError(f"time must increase: got {t_s} after {self._t_prev}")
         q = pinocchio_configuration(self.kin, T, np.asarray(q_joints, dtype=float))
-        v = np.zeros(self.model.nv)
-        a = np.zeros(self.model.nv)
+        v = a = self._zeros_v  # read only below
         if self._q_prev is not None:
             dt = t_s - self._t_prev
             v = pin.difference(self.model, self._q_prev, q) / dt

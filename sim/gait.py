@@ -313,6 +313,7 @@ class GaitGenerator:
         self.dcm_bound_hits = 0  # steps where the DCM error had to be bounded (see LipmState.bound_error)
         self._footholds: tuple[tuple[Side, np.ndarray], ...] = ()
         self._hull_key: tuple | None = None  # the planted feet of the cached support polygon (_support_hull)
+        self._planted_pose: dict[Side, tuple[FootState, np.ndarray]] = {}  # (foot, its ankle pose) per side
         for _ in range(5):
             feet = self._foot_poses(0.0)
             T_pelvis = self._pelvis_pose(base_ref, 0.0, feet)
@@ -411,10 +412,11 @@ class GaitGenerator:
         """The planted soles' convex hull and that hull shrunk by ``zmp_inner_margin_m``. A planted foot does not
         move until it lifts, so both are recomputed only when the planted feet change (touchdown, lift-off)."""
         lifted = self._lifted(t_s)
-        key = tuple((s, float(self._feet[s].p_xy[0]), float(self._feet[s].p_xy[1]), float(self._feet[s].yaw))
-                    for s in SIDES if not (lifted and s == self._swing))  # fmt: skip
-        if key != self._hull_key:
-            planted = [foot_pose(self._feet[s[0]], self.foot.sole_depth_m) for s in key]
+        # The FootStates themselves (replaced at touchdown, never changed; the cache holds them, so no id is reused).
+        key = tuple((s, self._feet[s]) for s in SIDES if not (lifted and s == self._swing))
+        cached = self._hull_key
+        if cached is None or len(cached) != len(key) or any(a[0] != b[0] or a[1] is not b[1] for a, b in zip(cached, key)):
+            planted = [foot_pose(foot, self.foot.sole_depth_m) for _, foot in key]
             pts = np.concatenate([self.foot.contact_points_world(T) for T in planted])
             hull = convex_hull(pts[:, :2])
             shrunk = shrink_polygon(hull, self.config.zmp_inner_margin_m) if len(hull) >= 3 else hull
@@ -532,13 +534,17 @@ class GaitGenerator:
         c_world = T_world_pelvis[:3, :3] @ c_pelvis + T_world_pelvis[:3, 3]
         dt = self._t - self._t_correction
         self._t_correction = self._t
-        needed = self._com_correction + (self._lipm.c - c_world[:2])  # puts the whole-body CoM on the pendulum's
         tc = self.config.com_slow_time_constant_s
         alpha = 1.0 if dt <= 0.0 else 1.0 - math.exp(-dt / tc)
-        self._corr_slow = self._corr_slow + alpha * (needed - self._corr_slow)
-        correction = self._corr_slow + self.config.swing_compensation * (needed - self._corr_slow)
-        n = float(np.linalg.norm(correction))
-        self._com_correction = correction if n < 0.1 else correction * (0.1 / n)
+        k = self.config.swing_compensation
+        (c0, c1), (k0, k1), (s0, s1) = self._lipm.c.tolist(), self._com_correction.tolist(), self._corr_slow.tolist()
+        n0 = k0 + (c0 - float(c_world[0]))  # puts the whole-body CoM on the pendulum's
+        n1 = k1 + (c1 - float(c_world[1]))
+        s0, s1 = s0 + alpha * (n0 - s0), s1 + alpha * (n1 - s1)
+        self._corr_slow = np.array([s0, s1])
+        r0, r1 = s0 + k * (n0 - s0), s1 + k * (n1 - s1)
+        n = math.sqrt(r0 * r0 + r1 * r1)
+        self._com_correction = np.array([r0, r1]) if n < 0.1 else np.array([r0 * (0.1 / n), r1 * (0.1 / n)])
         self._com_z = float(c_world[2])
         # Vertically the pendulum holds the CoM height: the pelvis counters the fast part (the swing leg lifting and
         # lowering) in full; a vertical pelvis motion adds no moment about the CoM.
@@ -546,7 +552,7 @@ class GaitGenerator:
         if math.isnan(self._cz_slow):
             self._cz_slow = cz_rel
         self._cz_slow = self._cz_slow + alpha * (cz_rel - self._cz_slow)
-        self._corr_z = float(np.clip(self._cz_slow - cz_rel, -0.03, 0.03))
+        self._corr_z = min(max(self._cz_slow - cz_rel, -0.03), 0.03)
         if self.config.zmp_feedback:
             self._measure_zmp_deviation(T_world_pelvis)
 
@@ -621,20 +627,29 @@ class GaitGenerator:
         foot[2, 3] = max(foot[2, 3], p_hip[2] - math.sqrt(max(reach * reach - float(d_xy @ d_xy), 0.0)))
 
     def _foot_poses(self, phase: float) -> dict[Side, np.ndarray]:
+        """Ankle poses (4, 4) of both feet (fresh arrays): the swing foot on its path, a planted foot where it is (its
+        pose is computed once per foothold and copied)."""
         poses = {}
+        lifted = self._stepping and self._lifted(self._t)
         for side in SIDES:
-            if self._stepping and side == self._swing and self._lifted(self._t):
+            if lifted and side == self._swing:
                 poses[side] = swing_foot_pose(self._lift, self._target, phase, self.foot.sole_depth_m, self.config.swing_height_m)
             else:
-                poses[side] = foot_pose(self._feet[side], self.foot.sole_depth_m)
+                foot = self._feet[side]
+                cached = self._planted_pose.get(side)
+                if cached is None or cached[0] is not foot:  # FootStates are replaced, never changed, at touchdown
+                    cached = (foot, foot_pose(foot, self.foot.sole_depth_m))
+                    self._planted_pose[side] = cached
+                poses[side] = cached[1].copy()
         return poses
 
     @staticmethod
     def _check_ref(ref: BaseReference) -> tuple[np.ndarray, float]:
         p = np.asarray(ref.p_world_xy, dtype=float).reshape(-1)
         v = np.asarray(ref.v_world_xy, dtype=float).reshape(-1)
-        vals = [ref.yaw_rad, ref.height_m, ref.yaw_rate_radps]
-        if p.shape != (2,) or v.shape != (2,) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and np.all(np.isfinite(vals))):
+        if p.shape != (2,) or v.shape != (2,) or not all(
+            math.isfinite(x) for x in (p[0], p[1], v[0], v[1], ref.yaw_rad, ref.height_m, ref.yaw_rate_radps)
+        ):
             raise GaitError(f"base reference must be finite with 2-vectors for position and velocity, got {ref!r}")
         if not 0.2 <= ref.height_m <= 1.0:
             raise GaitError(f"base reference height {ref.height_m} m is outside [0.2, 1.0] m")

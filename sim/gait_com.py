@@ -95,25 +95,31 @@ class LipmState:
         With the ZMP clipped at the support's edge the DCM diverges exponentially; a walking robot would take a
         recovery step, which this gait's base-driven footsteps do not plan. The bound keeps the pattern finite; the
         jump it makes shows in the whole-body ZMP, and sim/feasibility.py judges it (a fall)."""
-        e = self.xi - np.asarray(xi_ref, float)
-        n = float(np.linalg.norm(e))
+        (x0, x1), (r0, r1) = self.xi.tolist(), (float(xi_ref[0]), float(xi_ref[1]))
+        e0, e1 = x0 - r0, x1 - r1
+        n = math.sqrt(e0 * e0 + e1 * e1)  # np.linalg.norm's arithmetic
         if n <= max_error_m:
             return False
-        shift = e * (max_error_m / n - 1.0)
-        self.xi = self.xi + shift
-        self.c = self.c + shift
+        f = max_error_m / n - 1.0
+        (c0, c1) = self.c.tolist()
+        self.xi = np.array([x0 + e0 * f, x1 + e1 * f])
+        self.c = np.array([c0 + e0 * f, c1 + e1 * f])
         return True
 
     def advance(self, p: np.ndarray, omega: float, dt_s: float) -> None:
-        """Integrate the pendulum exactly over ``dt_s`` [s] with the ZMP held at ``p``."""
-        self.p = np.asarray(p, dtype=float).copy()
+        """Integrate the pendulum exactly over ``dt_s`` [s] with the ZMP held at ``p`` (two floats per axis: this
+        runs at every gait step)."""
+        p0, p1 = float(p[0]), float(p[1])
+        self.p = np.array([p0, p1])
         if dt_s <= 0.0:
             return
-        w0 = self.xi - self.p
-        u0 = self.c - self.p
+        (x0, x1), (c0, c1) = self.xi.tolist(), self.c.tolist()
+        w0, w1 = x0 - p0, x1 - p1
+        u0, u1 = c0 - p0, c1 - p1
         e = math.exp(omega * dt_s)
-        self.xi = self.p + e * w0
-        self.c = self.p + u0 / e + w0 * (0.5 * (e - 1.0 / e))
+        h = 0.5 * (e - 1.0 / e)
+        self.xi = np.array([p0 + e * w0, p1 + e * w1])
+        self.c = np.array([p0 + u0 / e + w0 * h, p1 + u1 / e + w1 * h])
 
     def acceleration(self, omega: float) -> np.ndarray:
         """CoM acceleration (2,) [m/s^2]: omega^2 (c - p)."""

@@ -34,7 +34,7 @@ import numpy as np
 from pipeline.frames import invert_transform, make_transform, matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, so3_log
 from pipeline.kinematics.g1 import G1Kinematics, IkConfig
 from pipeline.sonic.protocol import PlannerMessage
-from sim.executor import ExecutorConfig, WholeBodyExecutor
+from sim.executor import ExecutorConfig, WholeBodyExecutor, contiguous
 from sim.feasibility import FeasibilityConfig, FeasibilityMonitor, FeasibilityState
 from sim.gait import LEG_JOINT_NAMES, BaseReference, GaitConfig, GaitGenerator, GaitState
 from sim.sonic_kinematics import REACH_SEED_POSTURE, ArmIkSettings, SimG1Kinematics
@@ -113,6 +113,9 @@ class SonicExecutor(WholeBodyExecutor):
         self._ik_left = np.array([sk.joint_index(f"left_{j}_joint") for j in _ARM])
         self._ik_waist = np.array([sk.joint_index(f"waist_{j}_joint") for j in ("yaw", "roll", "pitch")])
         self._leg_q = np.array([world.joint_names.index(n) for n in LEG_JOINT_NAMES])
+        self._leg_qpos_ix = contiguous(world.joint_qadr[self._leg_q])  # slices where contiguous (Unitree's MJCF)
+        self._leg_qvel_ix = contiguous(world.joint_dadr[self._leg_q])
+        self._q_ix = contiguous(world.joint_qadr)
         self.gait_state: GaitState | None = None
         self.feasibility_state: FeasibilityState | None = None
         self._gait_reset_pending = True
@@ -232,7 +235,7 @@ class SonicExecutor(WholeBodyExecutor):
             self._monitor_count = 0
             st = self.gait_state
             was_fallen = self.monitor.fell
-            self.feasibility_state = self.monitor.update(st.t_s, st.T_world_pelvis, world.joint_q(), st.planted_feet())
+            self.feasibility_state = self.monitor.update(st.t_s, st.T_world_pelvis, world.data.qpos[self._q_ix], st.planted_feet())
             if self.monitor.fell and not was_fallen:
                 log.warning("fall at t = %.3f s: the ZMP left the support polygon for %.3f s", t,
                             self.feasibility_state.outside_s)  # fmt: skip
@@ -243,7 +246,7 @@ class SonicExecutor(WholeBodyExecutor):
         ref = BaseReference(p_world_xy=np.array(self._p_xy, dtype=float), yaw_rad=float(self._yaw),
                             height_m=float(self._height), v_world_xy=np.array(self._v_xy, dtype=float),
                             yaw_rate_radps=float(self._yaw_rate))  # fmt: skip
-        q_now = world.joint_q()
+        q_now = world.data.qpos[self._q_ix]  # a view: the gait copies it
         if self._gait_reset_pending:
             self.gait.reset(ref, t)
             self._gait_reset_pending = False
@@ -260,8 +263,8 @@ class SonicExecutor(WholeBodyExecutor):
         self._prev_pose = (t, T.copy(), st.q_legs.copy())
         self.gait_state = st
         world.set_base_state(T[:3, 3], matrix_to_quat_wxyz(T[:3, :3]), v, omega_body)
-        world.data.qpos[world.joint_qadr[self._leg_q]] = st.q_legs
-        world.data.qvel[world.joint_dadr[self._leg_q]] = dq_legs
+        world.data.qpos[self._leg_qpos_ix] = st.q_legs
+        world.data.qvel[self._leg_qvel_ix] = dq_legs
 
     def g1_debug_state(self) -> dict:
         """The ideal's g1_debug map, with ``base_trans_target`` / ``base_quat_target`` the planner's reference."""
