@@ -177,6 +177,11 @@ class WholeBodyExecutor:
         self._left = np.array([self.kin.joint_index(n) for n in arm_joint_names("left")])
         self._waist = np.array([self.kin.joint_index(n) for n in WAIST_JOINT_NAMES])
         self._legs = np.array([i for i, n in enumerate(world.joint_names) if "hip" in n or "knee" in n or "ankle" in n])
+        leg_names = [world.joint_names[i] for i in self._legs]
+        self._squat_pattern = np.array([-1.0 if "hip_pitch" in n or "ankle_pitch" in n else (2.0 if "knee" in n else 0.0)
+                                        for n in leg_names])  # fmt: skip
+        self._legs_qpos_ix = contiguous(world.joint_qadr[self._legs])
+        self._legs_qvel_ix = contiguous(world.joint_dadr[self._legs])
         self._q_contact_seed = self.kin.q_from_named(CONTACT_ARM_POSTURE)[self._right]
         self._pending: deque[tuple[float, PlannerMessage]] = deque()
         self.reset()
@@ -275,25 +280,30 @@ class WholeBodyExecutor:
         return ctrl
 
     def _advance_base(self, dt: float) -> None:
+        """The stand-in's base: velocity towards the command at a bounded acceleration, heading rate and height rate
+        clipped (scalar math: this runs at every physics step)."""
         cfg, msg = self.config, self.active
-        v_des = np.zeros(2) if msg is None else planar_velocity_command(msg)
-        dv = v_des - self._v_xy
-        n = float(np.linalg.norm(dv))
+        v_des = (0.0, 0.0) if msg is None else planar_velocity_command(msg)
+        vx, vy = float(self._v_xy[0]), float(self._v_xy[1])
+        dvx, dvy = float(v_des[0]) - vx, float(v_des[1]) - vy
+        n = math.sqrt(dvx * dvx + dvy * dvy)
         if n > cfg.max_accel_mps2 * dt:
-            dv *= cfg.max_accel_mps2 * dt / n
-        v_new = self._v_xy + dv
-        self._p_xy = self._p_xy + 0.5 * (self._v_xy + v_new) * dt
-        self._v_xy = v_new
-        if msg is not None and np.all(np.isfinite(msg.facing[:2])) and np.linalg.norm(msg.facing[:2]) > 1e-6:
-            err = wrap_angle(math.atan2(msg.facing[1], msg.facing[0]) - self._yaw)
-            rate = float(np.clip(err / max(dt, 1e-9), -cfg.max_yaw_rate_radps, cfg.max_yaw_rate_radps))
+            f = cfg.max_accel_mps2 * dt / n
+            dvx, dvy = dvx * f, dvy * f
+        nx, ny = vx + dvx, vy + dvy
+        self._p_xy = np.array([float(self._p_xy[0]) + 0.5 * (vx + nx) * dt, float(self._p_xy[1]) + 0.5 * (vy + ny) * dt])
+        self._v_xy = np.array([nx, ny])
+        fx, fy = (math.nan, math.nan) if msg is None else (float(msg.facing[0]), float(msg.facing[1]))
+        if msg is not None and math.isfinite(fx) and math.isfinite(fy) and math.sqrt(fx * fx + fy * fy) > 1e-6:
+            err = wrap_angle(math.atan2(fy, fx) - self._yaw)
+            rate = min(max(err / max(dt, 1e-9), -cfg.max_yaw_rate_radps), cfg.max_yaw_rate_radps)
         else:
             rate = 0.0
         self._yaw_rate = rate
         self._yaw = wrap_angle(self._yaw + rate * dt)
-        h_des = SONIC_DEFAULT_HEIGHT_M if msg is None or msg.height < 0 or not np.isfinite(msg.height) else float(msg.height)
-        h_des = float(np.clip(h_des, cfg.min_height_m, MODEL_STANDING_HEIGHT_M))
-        vz = float(np.clip((h_des - self._height) / max(dt, 1e-9), -cfg.height_rate_mps, cfg.height_rate_mps))
+        h_des = SONIC_DEFAULT_HEIGHT_M if msg is None or msg.height < 0 or not math.isfinite(msg.height) else float(msg.height)
+        h_des = min(max(h_des, cfg.min_height_m), MODEL_STANDING_HEIGHT_M)
+        vz = min(max((h_des - self._height) / max(dt, 1e-9), -cfg.height_rate_mps), cfg.height_rate_mps)
         self._vz = vz
         self._height += vz * dt
 
@@ -304,13 +314,9 @@ class WholeBodyExecutor:
         # Symmetric squat: hip pitch -a, knee 2a, ankle pitch -a lowers the pelvis by 2 L (1 - cos a).
         drop = MODEL_STANDING_HEIGHT_M - self._height
         L = 0.5 * (self.config.thigh_length_m + self.config.shank_length_m)
-        a = math.acos(float(np.clip(1.0 - drop / (2.0 * L), -1.0, 1.0)))
-        q_legs = np.zeros(len(self._legs))
-        for k, i in enumerate(self._legs):
-            name = world.joint_names[i]
-            q_legs[k] = -a if "hip_pitch" in name or "ankle_pitch" in name else (2 * a if "knee" in name else 0.0)
-        world.data.qpos[world.joint_qadr[self._legs]] = q_legs
-        world.data.qvel[world.joint_dadr[self._legs]] = 0.0
+        a = math.acos(min(max(1.0 - drop / (2.0 * L), -1.0), 1.0))
+        world.data.qpos[self._legs_qpos_ix] = self._squat_pattern * a  # -a, 2a or 0 per joint (a >= 0)
+        world.data.qvel[self._legs_qvel_ix] = 0.0
 
     def _solve_upper_body(self) -> np.ndarray:
         """IK for the three VR points of the active message (ready posture when there is none)."""

@@ -13,7 +13,6 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from pipeline.frames import invert_transform
 
 Side = Literal["left", "right"]
 SIDES: tuple[Side, Side] = ("left", "right")
@@ -85,11 +84,9 @@ class LegIk:
     def solve(self, T_world_pelvis: np.ndarray, feet: dict[Side, np.ndarray], q_legs_init: np.ndarray) -> tuple[np.ndarray, float]:
         """Leg joints (12,) putting both ankle-roll links at ``feet`` (world (4, 4) poses), and the worst remaining
         error (position + 0.1 m/rad x rotation) [m]."""
-        T_pelvis_world = invert_transform(T_world_pelvis)
-        targets = []
-        for s in SIDES:
-            T = T_pelvis_world @ feet[s]
-            targets.append((T[:3, 3].copy(), T[:3, :3].copy()))
+        R_T = np.asarray(T_world_pelvis, dtype=float)[:3, :3].T  # pelvis-frame targets: R^T (p_foot - p), R^T R_foot
+        p_pelvis = T_world_pelvis[:3, 3]
+        targets = [(R_T @ (feet[s][:3, 3] - p_pelvis), R_T @ feet[s][:3, :3]) for s in SIDES]
         q = np.array(q_legs_init, dtype=float, copy=True).reshape(-1)
         if q.shape != (12,) or not np.all(np.isfinite(q)):
             raise LegIkError(f"q_legs_init must be 12 finite leg joints, got shape {q.shape}")
@@ -99,6 +96,7 @@ class LegIk:
         errors = [0.0, 0.0]
         converged = False
         e = np.empty(6)
+        aug = np.empty((6, 7))  # [W J | W e]: one product gives the normal matrix and the right-hand side
         dq = np.zeros(12)  # this iteration's steps of both legs (zero for a leg that has converged)
         for _ in range(self.max_iterations):
             pin.computeJointJacobians(model, data, q)
@@ -114,11 +112,12 @@ class LegIk:
                 if err < tol:
                     continue
                 done = False
-                Jw = w_rows * pin.getFrameJacobian(model, data, fids[k], lwa)[:, 6 * k : 6 * k + 6]
-                JwT = Jw.T
+                np.multiply(w_rows, pin.getFrameJacobian(model, data, fids[k], lwa)[:, 6 * k : 6 * k + 6], out=aug[:, :6])
                 e[:3] = e_pos
                 e[3:] = e_rot
-                d = _solve(JwT @ Jw + damping, JwT @ (_IK_WEIGHTS * e))
+                np.multiply(_IK_WEIGHTS, e, out=aug[:, 6])
+                normal = aug[:, :6].T @ aug
+                d = _solve(normal[:, :6] + damping, normal[:, 6])
                 step = max(abs(x) for x in d.tolist())
                 if step > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
                     d *= 0.3 / step
