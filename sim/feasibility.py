@@ -155,11 +155,14 @@ def zmp_from_centroidal(p_com: np.ndarray, a_com: np.ndarray, dL_com: np.ndarray
                         gravity_mps2: float = GRAVITY_MPS2) -> np.ndarray:  # fmt: skip
     """ZMP on the ground z = 0 (2,) [m] from the CoM (3,) [m], its acceleration (3,) [m/s^2] and the rate of
     angular momentum about the CoM (3,) [N m]; see the module docstring for the derivation."""
-    fz = mass_kg * (a_com[2] + gravity_mps2)
+    cx, cy, cz = (float(x) for x in p_com[:3])  # floats: numpy scalars cost more than the arithmetic
+    ax, ay, az = (float(x) for x in a_com[:3])
+    lx, ly = float(dL_com[0]), float(dL_com[1])
+    fz = mass_kg * (az + gravity_mps2)
     if fz <= 1e-6 * mass_kg:
         return np.array([math.nan, math.nan])  # no ground reaction: the robot would be airborne
-    px = p_com[0] - (p_com[2] * mass_kg * a_com[0] + dL_com[1]) / fz
-    py = p_com[1] - (p_com[2] * mass_kg * a_com[1] - dL_com[0]) / fz
+    px = cx - (cz * mass_kg * ax + ly) / fz
+    py = cy - (cz * mass_kg * ay - lx) / fz
     return np.array([px, py])
 
 

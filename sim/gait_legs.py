@@ -86,7 +86,7 @@ class LegIk:
         error (position + 0.1 m/rad x rotation) [m]."""
         R_T = np.asarray(T_world_pelvis, dtype=float)[:3, :3].T  # pelvis-frame targets: R^T (p_foot - p), R^T R_foot
         p_pelvis = T_world_pelvis[:3, 3]
-        targets = [(R_T @ (feet[s][:3, 3] - p_pelvis), R_T @ feet[s][:3, :3]) for s in SIDES]
+        targets = [(R_T.dot(feet[s][:3, 3] - p_pelvis), R_T.dot(feet[s][:3, :3])) for s in SIDES]
         q = np.array(q_legs_init, dtype=float, copy=True).reshape(-1)
         if q.shape != (12,) or not np.all(np.isfinite(q)):
             raise LegIkError(f"q_legs_init must be 12 finite leg joints, got shape {q.shape}")
@@ -106,7 +106,7 @@ class LegIk:
                 current = pin.updateFramePlacement(model, data, fids[k])
                 p_t, R_t = targets[k]
                 e_pos = p_t - current.translation
-                e_rot = pin.log3(R_t @ current.rotation.T)
+                e_rot = pin.log3(R_t.dot(current.rotation.T))
                 err = math.sqrt(e_pos.dot(e_pos)) + 0.1 * math.sqrt(e_rot.dot(e_rot))  # np.linalg.norm's arithmetic
                 errors[k] = err
                 if err < tol:
@@ -116,7 +116,7 @@ class LegIk:
                 e[:3] = e_pos
                 e[3:] = e_rot
                 np.multiply(_IK_WEIGHTS, e, out=aug[:, 6])
-                normal = aug[:, :6].T @ aug
+                normal = aug[:, :6].T.dot(aug)
                 d = _solve(normal[:, :6] + damping, normal[:, 6])
                 step = max(abs(x) for x in d.tolist())
                 if step > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
@@ -134,7 +134,7 @@ class LegIk:
                 current = pin.updateFramePlacement(model, data, self._leg_fid[k])
                 p_t, R_t = targets[k]
                 e_pos = p_t - current.translation
-                e_rot = pin.log3(R_t @ current.rotation.T)
+                e_rot = pin.log3(R_t.dot(current.rotation.T))
                 errors[k] = math.sqrt(e_pos.dot(e_pos)) + 0.1 * math.sqrt(e_rot.dot(e_rot))
         if not np.isfinite(q).all():
             raise LegIkError("leg IK diverged to non-finite joints")

@@ -316,7 +316,7 @@ class SonicBase:
         t1 = t_s + dt_s
         v_ref = self.motion.velocity(t1)
         rate_ref = self.motion.yaw_rate(t1)
-        self.p_ref_xy = self.p_ref_xy + np.array(v_ref) * dt_s
+        self.p_ref_xy = np.array([float(self.p_ref_xy[0]) + v_ref[0] * dt_s, float(self.p_ref_xy[1]) + v_ref[1] * dt_s])
         self.yaw_ref_rad = self.yaw_ref_rad + rate_ref * dt_s
         self._advance_realised(v_ref, rate_ref, dt_s)
         # Pelvis height: a critically damped spring towards the mode's height.

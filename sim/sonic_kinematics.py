@@ -176,7 +176,7 @@ class SimG1Kinematics:
             cur = pin.updateFramePlacement(model, data, fid)  # the one frame this IK reads
             J = pin.getFrameJacobian(model, data, fid, lwa)
             e_pos = T_pelvis_target[:3, 3] - cur.translation
-            e_rot = pin.log3(T_pelvis_target[:3, :3] @ cur.rotation.T)
+            e_rot = pin.log3(T_pelvis_target[:3, :3].dot(cur.rotation.T))
             pe, re = math.sqrt(e_pos.dot(e_pos)), math.sqrt(e_rot.dot(e_rot))  # np.linalg.norm's arithmetic
             cost = pe + settings.rotation_weight * re
             if best is None or cost < best[0]:
@@ -184,7 +184,7 @@ class SimG1Kinematics:
             if (pe < settings.position_tolerance_m and re < settings.rotation_tolerance_rad) or it == settings.max_iterations:
                 break
             A = w_rows * J[:, cols]
-            dq = A.T @ _solve(A @ A.T + damping, w * np.concatenate([e_pos, e_rot]))
+            dq = A.T.dot(_solve(A.dot(A.T) + damping, w * np.concatenate([e_pos, e_rot])))
             step = max(abs(x) for x in dq.tolist())
             if step > settings.max_step_rad:
                 dq *= settings.max_step_rad / step
