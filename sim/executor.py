@@ -329,7 +329,7 @@ class WholeBodyExecutor:
         pos = np.asarray(msg.vr_position, dtype=float).reshape(3, 3)
         quats = (np.asarray(msg.vr_orientation, dtype=float).reshape(3, 4) if msg.vr_orientation is not None
                  else np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))  # fmt: skip
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quats))):
+        if not (np.isfinite(pos).all() and np.isfinite(quats).all()):
             return self.q_target.copy()
         targets = [make_transform(quat_wxyz_to_matrix(quats[i]), pos[i]) for i in range(3)]
         return self._solve_vr_targets(targets)

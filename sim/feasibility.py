@@ -292,7 +292,7 @@ class FeasibilityMonitor:
                T_world_planted_feet: Sequence[np.ndarray]) -> FeasibilityState:  # fmt: skip
         """Add one configuration; ``T_world_planted_feet``: ankle-roll poses (4, 4) of the feet on the ground."""
         T = np.asarray(T_world_pelvis, dtype=float)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        if T.shape != (4, 4) or not np.isfinite(T).all():
             raise FeasibilityError(f"T_world_pelvis must be a finite (4, 4) transform, got shape {T.shape}")
         if self._t_prev is not None and t_s <= self._t_prev:
             raise FeasibilityError(f"time must increase: got {t_s} after {self._t_prev}")
@@ -313,7 +313,7 @@ class FeasibilityMonitor:
         c, a_com, dL = self.centroidal(q_pin, v, a)
         zmp = zmp_from_centroidal(c, a_com, dL, self.mass_kg, self.config.gravity_mps2)
         hull = self._support_polygon(T_world_planted_feet)
-        dist = math.inf if not np.all(np.isfinite(zmp)) else signed_distance_to_polygon(zmp, hull)
+        dist = math.inf if not np.isfinite(zmp).all() else signed_distance_to_polygon(zmp, hull)
         dt = 0.0 if self._t_prev is None else t_s - self._t_prev
         self._t_prev = t_s
         if dist > self.config.zmp_margin_m:

@@ -330,7 +330,7 @@ class GaitGenerator:
         p, yaw = self._check_ref(base_ref)
         if q_joints is not None:
             q = np.asarray(q_joints, dtype=float)
-            if q.shape != (29,) or not np.all(np.isfinite(q)):
+            if q.shape != (29,) or not np.isfinite(q).all():
                 raise GaitError(f"q_joints must be 29 finite joint values, got shape {q.shape}")
             self._q_body = q.copy()
         if t_s < self._t - 1e-12:
@@ -575,7 +575,7 @@ class GaitGenerator:
         dhg = self._wb_data.dhg
         mass = self.mass_kg_whole
         zmp = zmp_from_centroidal(self._wb_data.com[0], np.asarray(dhg.linear) / mass, np.asarray(dhg.angular), mass)
-        if not np.all(np.isfinite(zmp)):
+        if not np.isfinite(zmp).all():
             return
         dev = zmp - self._lipm.p
         n = float(np.linalg.norm(dev))

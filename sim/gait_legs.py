@@ -88,7 +88,7 @@ class LegIk:
         p_pelvis = T_world_pelvis[:3, 3]
         targets = [(R_T.dot(feet[s][:3, 3] - p_pelvis), R_T.dot(feet[s][:3, :3])) for s in SIDES]
         q = np.array(q_legs_init, dtype=float, copy=True).reshape(-1)
-        if q.shape != (12,) or not np.all(np.isfinite(q)):
+        if q.shape != (12,) or not np.isfinite(q).all():
             raise LegIkError(f"q_legs_init must be 12 finite leg joints, got shape {q.shape}")
         model, data, tol, lwa = self.leg_model, self.leg_data, self.tolerance_m, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         fids, damping, w_rows = self._leg_fid, self._damping, _IK_WEIGHTS[:, None]

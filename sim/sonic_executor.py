@@ -258,11 +258,11 @@ class SonicExecutor(WholeBodyExecutor):
             t0, T0, q0 = self._prev_pose
             dt = t - t0
             v = (T[:3, 3] - T0[:3, 3]) / dt
-            omega_body = so3_log(T0[:3, :3].T @ T[:3, :3]) / dt
+            omega_body = _rotation_vector(T0[:3, :3].T.dot(T[:3, :3])) / dt
             dq_legs = (st.q_legs - q0) / dt
         self._prev_pose = (t, T.copy(), st.q_legs.copy())
         self.gait_state = st
-        world.set_base_state(T[:3, 3], matrix_to_quat_wxyz(T[:3, :3]), v, omega_body)
+        world.set_base_state(T[:3, 3], np.array(_quat_wxyz(T[:3, :3])), v, omega_body)
         world.data.qpos[self._leg_qpos_ix] = st.q_legs
         world.data.qvel[self._leg_qvel_ix] = dq_legs
 
@@ -277,3 +277,35 @@ class SonicExecutor(WholeBodyExecutor):
     @property
     def base_speed_mps(self) -> float:
         return float(math.hypot(*self.base.v_xy))
+
+
+def _quat_wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
+    """pipeline.frames.matrix_to_quat_wxyz (Shepperd's method, w >= 0) on floats: the executor calls it at 500 Hz."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    tr = r00 + r11 + r22
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
+    elif r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
+    elif r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    w, x, y, z = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    return (w, x, y, z) if w >= 0 else (-w, -x, -y, -z)
+
+
+def _rotation_vector(R: np.ndarray) -> np.ndarray:
+    """pipeline.frames.so3_log on floats: axis times angle (3,) [rad] from the unit quaternion (w >= 0)."""
+    w, x, y, z = _quat_wxyz(R)
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
+    k = 2.0 * math.atan2(s, w) / s
+    return np.array([k * x, k * y, k * z])
+

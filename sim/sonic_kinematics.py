@@ -124,7 +124,7 @@ class SimG1Kinematics:
 
     def to_pinocchio_q(self, q_joints: np.ndarray) -> np.ndarray:
         q = np.asarray(q_joints, dtype=float)
-        if q.shape != (29,) or not np.all(np.isfinite(q)):
+        if q.shape != (29,) or not np.isfinite(q).all():
             raise SimKinematicsError(f"q_joints must be 29 finite values, got shape {q.shape}")
         out = self._q0.copy()
         out[self._idx_q] = q
