@@ -27,14 +27,14 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from pipeline.frames import GRAVITY_MPS2, make_transform, rot_z
+from pipeline.frames import GRAVITY_MPS2, make_transform, rot_z, wrap_angle
 from pipeline.kinematics.g1 import G1Kinematics
 from sim.feasibility import (FootGeometry, convex_hull, pinocchio_configuration, shrink_polygon, whole_body_model,
                              zmp_from_centroidal)  # fmt: skip
 from sim.gait_com import LipmState, dcm_reference_xy
 from sim.gait_footsteps import FootstepPlanner, other_side
 from sim.gait_legs import BENT_KNEE_SEED, LEG_JOINT_NAMES, SIDES, LegIk, Side, rot_x, rot_y
-from sim.gait_swing import FootState, foot_pose, minimum_jerk, swing_foot_pose
+from sim.gait_swing import FootState, foot_pose, minimum_jerk, swing_height
 
 __all__ = ["BaseReference", "FootState", "GaitConfig", "GaitError", "GaitGenerator", "GaitState", "LEG_JOINT_NAMES",
            "SIDES", "minimum_jerk"]  # fmt: skip
@@ -626,6 +626,17 @@ class GaitGenerator:
         reach = self.config.leg_extension_max * self.leg_length_m
         foot[2, 3] = max(foot[2, 3], p_hip[2] - math.sqrt(max(reach * reach - float(d_xy @ d_xy), 0.0)))
 
+    def _swing_foot_pose(self, phase: float) -> np.ndarray:
+        """sim.gait_swing.swing_foot_pose of this step's lift-off and foothold, on floats (500 Hz)."""
+        lift, target = self._lift, self._target
+        s = minimum_jerk(phase)
+        lx, ly = float(lift.p_xy[0]), float(lift.p_xy[1])
+        x, y = lx + s * (float(target.p_xy[0]) - lx), ly + s * (float(target.p_xy[1]) - ly)
+        yaw = lift.yaw + s * wrap_angle(target.yaw - lift.yaw)
+        c, sn = math.cos(yaw), math.sin(yaw)
+        z = self.foot.sole_depth_m + swing_height(phase, self.config.swing_height_m)
+        return np.array([[c, -sn, 0.0, x], [sn, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
+
     def _foot_poses(self, phase: float) -> dict[Side, np.ndarray]:
         """Ankle poses (4, 4) of both feet (fresh arrays): the swing foot on its path, a planted foot where it is (its
         pose is computed once per foothold and copied)."""
@@ -633,7 +644,7 @@ class GaitGenerator:
         lifted = self._stepping and self._lifted(self._t)
         for side in SIDES:
             if lifted and side == self._swing:
-                poses[side] = swing_foot_pose(self._lift, self._target, phase, self.foot.sole_depth_m, self.config.swing_height_m)
+                poses[side] = self._swing_foot_pose(phase)
             else:
                 foot = self._feet[side]
                 cached = self._planted_pose.get(side)
