@@ -96,31 +96,50 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1])
 
 
-def _edges(hull_xy: np.ndarray) -> list[tuple[float, float, float, float]]:
-    """(ax, ay, ex, ey) of each edge a -> b of a polygon (k, 2), as Python floats (the polygons here have <= 8
-    vertices: scalar arithmetic is several times faster than numpy's per-call overhead)."""
+_EDGE_CACHE: dict[int, tuple[np.ndarray, list]] = {}  # id -> (read-only polygon, its edges); the entry holds the array
+
+
+def _edges(hull_xy: np.ndarray) -> list[tuple[float, ...]]:
+    """(ax, ay, ex, ey, length, nx, ny, e2) of each edge a -> b of a polygon (k, 2) as Python floats: start, edge
+    vector, length, outward unit normal (right of a CCW edge) and squared length. The polygons here have <= 8
+    vertices: scalar arithmetic beats numpy's per-call overhead. A read-only polygon's edges are kept (the gait and
+    the fall monitor query their cached support polygons every step)."""
+    hit = _EDGE_CACHE.get(id(hull_xy))
+    if hit is not None and hit[0] is hull_xy:
+        return hit[1]
     pts = hull_xy.tolist()
     n = len(pts)
-    return [(pts[i][0], pts[i][1], pts[(i + 1) % n][0] - pts[i][0], pts[(i + 1) % n][1] - pts[i][1]) for i in range(n)]
+    edges = []
+    for i in range(n):
+        ax, ay = pts[i]
+        ex, ey = pts[(i + 1) % n][0] - ax, pts[(i + 1) % n][1] - ay
+        length = math.sqrt(ex * ex + ey * ey)
+        nx, ny = (ey / length, -ex / length) if length > 0.0 else (0.0, 0.0)
+        edges.append((ax, ay, ex, ey, length, nx, ny, ex * ex + ey * ey))
+    if isinstance(hull_xy, np.ndarray) and not hull_xy.flags.writeable:
+        if len(_EDGE_CACHE) >= 8:
+            _EDGE_CACHE.clear()
+        _EDGE_CACHE[id(hull_xy)] = (hull_xy, edges)
+    return edges
 
 
 def signed_distance_to_polygon(p_xy: np.ndarray, hull_xy: np.ndarray) -> float:
     """Signed distance [m] of a point to a convex CCW polygon: negative inside, positive outside."""
     px, py = float(p_xy[0]), float(p_xy[1])
+    if not (math.isfinite(px) and math.isfinite(py)):
+        return math.nan
     if len(hull_xy) < 3:
         if len(hull_xy) == 0:
             return math.inf
         return float(np.min(np.linalg.norm(hull_xy - np.array([px, py]), axis=1)))
     edges = _edges(hull_xy)
-    sides, lengths = [], []
-    for ax, ay, ex, ey in edges:
-        length = math.sqrt(ex * ex + ey * ey)
-        lengths.append(length)
-        sides.append((px - ax) * (ey / length) + (py - ay) * (-ex / length))  # along the outward normal (right of a CCW edge)
-    if max(sides) <= 0.0:
-        return max(sides)
+    inside = -math.inf
+    for ax, ay, _, _, _, nx, ny, _ in edges:
+        inside = max(inside, (px - ax) * nx + (py - ay) * ny)  # along the outward normal
+    if inside <= 0.0:
+        return inside
     best = math.inf
-    for (ax, ay, ex, ey), length in zip(edges, lengths):
+    for ax, ay, ex, ey, length, _, _, _ in edges:
         s = min(max(((px - ax) * ex + (py - ay) * ey) / (length * length), 0.0), 1.0)
         dx, dy = ax + s * ex - px, ay + s * ey - py
         best = min(best, math.sqrt(dx * dx + dy * dy))
@@ -134,8 +153,7 @@ def project_to_polygon(p_xy: np.ndarray, hull_xy: np.ndarray) -> np.ndarray:
         return p
     px, py = float(p[0]), float(p[1])
     best, closest = math.inf, (px, py)
-    for ax, ay, ex, ey in _edges(hull_xy):
-        e2 = ex * ex + ey * ey
+    for ax, ay, ex, ey, _, _, _, e2 in _edges(hull_xy):
         s = 0.0 if e2 == 0.0 else min(max(((px - ax) * ex + (py - ay) * ey) / e2, 0.0), 1.0)
         cx, cy = ax + s * ex, ay + s * ey
         d = math.sqrt((cx - px) * (cx - px) + (cy - py) * (cy - py))

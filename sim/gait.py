@@ -419,7 +419,8 @@ class GaitGenerator:
             planted = [foot_pose(foot, self.foot.sole_depth_m) for _, foot in key]
             pts = np.concatenate([self.foot.contact_points_world(T) for T in planted])
             hull = convex_hull(pts[:, :2])
-            shrunk = shrink_polygon(hull, self.config.zmp_inner_margin_m) if len(hull) >= 3 else hull
+            shrunk = shrink_polygon(hull, self.config.zmp_inner_margin_m) if len(hull) >= 3 else hull.copy()
+            hull.flags.writeable = shrunk.flags.writeable = False  # cached: queried every step (feasibility._edges)
             self._hull_key, self._hull, self._hull_shrunk = key, hull, shrunk
         return self._hull, self._hull_shrunk
 
