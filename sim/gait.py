@@ -27,13 +27,13 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from pipeline.frames import GRAVITY_MPS2, make_transform, rot_z, wrap_angle
+from pipeline.frames import GRAVITY_MPS2, rot_z, wrap_angle
 from pipeline.kinematics.g1 import G1Kinematics
 from sim.feasibility import (FootGeometry, convex_hull, pinocchio_configuration, shrink_polygon, whole_body_model,
                              zmp_from_centroidal)  # fmt: skip
 from sim.gait_com import LipmState, dcm_reference_xy
 from sim.gait_footsteps import FootstepPlanner, other_side
-from sim.gait_legs import BENT_KNEE_SEED, LEG_JOINT_NAMES, SIDES, LegIk, Side, rot_x, rot_y
+from sim.gait_legs import BENT_KNEE_SEED, LEG_JOINT_NAMES, SIDES, LegIk, Side
 from sim.gait_swing import FootState, foot_pose, minimum_jerk, swing_height
 
 __all__ = ["BaseReference", "FootState", "GaitConfig", "GaitError", "GaitGenerator", "GaitState", "LEG_JOINT_NAMES",
@@ -411,12 +411,13 @@ class GaitGenerator:
     def _support_hull(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """The planted soles' convex hull and that hull shrunk by ``zmp_inner_margin_m``. A planted foot does not
         move until it lifts, so both are recomputed only when the planted feet change (touchdown, lift-off)."""
-        lifted = self._lifted(t_s)
+        lifted_side = self._swing if self._lifted(t_s) else None
         # The FootStates themselves (replaced at touchdown, never changed; the cache holds them, so no id is reused).
-        key = tuple((s, self._feet[s]) for s in SIDES if not (lifted and s == self._swing))
+        left, right = self._feet["left"], self._feet["right"]
         cached = self._hull_key
-        if cached is None or len(cached) != len(key) or any(a[0] != b[0] or a[1] is not b[1] for a, b in zip(cached, key)):
-            planted = [foot_pose(foot, self.foot.sole_depth_m) for _, foot in key]
+        if cached is None or cached[0] != lifted_side or cached[1] is not left or cached[2] is not right:
+            key = (lifted_side, left, right)
+            planted = [foot_pose(self._feet[s], self.foot.sole_depth_m) for s in SIDES if s != lifted_side]
             pts = np.concatenate([self.foot.contact_points_world(T) for T in planted])
             hull = convex_hull(pts[:, :2])
             shrunk = shrink_polygon(hull, self.config.zmp_inner_margin_m) if len(hull) >= 3 else hull.copy()
@@ -590,9 +591,14 @@ class GaitGenerator:
         """Pelvis on the pendulum's CoM (corrected so the whole-body CoM lands there), leaning into its acceleration,
         at the filtered walking height unless a leg could not reach its foot from there. ``feet``: this step's
         ``_foot_poses(phase)`` when the caller has them."""
-        pitch, roll = self._tilt
-        R = rot_z(ref.yaw_rad) @ rot_y(pitch) @ rot_x(roll)
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        pitch, roll = self._tilt.tolist()
+        # rot_z(yaw) @ rot_y(pitch) @ rot_x(roll), multiplied out
+        cy, sy = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        cr, sr = math.cos(roll), math.sin(roll)
+        r00, r01, r02 = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+        r10, r11, r12 = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+        r20, r21, r22 = -sp, cp * sr, cp * cr
         cx, cy, cz = self._p_pelvis_com_f
         px = float(self._lipm.c[0]) - (r00 * cx + r01 * cy + r02 * cz) + float(self._com_correction[0])
         py = float(self._lipm.c[1]) - (r10 * cx + r11 * cy + r12 * cz) + float(self._com_correction[1])
@@ -615,7 +621,7 @@ class GaitGenerator:
         k = 0.01
         m = min(terms)
         z = m - k * math.log(sum(math.exp(-(t - m) / k) for t in terms))
-        return make_transform(R, np.array([px, py, z]))
+        return np.array([[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, z], [0.0, 0.0, 0.0, 1.0]])
 
     def _lift_swing_foot(self, T_world_pelvis: np.ndarray, feet: dict[Side, np.ndarray]) -> None:
         """Raise the swing foot above its profile where the pelvis is too high for the leg to reach it lower."""
