@@ -3,6 +3,7 @@ arm's tracking lag, the stepping legs in MuJoCo (stance-foot skate, head-camera 
 margin and falls over random command sequences, and the real-time factor of the executor, beside the ideal one.
 
     PYTHONPATH=. python benchmarks/executor.py --seeds 20 --sequences 100 --sequence-s 20
+    PYTHONPATH=. python benchmarks/executor.py --speed-only --repeats 3     (only the real-time factors)
 """
 from __future__ import annotations
 
@@ -74,13 +75,19 @@ def arm_lag(kind: str, freq_hz: float = 1.2, duration_s: float = 3.0) -> tuple[f
 
 def real_time_factor(kind: str, duration_s: float = 4.0) -> float:
     """Sim seconds per wall second of the executor alone (walking and sweeping the arm, 100 Hz commands)."""
+    return executor_speed(kind, duration_s)[0]
+
+
+def executor_speed(kind: str, duration_s: float = 4.0) -> tuple[float, float]:
+    """``real_time_factor``'s run: sim seconds per wall second and per second of this process's CPU time (on a shared
+    machine the CPU figure leaves out the time other jobs held the core)."""
     from sim.executor_params import make_executor
     from sim.world import SimWorld
 
     world = SimWorld()
     ex = make_executor(kind, world)
     ex.reset()
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     while world.t_s < duration_s - 1e-9:
         t = world.t_s
         wrist = [0.3 + 0.12 * math.sin(2 * math.pi * 1.2 * t), -0.25, 0.1]
@@ -89,7 +96,7 @@ def real_time_factor(kind: str, duration_s: float = 4.0) -> float:
                              vr_orientation=np.tile([1.0, 0.0, 0.0, 0.0], 3))  # fmt: skip
         ex.receive(encode_planner(msg), t)
         world.step(10, pre_step=ex.pre_step)
-    return duration_s / (time.perf_counter() - wall0)
+    return duration_s / (time.perf_counter() - wall0), duration_s / (time.process_time() - cpu0)
 
 
 def _attitude_rp(R: np.ndarray) -> tuple[float, float]:
@@ -215,10 +222,28 @@ def main(*, seeds: int = 20, sequences: int = 100, sequence_s: float = 20.0) -> 
     return rows
 
 
+def speed(repeats: int = 3) -> dict:
+    """Only the real-time factors: each executor ``repeats`` times, on the wall clock and on CPU time."""
+    rows = {}
+    for kind in ("sonic", "ideal"):
+        runs = [executor_speed(kind) for _ in range(repeats)]
+        rows[kind] = runs
+        print(f"{kind} executor alone (walk + arm sweep, 100 Hz commands, 4 s): real-time factor wall "
+              f"{' '.join(f'{w:.2f}' for w, _ in runs)}x (best {max(w for w, _ in runs):.2f}x), on CPU time "
+              f"{' '.join(f'{c:.2f}' for _, c in runs)}x")  # fmt: skip
+    return rows
+
+
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=20, help="jitter seeds of the step responses")
     parser.add_argument("--sequences", type=int, default=100, help="random command sequences of the ZMP statistics")
     parser.add_argument("--sequence-s", type=float, default=20.0, help="duration of each random sequence [s]")
+    parser.add_argument("--speed-only", action="store_true", help="only the executors' real-time factors")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per executor of --speed-only")
     a = parser.parse_args()
-    main(seeds=a.seeds, sequences=a.sequences, sequence_s=a.sequence_s)
+    if a.speed_only:
+        print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
+        speed(a.repeats)
+    else:
+        main(seeds=a.seeds, sequences=a.sequences, sequence_s=a.sequence_s)

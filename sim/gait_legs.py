@@ -118,7 +118,7 @@ class LegIk:
                 np.multiply(_IK_WEIGHTS, e, out=aug[:, 6])
                 normal = aug[:, :6].T.dot(aug)
                 d = _solve(normal[:, :6] + damping, normal[:, 6])
-                step = max(abs(x) for x in d.tolist())
+                step = max(map(abs, d.tolist()))
                 if step > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
                     d *= 0.3 / step
                 dq[6 * k : 6 * k + 6] = d

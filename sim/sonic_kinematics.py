@@ -185,7 +185,7 @@ class SimG1Kinematics:
                 break
             A = w_rows * J[:, cols]
             dq = A.T.dot(_solve(A.dot(A.T) + damping, w * np.concatenate([e_pos, e_rot])))
-            step = max(abs(x) for x in dq.tolist())
+            step = max(map(abs, dq.tolist()))
             if step > settings.max_step_rad:
                 dq *= settings.max_step_rad / step
             q_joints = np.minimum(np.maximum(q[joints] + dq, lo), hi)
