@@ -69,3 +69,69 @@ def test_the_reference_exercises_walking_turning_and_a_fall(reference):
     assert np.ptp(yaw) > 0.5
     assert reference["sonic_fell"].any() and not reference["sonic_fell"][0]
     assert set(np.unique(reference["sonic_stance"])) == {0, 1, 2}
+
+
+@pytest.fixture(scope="module")
+def sim_kin():
+    from sim.sonic_kinematics import SimG1Kinematics
+    from sim.world import SimWorld
+
+    world = SimWorld()
+    return SimG1Kinematics(world.info.g1_path, tuple(world.joint_names))
+
+
+def test_the_leg_model_gives_the_full_models_ankle_poses(sim_kin):
+    """The ankles' pelvis-frame poses depend on the 12 leg joints alone: the leg IK's reduced model (waist, arms and
+    base locked) must give the full model's poses, whatever the waist and arms do."""
+    import pinocchio as pin
+
+    from sim.gait_legs import LEG_JOINT_NAMES, LegIk
+
+    ik = LegIk(sim_kin)
+    rng = np.random.default_rng(3)
+    lo, hi = sim_kin.q_lower, sim_kin.q_upper
+    legs = [sim_kin.joint_index(n) for n in LEG_JOINT_NAMES]
+    for _ in range(20):
+        q = rng.uniform(lo, hi)  # all 29 joints anywhere in their ranges
+        full = sim_kin.forward(q, frames=("left_ankle_roll_link", "right_ankle_roll_link"))
+        pin.forwardKinematics(ik.leg_model, ik.leg_data, q[legs])
+        for side, fid in zip(("left", "right"), ik._leg_fid):
+            T = pin.updateFramePlacement(ik.leg_model, ik.leg_data, fid).homogeneous
+            np.testing.assert_allclose(T, full[f"{side}_ankle_roll_link"], rtol=0, atol=1e-12)
+
+
+def test_the_leg_ik_rejects_non_finite_joints(sim_kin):
+    from pipeline.frames import make_transform
+    from sim.gait_legs import BENT_KNEE_SEED, LegIk, LegIkError
+
+    ik = LegIk(sim_kin)
+    seed = BENT_KNEE_SEED.copy()
+    seed[3] = np.nan
+    with pytest.raises(LegIkError, match="finite"):
+        ik.solve(np.eye(4), {"left": make_transform(np.eye(3), np.zeros(3)), "right": np.eye(4)}, seed)
+
+
+def test_the_executors_pose_helpers_match_the_pipelines_rotation_formulas():
+    """The sonic executor's float versions of the quaternion and rotation-vector conversions give the pipeline's
+    values (the same formulas) on random rotations, near the identity and near a half turn included."""
+    from pipeline.frames import matrix_to_quat_wxyz, so3_exp, so3_log
+    from sim.sonic_executor import _quat_wxyz, _rotation_vector
+
+    rng = np.random.default_rng(5)
+    angles = np.concatenate([rng.uniform(0.0, np.pi, 300), [0.0, 1e-9, np.pi - 1e-9]])
+    for angle in angles:
+        axis = rng.normal(size=3)
+        R = so3_exp(axis / np.linalg.norm(axis) * angle)
+        np.testing.assert_allclose(_quat_wxyz(R), matrix_to_quat_wxyz(R), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(_rotation_vector(R), so3_log(R), rtol=0, atol=1e-14)
+
+
+def test_contiguous_index_sets_become_slices():
+    from sim.executor import contiguous
+
+    a = np.arange(10.0)
+    assert contiguous(np.array([3, 4, 5])) == slice(3, 6)
+    np.testing.assert_array_equal(a[contiguous(np.array([3, 4, 5]))], a[[3, 4, 5]])
+    idx = np.array([1, 3, 4])
+    assert not isinstance(contiguous(idx), slice)
+    np.testing.assert_array_equal(a[contiguous(idx)], a[idx])
