@@ -96,37 +96,70 @@ def convex_hull(points_xy: np.ndarray) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1])
 
 
+_EDGE_CACHE: dict[int, tuple[np.ndarray, list]] = {}  # id -> (read-only polygon, its edges); the entry holds the array
+
+
+def _edges(hull_xy: np.ndarray) -> list[tuple[float, ...]]:
+    """(ax, ay, ex, ey, length, nx, ny, e2) of each edge a -> b of a polygon (k, 2) as Python floats: start, edge
+    vector, length, outward unit normal (right of a CCW edge) and squared length. The polygons here have <= 8
+    vertices: scalar arithmetic beats numpy's per-call overhead. A read-only polygon's edges are kept (the gait and
+    the fall monitor query their cached support polygons every step)."""
+    hit = _EDGE_CACHE.get(id(hull_xy))
+    if hit is not None and hit[0] is hull_xy:
+        return hit[1]
+    pts = hull_xy.tolist()
+    n = len(pts)
+    edges = []
+    for i in range(n):
+        ax, ay = pts[i]
+        ex, ey = pts[(i + 1) % n][0] - ax, pts[(i + 1) % n][1] - ay
+        length = math.sqrt(ex * ex + ey * ey)
+        nx, ny = (ey / length, -ex / length) if length > 0.0 else (0.0, 0.0)
+        edges.append((ax, ay, ex, ey, length, nx, ny, ex * ex + ey * ey))
+    if isinstance(hull_xy, np.ndarray) and not hull_xy.flags.writeable:
+        if len(_EDGE_CACHE) >= 8:
+            _EDGE_CACHE.clear()
+        _EDGE_CACHE[id(hull_xy)] = (hull_xy, edges)
+    return edges
+
+
 def signed_distance_to_polygon(p_xy: np.ndarray, hull_xy: np.ndarray) -> float:
     """Signed distance [m] of a point to a convex CCW polygon: negative inside, positive outside."""
-    p = np.asarray(p_xy, dtype=float)[:2]
+    px, py = float(p_xy[0]), float(p_xy[1])
+    if not (math.isfinite(px) and math.isfinite(py)):
+        return math.nan
     if len(hull_xy) < 3:
         if len(hull_xy) == 0:
             return math.inf
-        return float(np.min(np.linalg.norm(hull_xy - p, axis=1)))
-    a = hull_xy
-    b = np.roll(hull_xy, -1, axis=0)
-    edge = b - a
-    length = np.linalg.norm(edge, axis=1)
-    normal_out = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / length[:, None]  # right of a CCW edge
-    side = np.einsum("ij,ij->i", p - a, normal_out)
-    if np.all(side <= 0):
-        return float(np.max(side))
-    s = np.clip(np.einsum("ij,ij->i", p - a, edge) / length**2, 0.0, 1.0)
-    closest = a + s[:, None] * edge
-    return float(np.min(np.linalg.norm(closest - p, axis=1)))
+        return float(np.min(np.linalg.norm(hull_xy - np.array([px, py]), axis=1)))
+    edges = _edges(hull_xy)
+    inside = -math.inf
+    for ax, ay, _, _, _, nx, ny, _ in edges:
+        inside = max(inside, (px - ax) * nx + (py - ay) * ny)  # along the outward normal
+    if inside <= 0.0:
+        return inside
+    best = math.inf
+    for ax, ay, ex, ey, length, _, _, _ in edges:
+        s = min(max(((px - ax) * ex + (py - ay) * ey) / (length * length), 0.0), 1.0)
+        dx, dy = ax + s * ex - px, ay + s * ey - py
+        best = min(best, math.sqrt(dx * dx + dy * dy))
+    return best
 
 
 def project_to_polygon(p_xy: np.ndarray, hull_xy: np.ndarray) -> np.ndarray:
     """The point itself if inside the convex CCW polygon, else its nearest point on the boundary (2,)."""
-    p = np.asarray(p_xy, dtype=float)[:2]
+    p = np.array(p_xy[:2], dtype=float)
     if signed_distance_to_polygon(p, hull_xy) <= 0.0:
-        return p.copy()
-    a = hull_xy
-    b = np.roll(hull_xy, -1, axis=0)
-    edge = b - a
-    s = np.clip(np.einsum("ij,ij->i", p - a, edge) / np.einsum("ij,ij->i", edge, edge), 0.0, 1.0)
-    closest = a + s[:, None] * edge
-    return closest[int(np.argmin(np.linalg.norm(closest - p, axis=1)))]
+        return p
+    px, py = float(p[0]), float(p[1])
+    best, closest = math.inf, (px, py)
+    for ax, ay, ex, ey, _, _, _, e2 in _edges(hull_xy):
+        s = 0.0 if e2 == 0.0 else min(max(((px - ax) * ex + (py - ay) * ey) / e2, 0.0), 1.0)
+        cx, cy = ax + s * ex, ay + s * ey
+        d = math.sqrt((cx - px) * (cx - px) + (cy - py) * (cy - py))
+        if d < best:
+            best, closest = d, (cx, cy)
+    return np.array(closest)
 
 
 def shrink_polygon(hull_xy: np.ndarray, margin_m: float) -> np.ndarray:
@@ -140,11 +173,14 @@ def zmp_from_centroidal(p_com: np.ndarray, a_com: np.ndarray, dL_com: np.ndarray
                         gravity_mps2: float = GRAVITY_MPS2) -> np.ndarray:  # fmt: skip
     """ZMP on the ground z = 0 (2,) [m] from the CoM (3,) [m], its acceleration (3,) [m/s^2] and the rate of
     angular momentum about the CoM (3,) [N m]; see the module docstring for the derivation."""
-    fz = mass_kg * (a_com[2] + gravity_mps2)
+    cx, cy, cz = (float(x) for x in p_com[:3])  # floats: numpy scalars cost more than the arithmetic
+    ax, ay, az = (float(x) for x in a_com[:3])
+    lx, ly = float(dL_com[0]), float(dL_com[1])
+    fz = mass_kg * (az + gravity_mps2)
     if fz <= 1e-6 * mass_kg:
         return np.array([math.nan, math.nan])  # no ground reaction: the robot would be airborne
-    px = p_com[0] - (p_com[2] * mass_kg * a_com[0] + dL_com[1]) / fz
-    py = p_com[1] - (p_com[2] * mass_kg * a_com[1] - dL_com[0]) / fz
+    px = cx - (cz * mass_kg * ax + ly) / fz
+    py = cy - (cz * mass_kg * ay - lx) / fz
     return np.array([px, py])
 
 
@@ -234,6 +270,10 @@ class FeasibilityMonitor:
         self.model = whole_body_model(kin, self.config)
         self.data = self.model.createData()
         self.mass_kg = float(pin.computeTotalMass(self.model))
+        self._hull_key: bytes | None = None
+        self._zeros_v = np.zeros(self.model.nv)
+        self._zeros_v.flags.writeable = False
+        self._hull = np.zeros((0, 2))
         self.reset()
 
     def reset(self) -> None:
@@ -243,6 +283,22 @@ class FeasibilityMonitor:
         self._t_prev: float | None = None
         self.fell = False
         self.fall_time_s: float | None = None
+
+    def _support_polygon(self, T_world_planted_feet: Sequence[np.ndarray]) -> np.ndarray:
+        """Convex hull of the planted soles; the last one is kept while the same feet stay planted (a stance foot
+        does not move between touchdown and lift-off: the hull is recomputed only when a pose's bytes change)."""
+        feet = [np.asarray(Tf, dtype=float) for Tf in T_world_planted_feet]
+        key = b"".join(T.tobytes() for T in feet)
+        if key == self._hull_key:
+            return self._hull
+        if not feet:
+            hull = np.zeros((0, 2))
+        else:
+            pts = np.concatenate([self.foot.contact_points_world(T) for T in feet])
+            hull = convex_hull(pts[:, :2])
+        hull.flags.writeable = False  # shared by the states that report it
+        self._hull_key, self._hull = key, hull
+        return hull
 
     def centroidal(self, q_pin: np.ndarray, v: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """CoM (3,), CoM acceleration (3,) and rate of angular momentum about the CoM (3,) for q, v, a."""
@@ -254,13 +310,12 @@ class FeasibilityMonitor:
                T_world_planted_feet: Sequence[np.ndarray]) -> FeasibilityState:  # fmt: skip
         """Add one configuration; ``T_world_planted_feet``: ankle-roll poses (4, 4) of the feet on the ground."""
         T = np.asarray(T_world_pelvis, dtype=float)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        if T.shape != (4, 4) or not np.isfinite(T).all():
             raise FeasibilityError(f"T_world_pelvis must be a finite (4, 4) transform, got shape {T.shape}")
         if self._t_prev is not None and t_s <= self._t_prev:
             raise FeasibilityError(f"time must increase: got {t_s} after {self._t_prev}")
         q = pinocchio_configuration(self.kin, T, np.asarray(q_joints, dtype=float))
-        v = np.zeros(self.model.nv)
-        a = np.zeros(self.model.nv)
+        v = a = self._zeros_v  # read only below
         if self._q_prev is not None:
             dt = t_s - self._t_prev
             v = pin.difference(self.model, self._q_prev, q) / dt
@@ -275,12 +330,8 @@ class FeasibilityMonitor:
         """One step from an explicit Pinocchio state (q, v, a), e.g. an analytic trajectory."""
         c, a_com, dL = self.centroidal(q_pin, v, a)
         zmp = zmp_from_centroidal(c, a_com, dL, self.mass_kg, self.config.gravity_mps2)
-        if not T_world_planted_feet:
-            hull = np.zeros((0, 2))
-        else:
-            pts = np.concatenate([self.foot.contact_points_world(np.asarray(Tf)) for Tf in T_world_planted_feet])
-            hull = convex_hull(pts[:, :2])
-        dist = math.inf if not np.all(np.isfinite(zmp)) else signed_distance_to_polygon(zmp, hull)
+        hull = self._support_polygon(T_world_planted_feet)
+        dist = math.inf if not np.isfinite(zmp).all() else signed_distance_to_polygon(zmp, hull)
         dt = 0.0 if self._t_prev is None else t_s - self._t_prev
         self._t_prev = t_s
         if dist > self.config.zmp_margin_m:

@@ -27,13 +27,14 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from pipeline.frames import GRAVITY_MPS2, make_transform, rot_z
+from pipeline.frames import GRAVITY_MPS2, rot_z, wrap_angle
 from pipeline.kinematics.g1 import G1Kinematics
-from sim.feasibility import FootGeometry, convex_hull, pinocchio_configuration, whole_body_model, zmp_from_centroidal
-from sim.gait_com import LipmState, dcm_reference
+from sim.feasibility import (FootGeometry, convex_hull, pinocchio_configuration, shrink_polygon, whole_body_model,
+                             zmp_from_centroidal)  # fmt: skip
+from sim.gait_com import LipmState, dcm_reference_xy
 from sim.gait_footsteps import FootstepPlanner, other_side
-from sim.gait_legs import BENT_KNEE_SEED, LEG_JOINT_NAMES, SIDES, LegIk, Side, rot_x, rot_y
-from sim.gait_swing import FootState, foot_pose, minimum_jerk, swing_foot_pose
+from sim.gait_legs import BENT_KNEE_SEED, LEG_JOINT_NAMES, SIDES, LegIk, Side
+from sim.gait_swing import FootState, foot_pose, minimum_jerk, swing_height
 
 __all__ = ["BaseReference", "FootState", "GaitConfig", "GaitError", "GaitGenerator", "GaitState", "LEG_JOINT_NAMES",
            "SIDES", "minimum_jerk"]  # fmt: skip
@@ -222,6 +223,7 @@ class GaitGenerator:
         self._hip_z = float(-p_hip[2])  # hip pitch joint below the pelvis origin [m]
         self._p_pelvis_hip = {s: p_hip * np.array([1.0, 1.0 if s == "left" else -1.0, 1.0]) for s in SIDES}
         self._hip_to_ankle_dy = float(abs(p_ankle[1] - p_hip[1]))
+        self._p_pelvis_hip_f = {s: tuple(float(x) for x in self._p_pelvis_hip[s]) for s in SIDES}
         self.stance_width_m = cfg.stance_width_m if cfg.stance_width_m is not None else float(2 * abs(p_ankle[1]))
         q_ready = kin.ready_q()
         self._q_ready = q_ready.copy()  # the waist and arms a reset stands in (until update gives the current ones)
@@ -229,6 +231,11 @@ class GaitGenerator:
         self._wb_model = whole_body_model(kin)  # with the racket, for the CoM
         self._wb_data = self._wb_model.createData()
         self._p_pelvis_com = np.asarray(pin.centerOfMass(self._wb_model, self._wb_data, kin.to_pinocchio_q(q_ready))).copy()
+        self._p_pelvis_com_f = tuple(float(x) for x in self._p_pelvis_com)
+        # The Pinocchio configuration of the CoM correction, filled in place (base at the identity: pelvis frame).
+        self._q_pin_com = kin.to_pinocchio_q(q_ready)
+        self._iq_body = np.array([self.model.joints[self.model.getJointId(n)].idx_q for n in kin.joint_names])
+        self._iq_legs = self._iq_body[self.legs.leg_idx]
         self.mass_kg = float(pin.computeTotalMass(self.model))
         self.mass_kg_whole = float(pin.computeTotalMass(self._wb_model))  # with the racket
         self.planner = FootstepPlanner(cfg, self._p_pelvis_com, float(self.foot.p_ankle_sole_centre[0]), self.stance_width_m)
@@ -254,14 +261,14 @@ class GaitGenerator:
     def walking_height_m(self, ref: BaseReference) -> float:
         """Pelvis height [m] the gait settles at under a reference: the reference's, lowered (knees bent) so that in
         double support a leg reaches a foot half a step (plus a margin) from under its hip."""
-        v = np.asarray(ref.v_world_xy, dtype=float)
-        speed = float(np.linalg.norm(v))
+        vx, vy = float(ref.v_world_xy[0]), float(ref.v_world_xy[1])
+        speed = math.sqrt(vx * vx + vy * vy)
         if speed <= self.config.start_speed_mps and not self._stepping:
             return min(ref.height_m, self.pelvis_height_cap_m())
         T = self.planner.step_time_s(speed)
-        v_base = rot_z(ref.yaw_rad)[:2, :2].T @ v
-        forward = min(abs(float(v_base[0])) * T, self.config.max_step_length_m)
-        lateral = abs(float(v_base[1])) * T
+        c, s = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
+        forward = min(abs(c * vx + s * vy) * T, self.config.max_step_length_m)  # the velocity in the base frame
+        lateral = abs(c * vy - s * vx) * T
         cap = self.pelvis_height_cap_m(0.5 * forward + self.config.walking_reach_margin_m, 0.5 * lateral)
         return min(ref.height_m, cap)
 
@@ -305,9 +312,12 @@ class GaitGenerator:
         self._steps = 0
         self.dcm_bound_hits = 0  # steps where the DCM error had to be bounded (see LipmState.bound_error)
         self._footholds: tuple[tuple[Side, np.ndarray], ...] = ()
+        self._hull_key: tuple | None = None  # the planted feet of the cached support polygon (_support_hull)
+        self._planted_pose: dict[Side, tuple[FootState, np.ndarray]] = {}  # (foot, its ankle pose) per side
         for _ in range(5):
-            T_pelvis = self._pelvis_pose(base_ref, 0.0)
-            self._q_legs = self.legs.solve(T_pelvis, self._foot_poses(0.0), self._q_legs)[0]
+            feet = self._foot_poses(0.0)
+            T_pelvis = self._pelvis_pose(base_ref, 0.0, feet)
+            self._q_legs = self.legs.solve(T_pelvis, feet, self._q_legs)[0]
             self._correct_com(T_pelvis)
 
     # --- per step -----------------------------------------------------------------------------------
@@ -320,7 +330,7 @@ class GaitGenerator:
         p, yaw = self._check_ref(base_ref)
         if q_joints is not None:
             q = np.asarray(q_joints, dtype=float)
-            if q.shape != (29,) or not np.all(np.isfinite(q)):
+            if q.shape != (29,) or not np.isfinite(q).all():
                 raise GaitError(f"q_joints must be 29 finite joint values, got shape {q.shape}")
             self._q_body = q.copy()
         if t_s < self._t - 1e-12:
@@ -328,7 +338,7 @@ class GaitGenerator:
         dt = t_s - self._t
         self._t = t_s
         v = np.asarray(base_ref.v_world_xy, dtype=float)
-        speed = float(np.linalg.norm(v))
+        speed = math.sqrt(float(v.dot(v)))  # np.linalg.norm's arithmetic
         self._schedule(t_s, base_ref, p, yaw, v, speed)
         phase = self._phase(t_s)
         if self._stepping and not self._frozen:
@@ -339,8 +349,8 @@ class GaitGenerator:
                 self._frozen = True
         self._advance_height(base_ref, dt)
         self._advance_com(t_s, dt, base_ref, p, yaw, v, speed)
-        T_pelvis = self._pelvis_pose(base_ref, phase)
         feet = self._foot_poses(phase)
+        T_pelvis = self._pelvis_pose(base_ref, phase, feet)  # reads the feet before the swing foot's lift below
         self._lift_swing_foot(T_pelvis, feet)
         self._q_legs, ik_err = self.legs.solve(T_pelvis, feet, self._q_legs)
         self._correct_com(T_pelvis)
@@ -398,44 +408,58 @@ class GaitGenerator:
     def _omega(self) -> float:
         return math.sqrt(GRAVITY_MPS2 / max(self._z + self._p_pelvis_com[2], 0.2))
 
-    def _support_hull(self, t_s: float) -> np.ndarray:
-        poses = self._foot_poses(self._phase(t_s))
-        planted = [poses[s] for s in SIDES if not (self._lifted(t_s) and s == self._swing)]
-        pts = np.concatenate([self.foot.contact_points_world(T) for T in planted])
-        return convex_hull(pts[:, :2])
+    def _support_hull(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The planted soles' convex hull and that hull shrunk by ``zmp_inner_margin_m``. A planted foot does not
+        move until it lifts, so both are recomputed only when the planted feet change (touchdown, lift-off)."""
+        lifted_side = self._swing if self._lifted(t_s) else None
+        # The FootStates themselves (replaced at touchdown, never changed; the cache holds them, so no id is reused).
+        left, right = self._feet["left"], self._feet["right"]
+        cached = self._hull_key
+        if cached is None or cached[0] != lifted_side or cached[1] is not left or cached[2] is not right:
+            key = (lifted_side, left, right)
+            planted = [foot_pose(self._feet[s], self.foot.sole_depth_m) for s in SIDES if s != lifted_side]
+            pts = np.concatenate([self.foot.contact_points_world(T) for T in planted])
+            hull = convex_hull(pts[:, :2])
+            shrunk = shrink_polygon(hull, self.config.zmp_inner_margin_m) if len(hull) >= 3 else hull.copy()
+            hull.flags.writeable = shrunk.flags.writeable = False  # cached: queried every step (feasibility._edges)
+            self._hull_key, self._hull, self._hull_shrunk = key, hull, shrunk
+        return self._hull, self._hull_shrunk
 
     def _zmp_plan(self, t_s: float, ref: BaseReference, p: np.ndarray, yaw: float, v: np.ndarray,
-                  speed: float) -> tuple[np.ndarray, list]:  # fmt: skip
-        """ZMP segments (a, b, tau) from now through the planned footholds, and the footholds (Englsberger 2014)."""
+                  speed: float) -> tuple[list, tuple[float, float], list]:  # fmt: skip
+        """ZMP segments (ax, ay, bx, by, tau) [m, s] from now through the planned footholds, the DCM at the plan's end
+        (x, y) [m], and the footholds (Englsberger 2014). Planar vectors as floats: this runs at every gait step."""
         cfg = self.config
         stance = self._feet[other_side(self._swing)]
-        r_st = self.planner.sole_centre(stance)
+        rx, ry = self.planner.sole_centre_xy(stance)
         t_ds_end = self._t0 + self._T_ds
         t_end = t_ds_end + self._T_ss
         segments = []
         if t_s < t_ds_end:
             s = (t_s - self._t0) / max(self._T_ds, 1e-9)
-            segments.append((self._p_ds_start + s * (r_st - self._p_ds_start), r_st, t_ds_end - t_s))
-            segments.append((r_st, r_st, self._T_ss))
+            sx, sy = float(self._p_ds_start[0]), float(self._p_ds_start[1])
+            segments.append((sx + s * (rx - sx), sy + s * (ry - sy), rx, ry, t_ds_end - t_s))
+            segments.append((rx, ry, rx, ry, self._T_ss))
         else:
-            segments.append((r_st, r_st, max(t_end - t_s, 0.0)))
+            segments.append((rx, ry, rx, ry, max(t_end - t_s, 0.0)))
         T = self.planner.step_time_s(speed)
         t_ds, t_ss = cfg.double_support_fraction * T, (1.0 - cfg.double_support_fraction) * T
-        prev_r, foot, side = r_st, self._target, self._swing
-        footholds = [(side, np.array([foot.p_xy[0], foot.p_xy[1], self.foot.sole_depth_m]))]
-        soles = [r_st]
+        prev, foot, side = (rx, ry), self._target, self._swing
+        depth = self.foot.sole_depth_m
+        footholds = [(side, np.array([foot.p_xy[0], foot.p_xy[1], depth]))]
+        soles = [(rx, ry)]
         remaining = max(t_end - t_s, 0.0)
         for j in range(cfg.dcm_horizon_steps - 1):
             if j > 0:
                 side = other_side(side)
                 remaining += T
                 foot = self.planner.foothold(side, foot, p, yaw, v, ref.yaw_rate_radps, remaining, T)
-                footholds.append((side, np.array([foot.p_xy[0], foot.p_xy[1], self.foot.sole_depth_m])))
-            r = self.planner.sole_centre(foot)
-            segments += [(prev_r, r, t_ds), (r, r, t_ss)]
+                footholds.append((side, np.array([foot.p_xy[0], foot.p_xy[1], depth])))
+            r = self.planner.sole_centre_xy(foot)
+            segments += [(prev[0], prev[1], r[0], r[1], t_ds), (r[0], r[1], r[0], r[1], t_ss)]
             soles.append(r)
-            prev_r = r
-        xi_end = 0.5 * (soles[-1] + soles[-2])
+            prev = r
+        xi_end = (0.5 * (soles[-1][0] + soles[-2][0]), 0.5 * (soles[-1][1] + soles[-2][1]))
         return segments, xi_end, footholds
 
     def _advance_com(self, t_s: float, dt: float, ref: BaseReference, p: np.ndarray, yaw: float, v: np.ndarray,
@@ -446,24 +470,29 @@ class GaitGenerator:
         omega = self._omega()
         if self._stepping:
             segments, xi_end, footholds = self._zmp_plan(t_s, ref, p, yaw, v, speed)
-            xi_ref = dcm_reference(segments, xi_end, omega)
-            p_ref = segments[0][0]
+            xi_ref = np.array(dcm_reference_xy(segments, xi_end, omega))
+            p_ref = segments[0][:2]
             self._footholds = tuple(footholds)
         else:
             p_ref = xi_ref = p + rot_z(yaw)[:2, :2] @ self._p_pelvis_com[:2]
             self._footholds = ()
         self._xi_ref = xi_ref
-        hull = self._support_hull(t_s)
-        d = self._zmp_deviation if cfg.zmp_feedback else np.zeros(2)
-        zmp = self._lipm.control(p_ref, xi_ref, omega, cfg.dcm_gain_per_s, hull - d, cfg.zmp_inner_margin_m)
+        hull, shrunk = self._support_hull(t_s)
+        if cfg.zmp_feedback:
+            zmp = self._lipm.control(p_ref, xi_ref, omega, cfg.dcm_gain_per_s, hull - self._zmp_deviation, cfg.zmp_inner_margin_m)
+        else:
+            zmp = self._lipm.control_in(p_ref, xi_ref, omega, cfg.dcm_gain_per_s, shrunk)
         self._lipm.advance(zmp, omega, dt)
         if self._lipm.bound_error(xi_ref, cfg.max_dcm_error_m):
             self.dcm_bound_hits += 1
         if dt > 0.0:
-            a_base = rot_z(yaw)[:2, :2].T @ self._lipm.acceleration(omega)
-            lean = np.array([math.atan(a_base[0] / GRAVITY_MPS2), -math.atan(a_base[1] / GRAVITY_MPS2)]) * cfg.tilt_gain
+            ax, ay = self._lipm.acceleration(omega).tolist()
+            c, s = math.cos(yaw), math.sin(yaw)
+            lean_pitch = math.atan((c * ax + s * ay) / GRAVITY_MPS2) * cfg.tilt_gain  # acceleration in the base frame
+            lean_roll = -math.atan((c * ay - s * ax) / GRAVITY_MPS2) * cfg.tilt_gain
             alpha = 1.0 - math.exp(-dt / cfg.tilt_time_constant_s)
-            self._tilt = self._tilt + alpha * (lean - self._tilt)
+            pitch, roll = self._tilt.tolist()
+            self._tilt = np.array([pitch + alpha * (lean_pitch - pitch), roll + alpha * (lean_roll - roll)])
 
     def _advance_height(self, ref: BaseReference, dt: float) -> None:
         """Critically damped filter of the pelvis height towards the walking height (exact for a held target)."""
@@ -483,31 +512,41 @@ class GaitGenerator:
         one behind), with the hips where the pendulum's CoM will be then (c + c_dot t) [m]."""
         omega = self._omega()
         remaining = max(self._t0 + self._T_ds + self._T_ss - self._t, 0.0)
-        c_dot = omega * (self._lipm.xi - self._lipm.c)
-        R = rot_z(ref.yaw_rad)
-        p_pelvis = self._lipm.c + c_dot * remaining - (R @ self._p_pelvis_com)[:2] + self._com_correction
+        (c0, c1), (x0, x1) = self._lipm.c.tolist(), self._lipm.xi.tolist()
+        c, s = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
+        mx, my, _ = self._p_pelvis_com_f
+        px = c0 + omega * (x0 - c0) * remaining - (c * mx - s * my) + float(self._com_correction[0])
+        py = c1 + omega * (x1 - c1) * remaining - (s * mx + c * my) + float(self._com_correction[1])
         margin = self.config.walking_reach_margin_m
         heights = []
         for side, foot in ((self._swing, self._target), (other_side(self._swing), self._feet[other_side(self._swing)])):
-            d = p_pelvis + (R @ self._p_pelvis_hip[side])[:2] - foot.p_xy
-            heights.append(self.pelvis_height_cap_m(float(np.linalg.norm(d)) + margin) + 0.0)
+            hx, hy, _ = self._p_pelvis_hip_f[side]
+            dx = px + (c * hx - s * hy) - float(foot.p_xy[0])
+            dy = py + (s * hx + c * hy) - float(foot.p_xy[1])
+            heights.append(self.pelvis_height_cap_m(math.sqrt(dx * dx + dy * dy) + margin) + 0.0)
         return min(heights)
 
     def _correct_com(self, T_world_pelvis: np.ndarray) -> None:
         """Shift the pelvis by the gap between the pendulum's CoM and the whole-body CoM (racket included) of this
         step's configuration; the next step's pelvis uses it (a one-step lag of a slowly varying shift)."""
-        q_pin = self.kin.to_pinocchio_q(self.apply_legs(self._q_body, self._q_legs))
+        q_pin = self._q_pin_com
+        q_pin[self._iq_body] = self._q_body  # both checked finite (update, LegIk.solve)
+        q_pin[self._iq_legs] = self._q_legs
         c_pelvis = np.asarray(pin.centerOfMass(self._wb_model, self._wb_data, q_pin))
         c_world = T_world_pelvis[:3, :3] @ c_pelvis + T_world_pelvis[:3, 3]
         dt = self._t - self._t_correction
         self._t_correction = self._t
-        needed = self._com_correction + (self._lipm.c - c_world[:2])  # puts the whole-body CoM on the pendulum's
         tc = self.config.com_slow_time_constant_s
         alpha = 1.0 if dt <= 0.0 else 1.0 - math.exp(-dt / tc)
-        self._corr_slow = self._corr_slow + alpha * (needed - self._corr_slow)
-        correction = self._corr_slow + self.config.swing_compensation * (needed - self._corr_slow)
-        n = float(np.linalg.norm(correction))
-        self._com_correction = correction if n < 0.1 else correction * (0.1 / n)
+        k = self.config.swing_compensation
+        (c0, c1), (k0, k1), (s0, s1) = self._lipm.c.tolist(), self._com_correction.tolist(), self._corr_slow.tolist()
+        n0 = k0 + (c0 - float(c_world[0]))  # puts the whole-body CoM on the pendulum's
+        n1 = k1 + (c1 - float(c_world[1]))
+        s0, s1 = s0 + alpha * (n0 - s0), s1 + alpha * (n1 - s1)
+        self._corr_slow = np.array([s0, s1])
+        r0, r1 = s0 + k * (n0 - s0), s1 + k * (n1 - s1)
+        n = math.sqrt(r0 * r0 + r1 * r1)
+        self._com_correction = np.array([r0, r1]) if n < 0.1 else np.array([r0 * (0.1 / n), r1 * (0.1 / n)])
         self._com_z = float(c_world[2])
         # Vertically the pendulum holds the CoM height: the pelvis counters the fast part (the swing leg lifting and
         # lowering) in full; a vertical pelvis motion adds no moment about the CoM.
@@ -515,7 +554,7 @@ class GaitGenerator:
         if math.isnan(self._cz_slow):
             self._cz_slow = cz_rel
         self._cz_slow = self._cz_slow + alpha * (cz_rel - self._cz_slow)
-        self._corr_z = float(np.clip(self._cz_slow - cz_rel, -0.03, 0.03))
+        self._corr_z = min(max(self._cz_slow - cz_rel, -0.03), 0.03)
         if self.config.zmp_feedback:
             self._measure_zmp_deviation(T_world_pelvis)
 
@@ -538,7 +577,7 @@ class GaitGenerator:
         dhg = self._wb_data.dhg
         mass = self.mass_kg_whole
         zmp = zmp_from_centroidal(self._wb_data.com[0], np.asarray(dhg.linear) / mass, np.asarray(dhg.angular), mass)
-        if not np.all(np.isfinite(zmp)):
+        if not np.isfinite(zmp).all():
             return
         dev = zmp - self._lipm.p
         n = float(np.linalg.norm(dev))
@@ -548,28 +587,41 @@ class GaitGenerator:
         self._zmp_deviation = self._zmp_deviation + alpha * (dev - self._zmp_deviation)
 
     # --- pelvis and feet ----------------------------------------------------------------------------
-    def _pelvis_pose(self, ref: BaseReference, phase: float) -> np.ndarray:
+    def _pelvis_pose(self, ref: BaseReference, phase: float, feet: dict[Side, np.ndarray] | None = None) -> np.ndarray:
         """Pelvis on the pendulum's CoM (corrected so the whole-body CoM lands there), leaning into its acceleration,
-        at the filtered walking height unless a leg could not reach its foot from there."""
-        pitch, roll = self._tilt
-        R = rot_z(ref.yaw_rad) @ rot_y(pitch) @ rot_x(roll)
-        p_xy = self._lipm.c - (R @ self._p_pelvis_com)[:2] + self._com_correction
-        feet = self._foot_poses(phase)
+        at the filtered walking height unless a leg could not reach its foot from there. ``feet``: this step's
+        ``_foot_poses(phase)`` when the caller has them."""
+        pitch, roll = self._tilt.tolist()
+        # rot_z(yaw) @ rot_y(pitch) @ rot_x(roll), multiplied out
+        cy, sy = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        cr, sr = math.cos(roll), math.sin(roll)
+        r00, r01, r02 = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+        r10, r11, r12 = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+        r20, r21, r22 = -sp, cp * sr, cp * cr
+        cx, cy, cz = self._p_pelvis_com_f
+        px = float(self._lipm.c[0]) - (r00 * cx + r01 * cy + r02 * cz) + float(self._com_correction[0])
+        py = float(self._lipm.c[1]) - (r10 * cx + r11 * cy + r12 * cz) + float(self._com_correction[1])
+        if feet is None:
+            feet = self._foot_poses(phase)
         # A leg reaches at most leg_extension_max of its length; the swing leg's bound is relaxed by up to
         # swing_knee_slack_m in mid-swing. A soft minimum (scale 1 cm, below the true minimum) keeps the height smooth.
         reach = self.config.leg_extension_max * self.leg_length_m
         terms = [self._z + self._corr_z]
+        lifted = self._lifted(self._t)
         for side in SIDES:
-            p_hip = R @ self._p_pelvis_hip[side]
-            d_xy = p_xy + p_hip[:2] - feet[side][:2, 3]
-            h = self.foot.sole_depth_m - p_hip[2] + math.sqrt(max(reach * reach - float(d_xy @ d_xy), 0.0))
-            if self._lifted(self._t) and side == self._swing:
+            hx, hy, hz = self._p_pelvis_hip_f[side]
+            foot = feet[side]
+            dx = px + (r00 * hx + r01 * hy + r02 * hz) - float(foot[0, 3])
+            dy = py + (r10 * hx + r11 * hy + r12 * hz) - float(foot[1, 3])
+            h = self.foot.sole_depth_m - (r20 * hx + r21 * hy + r22 * hz) + math.sqrt(max(reach * reach - (dx * dx + dy * dy), 0.0))
+            if lifted and side == self._swing:
                 h += self.config.swing_knee_slack_m * 4.0 * min(phase, 1.0 - phase) ** 2
             terms.append(h)
         k = 0.01
         m = min(terms)
         z = m - k * math.log(sum(math.exp(-(t - m) / k) for t in terms))
-        return make_transform(R, np.array([p_xy[0], p_xy[1], z]))
+        return np.array([[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, z], [0.0, 0.0, 0.0, 1.0]])
 
     def _lift_swing_foot(self, T_world_pelvis: np.ndarray, feet: dict[Side, np.ndarray]) -> None:
         """Raise the swing foot above its profile where the pelvis is too high for the leg to reach it lower."""
@@ -581,21 +633,41 @@ class GaitGenerator:
         reach = self.config.leg_extension_max * self.leg_length_m
         foot[2, 3] = max(foot[2, 3], p_hip[2] - math.sqrt(max(reach * reach - float(d_xy @ d_xy), 0.0)))
 
+    def _swing_foot_pose(self, phase: float) -> np.ndarray:
+        """sim.gait_swing.swing_foot_pose of this step's lift-off and foothold, on floats (500 Hz)."""
+        lift, target = self._lift, self._target
+        s = minimum_jerk(phase)
+        lx, ly = float(lift.p_xy[0]), float(lift.p_xy[1])
+        x, y = lx + s * (float(target.p_xy[0]) - lx), ly + s * (float(target.p_xy[1]) - ly)
+        yaw = lift.yaw + s * wrap_angle(target.yaw - lift.yaw)
+        c, sn = math.cos(yaw), math.sin(yaw)
+        z = self.foot.sole_depth_m + swing_height(phase, self.config.swing_height_m)
+        return np.array([[c, -sn, 0.0, x], [sn, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
+
     def _foot_poses(self, phase: float) -> dict[Side, np.ndarray]:
+        """Ankle poses (4, 4) of both feet (fresh arrays): the swing foot on its path, a planted foot where it is (its
+        pose is computed once per foothold and copied)."""
         poses = {}
+        lifted = self._stepping and self._lifted(self._t)
         for side in SIDES:
-            if self._stepping and side == self._swing and self._lifted(self._t):
-                poses[side] = swing_foot_pose(self._lift, self._target, phase, self.foot.sole_depth_m, self.config.swing_height_m)
+            if lifted and side == self._swing:
+                poses[side] = self._swing_foot_pose(phase)
             else:
-                poses[side] = foot_pose(self._feet[side], self.foot.sole_depth_m)
+                foot = self._feet[side]
+                cached = self._planted_pose.get(side)
+                if cached is None or cached[0] is not foot:  # FootStates are replaced, never changed, at touchdown
+                    cached = (foot, foot_pose(foot, self.foot.sole_depth_m))
+                    self._planted_pose[side] = cached
+                poses[side] = cached[1].copy()
         return poses
 
     @staticmethod
     def _check_ref(ref: BaseReference) -> tuple[np.ndarray, float]:
         p = np.asarray(ref.p_world_xy, dtype=float).reshape(-1)
         v = np.asarray(ref.v_world_xy, dtype=float).reshape(-1)
-        vals = [ref.yaw_rad, ref.height_m, ref.yaw_rate_radps]
-        if p.shape != (2,) or v.shape != (2,) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and np.all(np.isfinite(vals))):
+        if p.shape != (2,) or v.shape != (2,) or not all(
+            math.isfinite(x) for x in (p[0], p[1], v[0], v[1], ref.yaw_rad, ref.height_m, ref.yaw_rate_radps)
+        ):
             raise GaitError(f"base reference must be finite with 2-vectors for position and velocity, got {ref!r}")
         if not 0.2 <= ref.height_m <= 1.0:
             raise GaitError(f"base reference height {ref.height_m} m is outside [0.2, 1.0] m")

@@ -34,7 +34,7 @@ import numpy as np
 from pipeline.frames import invert_transform, make_transform, matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_z, so3_log
 from pipeline.kinematics.g1 import G1Kinematics, IkConfig
 from pipeline.sonic.protocol import PlannerMessage
-from sim.executor import ExecutorConfig, WholeBodyExecutor
+from sim.executor import ExecutorConfig, WholeBodyExecutor, contiguous
 from sim.feasibility import FeasibilityConfig, FeasibilityMonitor, FeasibilityState
 from sim.gait import LEG_JOINT_NAMES, BaseReference, GaitConfig, GaitGenerator, GaitState
 from sim.sonic_kinematics import REACH_SEED_POSTURE, ArmIkSettings, SimG1Kinematics
@@ -113,6 +113,9 @@ class SonicExecutor(WholeBodyExecutor):
         self._ik_left = np.array([sk.joint_index(f"left_{j}_joint") for j in _ARM])
         self._ik_waist = np.array([sk.joint_index(f"waist_{j}_joint") for j in ("yaw", "roll", "pitch")])
         self._leg_q = np.array([world.joint_names.index(n) for n in LEG_JOINT_NAMES])
+        self._leg_qpos_ix = contiguous(world.joint_qadr[self._leg_q])  # slices where contiguous (Unitree's MJCF)
+        self._leg_qvel_ix = contiguous(world.joint_dadr[self._leg_q])
+        self._q_ix = contiguous(world.joint_qadr)
         self.gait_state: GaitState | None = None
         self.feasibility_state: FeasibilityState | None = None
         self._gait_reset_pending = True
@@ -224,7 +227,7 @@ class SonicExecutor(WholeBodyExecutor):
             self.q_target = q_new
             self._t_ik_s = t
         self._limiter.apply(world.model, world.data)
-        world.data.ctrl[self._act] = self._servo_targets(world, t, period)
+        world.data.ctrl[self._act_ix] = self._servo_targets(world, t, period)
         if not gait_step:
             return
         self._monitor_count += 1
@@ -232,7 +235,7 @@ class SonicExecutor(WholeBodyExecutor):
             self._monitor_count = 0
             st = self.gait_state
             was_fallen = self.monitor.fell
-            self.feasibility_state = self.monitor.update(st.t_s, st.T_world_pelvis, world.joint_q(), st.planted_feet())
+            self.feasibility_state = self.monitor.update(st.t_s, st.T_world_pelvis, world.data.qpos[self._q_ix], st.planted_feet())
             if self.monitor.fell and not was_fallen:
                 log.warning("fall at t = %.3f s: the ZMP left the support polygon for %.3f s", t,
                             self.feasibility_state.outside_s)  # fmt: skip
@@ -243,7 +246,7 @@ class SonicExecutor(WholeBodyExecutor):
         ref = BaseReference(p_world_xy=np.array(self._p_xy, dtype=float), yaw_rad=float(self._yaw),
                             height_m=float(self._height), v_world_xy=np.array(self._v_xy, dtype=float),
                             yaw_rate_radps=float(self._yaw_rate))  # fmt: skip
-        q_now = world.joint_q()
+        q_now = world.data.qpos[self._q_ix]  # a view: the gait copies it
         if self._gait_reset_pending:
             self.gait.reset(ref, t)
             self._gait_reset_pending = False
@@ -255,13 +258,13 @@ class SonicExecutor(WholeBodyExecutor):
             t0, T0, q0 = self._prev_pose
             dt = t - t0
             v = (T[:3, 3] - T0[:3, 3]) / dt
-            omega_body = so3_log(T0[:3, :3].T @ T[:3, :3]) / dt
+            omega_body = _rotation_vector(T0[:3, :3].T.dot(T[:3, :3])) / dt
             dq_legs = (st.q_legs - q0) / dt
         self._prev_pose = (t, T.copy(), st.q_legs.copy())
         self.gait_state = st
-        world.set_base_state(T[:3, 3], matrix_to_quat_wxyz(T[:3, :3]), v, omega_body)
-        world.data.qpos[world.joint_qadr[self._leg_q]] = st.q_legs
-        world.data.qvel[world.joint_dadr[self._leg_q]] = dq_legs
+        world.set_base_state(T[:3, 3], np.array(_quat_wxyz(T[:3, :3])), v, omega_body)
+        world.data.qpos[self._leg_qpos_ix] = st.q_legs
+        world.data.qvel[self._leg_qvel_ix] = dq_legs
 
     def g1_debug_state(self) -> dict:
         """The ideal's g1_debug map, with ``base_trans_target`` / ``base_quat_target`` the planner's reference."""
@@ -274,3 +277,35 @@ class SonicExecutor(WholeBodyExecutor):
     @property
     def base_speed_mps(self) -> float:
         return float(math.hypot(*self.base.v_xy))
+
+
+def _quat_wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
+    """pipeline.frames.matrix_to_quat_wxyz (Shepperd's method, w >= 0) on floats: the executor calls it at 500 Hz."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    tr = r00 + r11 + r22
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
+    elif r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
+    elif r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    w, x, y, z = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    return (w, x, y, z) if w >= 0 else (-w, -x, -y, -z)
+
+
+def _rotation_vector(R: np.ndarray) -> np.ndarray:
+    """pipeline.frames.so3_log on floats: axis times angle (3,) [rad] from the unit quaternion (w >= 0)."""
+    w, x, y, z = _quat_wxyz(R)
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
+    k = 2.0 * math.atan2(s, w) / s
+    return np.array([k * x, k * y, k * z])
+
