@@ -7,6 +7,13 @@ a frame's arrival at the runtime (camera latency excluded) to the publication of
 planner message after it: the wait for the command tick, the tick's lateness and the compute. In
 lockstep it is the wait on the simulated clock (the compute is shown beside it).
 Targets: <= 10 ms median, <= 20 ms p99 on one core. Run pinned: ``taskset -c 0 python benchmarks/runtime.py``.
+
+With the simulation in this process the core is shared between MuJoCo with its executor and the pipeline
+(on the robot SONIC and the camera are not on the pipeline's core). ``--playback`` separates them: a lockstep
+session is recorded first (the backend's robot states and camera samples at every tick), then replayed in real
+time by a PlaybackBackend that costs nothing, so the same real-time runtime measures the pipeline's latency
+alone on the core. The replay is open loop (the recorded robot does not answer the new commands), which
+changes what is commanded, not how much the pipeline computes per frame.
 """
 from __future__ import annotations
 
@@ -23,6 +30,98 @@ from cyboracket_console.runtime.loops import Runtime
 from pipeline.core import racket_reach_region
 
 LOOPS = ("perception", "planning", "command")
+
+
+class PlaybackBackend:
+    """A recorded backend replayed on its own clock: ``advance_to`` moves a cursor, ``robot_state`` and
+    ``poll_camera`` give what the recorded backend gave up to it, published messages are counted and dropped."""
+
+    name = "playback"
+    simulated = True
+
+    def __init__(self, ticks: list, kinematics, link) -> None:
+        self._ticks = ticks  # [(t_s, RobotSample | None, [CameraSample, ...]), ...] in time order
+        self.kinematics = kinematics
+        self._link = link
+        self._i = 0
+        self._t = ticks[0][0]
+        self._robot = ticks[0][1]
+        self._pending: list = []
+        self.published = 0
+
+    def now_s(self) -> float:
+        return self._t
+
+    def start(self) -> None:
+        pass
+
+    def advance_to(self, t_s: float) -> None:
+        while self._i < len(self._ticks) and self._ticks[self._i][0] <= t_s + 1e-12:
+            _, robot, samples = self._ticks[self._i]
+            self._robot = robot if robot is not None else self._robot
+            self._pending.extend(samples)
+            self._i += 1
+        self._t = max(self._t, t_s)
+
+    def robot_state(self):
+        return self._robot
+
+    def poll_camera(self) -> list:
+        out, self._pending = self._pending, []
+        return out
+
+    def publish(self, message) -> None:
+        self.published += 1
+
+    def safe_stop(self) -> None:
+        pass
+
+    def link_status(self):
+        return self._link
+
+    def note_pipeline(self, plan_valid: bool, swing_active: bool) -> None:
+        pass
+
+    def poll_events(self) -> list:
+        return []
+
+    def close(self) -> None:
+        pass
+
+
+def _record(reach, *, perception: str, seed: int, executor: str, duration_s: float, launches: int):
+    """A lockstep session's backend outputs at every tick, for PlaybackBackend."""
+    from cyboracket_console.runtime.backends import LinkStatus
+
+    backend = SimBackend(SimBackendConfig(perception=perception, seed=seed, executor=executor))
+    ticks: list = []
+    real_advance, real_poll = backend.advance_to, backend.poll_camera
+    pending: list = []
+
+    def advance_to(t_s: float) -> None:
+        real_advance(t_s)
+        pending.extend(real_poll())
+        ticks.append((backend.now_s(), backend.robot_state(), list(pending)))
+        pending.clear()
+
+    backend.advance_to, backend.poll_camera = advance_to, lambda: []
+    with Runtime(backend, reach=reach) as rt:
+        rt.submit(C.Start())
+        rt.submit(C.Launch(preset="standard", count=launches, interval_s=0.5))
+        rt.run_for(duration_s)
+    return PlaybackBackend(ticks, backend.kinematics, LinkStatus(state_age_s=0.0, publish_age_s=0.0))
+
+
+def _playback(label: str, reach, recorded: PlaybackBackend, *, realtime_s: float, replan_off_loop: bool) -> None:
+    recorded._i, recorded._pending = 0, []
+    recorded._t, recorded._robot = recorded._ticks[0][0], recorded._ticks[0][1]
+    with Runtime(recorded, reach=reach, realtime=True, replan_off_loop=replan_off_loop) as rt:
+        rt.submit(C.Start())
+        wall0 = time.perf_counter()
+        rt.start_background()
+        time.sleep(realtime_s)
+        rt.stop_background()
+        _report(label, rt, time.perf_counter() - wall0)
 
 
 def _ms(x: float | None) -> str:
@@ -62,7 +161,7 @@ def _realtime(label: str, reach, *, perception: str, seed: int, realtime_s: floa
 
 
 def main(*, launches: int = 4, realtime_s: float = 8.0, perception: str = "noisy", seed: int = 0, repeats: int = 2,
-         switch_interval_s: float | None = None, executor: str = "sonic") -> None:  # fmt: skip
+         switch_interval_s: float | None = None, executor: str = "sonic", playback: bool = False) -> None:  # fmt: skip
     """launches: balls in the lockstep run; realtime_s: length of each paced run [s]; perception: truth|noisy;
     repeats: before/after pairs in real time; switch_interval_s: sys.setswitchinterval for the runs (None: keep);
     executor: the simulated executor in this process, sonic|ideal. On the robot SONIC runs on its own computer;
@@ -83,6 +182,16 @@ def main(*, launches: int = 4, realtime_s: float = 8.0, perception: str = "noisy
         wall0 = time.perf_counter()
         rt.run_until(lambda r: r.snapshot().stats.trials >= launches, launches * 7.0)
         _report("lockstep (as fast as possible)", rt, time.perf_counter() - wall0)
+    if playback:
+        recorded = _record(reach, perception=perception, seed=seed + 1, executor=executor, duration_s=realtime_s + 1.0,
+                           launches=max(1, int(realtime_s / 2.0)))  # fmt: skip
+        print(f"recorded {len(recorded._ticks)} ticks over {realtime_s + 1.0:.1f} s of simulation ({executor} executor)")
+        for k in range(repeats):
+            for off_loop in (False, True):
+                where = "planning on its own thread (after)" if off_loop else "planning inside the tick (before)"
+                _playback(f"playback #{k + 1} in real time, the pipeline alone on the core, {where}", reach, recorded,
+                          realtime_s=realtime_s, replan_off_loop=off_loop)  # fmt: skip
+        return
     for k in range(repeats):
         for off_loop in (False, True):
             where = "planning on its own thread (after)" if off_loop else "planning inside the tick (before)"
@@ -98,7 +207,9 @@ if __name__ == "__main__":
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=2, help="before/after pairs in real time")
     parser.add_argument("--executor", choices=("sonic", "ideal"), default="sonic")
+    parser.add_argument("--playback", action="store_true", help="real time on a recorded session: the pipeline alone")
     parser.add_argument("--switch-interval-ms", type=float, default=None, help="sys.setswitchinterval [ms]")
     a = parser.parse_args()
     main(launches=a.launches, realtime_s=a.realtime_s, perception=a.perception, seed=a.seed, repeats=a.repeats,
-         switch_interval_s=None if a.switch_interval_ms is None else a.switch_interval_ms * 1e-3, executor=a.executor)  # fmt: skip
+         switch_interval_s=None if a.switch_interval_ms is None else a.switch_interval_ms * 1e-3, executor=a.executor,
+         playback=a.playback)  # fmt: skip
