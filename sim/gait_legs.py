@@ -74,6 +74,7 @@ class LegIk:
         self._cols = tuple(self._leg_iv[6 * k : 6 * k + 6] for k in range(2))
         self._bounds = tuple((self._q_lo[6 * k : 6 * k + 6], self._q_hi[6 * k : 6 * k + 6]) for k in range(2))
         self._damping = 1e-6 * np.eye(6)
+        self._damping12 = 1e-6 * np.eye(12)
 
     def apply(self, q_joints: np.ndarray, q_legs: np.ndarray) -> np.ndarray:
         """A copy of the 29-vector with the 12 leg joints replaced."""
@@ -95,36 +96,37 @@ class LegIk:
         lo, hi = self._q_lo, self._q_hi
         errors = [0.0, 0.0]
         converged = False
-        e = np.empty(6)
-        aug = np.empty((6, 7))  # [W J | W e]: one product gives the normal matrix and the right-hand side
-        dq = np.zeros(12)  # this iteration's steps of both legs (zero for a leg that has converged)
+        aug = np.zeros((12, 13))  # [blockdiag(W J_left, W J_right) | W e]: both legs' normal equations in one product
+        damping12 = self._damping12
         for _ in range(self.max_iterations):
             pin.computeJointJacobians(model, data, q)
             done = True
-            dq[:] = 0.0
             for k in range(2):
+                rows = slice(6 * k, 6 * k + 6)
                 current = pin.updateFramePlacement(model, data, fids[k])
                 p_t, R_t = targets[k]
                 e_pos = p_t - current.translation
                 e_rot = pin.log3(R_t.dot(current.rotation.T))
                 err = math.sqrt(e_pos.dot(e_pos)) + 0.1 * math.sqrt(e_rot.dot(e_rot))  # np.linalg.norm's arithmetic
                 errors[k] = err
-                if err < tol:
+                if err < tol:  # a converged leg: a zero block, its step is zero
+                    aug[rows, rows] = 0.0
+                    aug[rows, 12] = 0.0
                     continue
                 done = False
-                np.multiply(w_rows, pin.getFrameJacobian(model, data, fids[k], lwa)[:, 6 * k : 6 * k + 6], out=aug[:, :6])
-                e[:3] = e_pos
-                e[3:] = e_rot
-                np.multiply(_IK_WEIGHTS, e, out=aug[:, 6])
-                normal = aug[:, :6].T.dot(aug)
-                d = _solve(normal[:, :6] + damping, normal[:, 6])
-                step = max(map(abs, d.tolist()))
-                if step > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
-                    d *= 0.3 / step
-                dq[6 * k : 6 * k + 6] = d
+                np.multiply(w_rows, pin.getFrameJacobian(model, data, fids[k], lwa)[:, rows], out=aug[rows, rows])
+                aug[6 * k : 6 * k + 3, 12] = e_pos
+                aug[6 * k + 3 : 6 * k + 6, 12] = e_rot
+                aug[rows, 12] *= _IK_WEIGHTS
             if done:
                 converged = True  # q is unchanged since the errors above were measured
                 break
+            normal = aug[:, :12].T.dot(aug)
+            dq = _solve(normal[:, :12] + damping12, normal[:, 12])
+            for k in range(2):
+                step = max(map(abs, dq[6 * k : 6 * k + 6].tolist()))
+                if step > 0.3:  # far from the solution (a cold start): limit the step, Newton is local
+                    dq[6 * k : 6 * k + 6] *= 0.3 / step
             # Both legs' steps at once: the Jacobians above were all taken before either leg moved, and a leg that
             # converged adds zero (its joints stay inside their limits: they were clipped or warm-started there).
             q = np.minimum(np.maximum(q + dq, lo), hi)
