@@ -131,8 +131,8 @@ class TorqueSpeedLimiter:
     def apply(self, model, data) -> None:
         """torque_bounds' curve, written into the joint clamps (the same arithmetic, fewer temporaries)."""
         dq = data.qvel[self._dof]
-        frac = np.minimum(np.maximum(1.0 - np.abs(dq) / self.no_load, -1.0), 1.0)
-        driving = self.stall * frac
+        # torque_bounds' clip to [-1, 1]: 1 - |dq| / no_load never exceeds 1, so only the lower bound can act
+        driving = self.stall * np.maximum(1.0 - np.abs(dq) / self.no_load, -1.0)
         model.jnt_actfrcrange[self._jnt, 0] = np.where(dq < 0, -driving, self._neg_stall)
         model.jnt_actfrcrange[self._jnt, 1] = np.where(dq > 0, driving, self.stall)
 
