@@ -50,6 +50,16 @@ REACH_SEED_POSTURE: MappingProxyType[str, float] = MappingProxyType({
 })  # fmt: skip
 
 
+def _as_slice(index):
+    """A slice for consecutive increasing integer indices (the same elements), else the index unchanged."""
+    if isinstance(index, slice):
+        return index
+    idx = np.asarray(index).reshape(-1)
+    if idx.dtype.kind in "iu" and len(idx) > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return index
+
+
 class SimKinematicsError(ValueError):
     """A model without the G1's joints or frames, or bad joint vectors."""
 
@@ -165,10 +175,11 @@ class SimG1Kinematics:
         w = np.array([1.0, 1.0, 1.0] + [settings.rotation_weight] * 3)
         w_rows = w[:, None]
         damping = settings.damping**2 * np.eye(6)
-        cols = self._idx_v[joints]
+        joints = _as_slice(joints)  # the arm and waist chains are consecutive: basic slices instead of fancy indexing
+        cols = _as_slice(self._idx_v[joints])
         lo, hi = self.q_lower[joints], self.q_upper[joints]
         q_pin = self.to_pinocchio_q(q)  # validated once; then only ``joints`` change, written in place
-        iq = self._idx_q[joints]
+        iq = _as_slice(self._idx_q[joints])
         model, data, lwa = self.model, self.data, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         best = None
         for it in range(settings.max_iterations + 1):
