@@ -46,6 +46,8 @@ class LegIk:
     Pinocchio model of just those joints (the base, waist and arms locked at the model's neutral configuration): the
     same joint placements composed in the same order as on the full model, i.e. the same poses and Jacobians
     (tests/test_gait_equivalence.py), without the kinematics of the other 17 joints and 60 frames at every iteration.
+    Each iteration's two 6x6 damped systems are solved as one block-diagonal 12x12 system (the legs share no joint, so
+    its solution is the two legs' steps; a converged leg's block is zero and its step zero).
     """
 
     def __init__(self, kin, max_iterations: int = 8, tolerance_m: float = 1e-7) -> None:
@@ -71,10 +73,7 @@ class LegIk:
         if self.leg_model.nq != 12 or not np.array_equal(self._leg_iq, np.arange(12)):
             raise LegIkError("the reduced leg model must hold the 12 leg joints in LEG_JOINT_NAMES order")
         self._leg_fid = tuple(self.leg_model.getFrameId(f"{s}_ankle_roll_link") for s in SIDES)
-        self._cols = tuple(self._leg_iv[6 * k : 6 * k + 6] for k in range(2))
-        self._bounds = tuple((self._q_lo[6 * k : 6 * k + 6], self._q_hi[6 * k : 6 * k + 6]) for k in range(2))
-        self._damping = 1e-6 * np.eye(6)
-        self._damping12 = 1e-6 * np.eye(12)
+        self._damping12 = 1e-6 * np.eye(12)  # each leg's 1e-6 damping on the block-diagonal system
 
     def apply(self, q_joints: np.ndarray, q_legs: np.ndarray) -> np.ndarray:
         """A copy of the 29-vector with the 12 leg joints replaced."""
@@ -92,7 +91,7 @@ class LegIk:
         if q.shape != (12,) or not np.isfinite(q).all():
             raise LegIkError(f"q_legs_init must be 12 finite leg joints, got shape {q.shape}")
         model, data, tol, lwa = self.leg_model, self.leg_data, self.tolerance_m, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        fids, damping, w_rows = self._leg_fid, self._damping, _IK_WEIGHTS[:, None]
+        fids, w_rows = self._leg_fid, _IK_WEIGHTS[:, None]
         lo, hi = self._q_lo, self._q_hi
         errors = [0.0, 0.0]
         converged = False
