@@ -184,6 +184,11 @@ class Plan:
         j1 = self.yaw_rate0_radps + self.y_yaw * (self.yaw0_rad - self.yaw_target_rad)
         return (self.yaw_rate0_radps - self.y_yaw * j1 * s) * math.exp(-self.y_yaw * s)
 
+    def state(self, t_s: float) -> tuple[float, float, float]:
+        """(velocity x, velocity y, yaw rate) at t_s: ``velocity`` and ``yaw_rate`` in one call (1 kHz)."""
+        vx, vy = self.velocity(t_s)
+        return vx, vy, self.yaw_rate(t_s)
+
 
 @dataclass(frozen=True)
 class Blend:
@@ -205,6 +210,14 @@ class Blend:
     def yaw_rate(self, t_s: float) -> float:
         w = self.weight(t_s)
         return (1.0 - w) * self.old.yaw_rate(t_s) + w * self.new.yaw_rate(t_s)
+
+    def state(self, t_s: float) -> tuple[float, float, float]:
+        """(velocity x, velocity y, yaw rate) at t_s, the weight and each plan evaluated once (the same arithmetic as
+        ``velocity`` and ``yaw_rate``)."""
+        w = self.weight(t_s)
+        ox, oy, orate = self.old.state(t_s)
+        nx, ny, nrate = self.new.state(t_s)
+        return (1.0 - w) * ox + w * nx, (1.0 - w) * oy + w * ny, (1.0 - w) * orate + w * nrate
 
 
 class SonicBase:
@@ -314,8 +327,8 @@ class SonicBase:
         if isinstance(self.motion, Blend):
             self.motion = self._collapse(self.motion, t_s)
         t1 = t_s + dt_s
-        v_ref = self.motion.velocity(t1)
-        rate_ref = self.motion.yaw_rate(t1)
+        vx_ref, vy_ref, rate_ref = self.motion.state(t1)
+        v_ref = (vx_ref, vy_ref)
         self.p_ref_xy = np.array([float(self.p_ref_xy[0]) + v_ref[0] * dt_s, float(self.p_ref_xy[1]) + v_ref[1] * dt_s])
         self.yaw_ref_rad = self.yaw_ref_rad + rate_ref * dt_s
         self._advance_realised(v_ref, rate_ref, dt_s)
