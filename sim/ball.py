@@ -411,6 +411,9 @@ class BallAero:
 BallDrag = BallAero  # the name sim/world.py used before spin
 
 
+_REST_SPEED_MPS = 1e-3  # horizontal speed below which a ball on the court counts as at rest [m/s]
+
+
 class FloorBounce:
     """The ball-court bounce (sim.court_surface.court_bounce) as an exact impulse after a MuJoCo step (plane z = 0).
 
@@ -426,6 +429,10 @@ class FloorBounce:
         self._dadr = int(model.jnt_dofadr[joint_id])
         self.surface: CourtSurface = config.court_surface
         self.last_impact: CourtImpact | None = None
+        # A ball at rest on the court: no horizontal motion and no more downward speed than gravity gives it in
+        # two physics steps. It is held there without a bounce (the court-bounce computation and a floor contact
+        # every other step cost about 5 % of a simulation while the ball is parked).
+        self._rest_vz_mps = 2.0 * abs(float(model.opt.gravity[2])) * float(model.opt.timestep)
 
     def reset(self) -> None:
         self.surface = self._config.court_surface
@@ -437,6 +444,11 @@ class FloorBounce:
         r = self._config.radius_m
         z, vz = float(data.qpos[q + 2]), float(data.qvel[d + 2])
         if z >= r or vz >= 0.0:
+            return None
+        vx, vy = float(data.qvel[d]), float(data.qvel[d + 1])
+        if -vz <= self._rest_vz_mps and vx * vx + vy * vy < _REST_SPEED_MPS**2:
+            data.qpos[q + 2] = r
+            data.qvel[d + 2] = 0.0
             return None
         quat = data.qpos[q + 3 : q + 7]
         w_world = np.zeros(3)
