@@ -23,6 +23,9 @@ CORE_MODULES = [
     "pipeline.planning.navigation",
     "pipeline.planning.targets_config",
     "pipeline.planning.targets",
+    # the one configuration tree and the core that runs the stages (their heavy parts load on first use)
+    "pipeline.config",
+    "pipeline.core",
 ]
 FORBIDDEN = ["viser", "fastapi", "mujoco", "zmq", "uvicorn", "torch", "cv2", "pinocchio"]
 
