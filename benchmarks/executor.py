@@ -177,7 +177,13 @@ def random_sequence(seed: int, duration_s: float) -> dict:
             "margin_m": ex.monitor.config.zmp_margin_m}  # fmt: skip
 
 
-def main(*, seeds: int = 20, sequences: int = 100, sequence_s: float = 20.0) -> dict:
+def _sequence_job(args: tuple[int, float]) -> dict:
+    return random_sequence(*args)
+
+
+def main(*, seeds: int = 20, sequences: int = 100, sequence_s: float = 20.0, workers: int = 1) -> dict:
+    """workers: processes for the random sequences (each sequence is seeded alone, so the figures do not
+    depend on it)."""
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
     rows = {}
     for name, direction in (("forward", (1.0, 0.0)), ("sideways", (0.0, 1.0)), ("backward", (-1.0, 0.0))):
@@ -204,7 +210,14 @@ def main(*, seeds: int = 20, sequences: int = 100, sequence_s: float = 20.0) -> 
           f"{w['slip_m'] * 1e3:.2f} mm; head camera (t > 2 s): vertical p-p {w['cam_vertical_pp_m'] * 100:.1f} cm, lateral p-p "
           f"{w['cam_lateral_pp_m'] * 100:.1f} cm, pitch RMS {w['cam_pitch_rms_deg']:.2f} deg, roll RMS {w['cam_roll_rms_deg']:.2f} deg")  # fmt: skip
     if sequences > 0:
-        runs = [random_sequence(seed, sequence_s) for seed in range(sequences)]
+        jobs = [(seed, sequence_s) for seed in range(sequences)]
+        if workers > 1:
+            import multiprocessing
+
+            with multiprocessing.get_context("spawn").Pool(workers) as pool:
+                runs = pool.map(_sequence_job, jobs)
+        else:
+            runs = [_sequence_job(j) for j in jobs]
         d = np.concatenate([r["dist_m"] for r in runs])
         finite = d[np.isfinite(d)]
         falls = [r for r in runs if r["fell"]]
@@ -240,10 +253,11 @@ if __name__ == "__main__":
     parser.add_argument("--sequences", type=int, default=100, help="random command sequences of the ZMP statistics")
     parser.add_argument("--sequence-s", type=float, default=20.0, help="duration of each random sequence [s]")
     parser.add_argument("--speed-only", action="store_true", help="only the executors' real-time factors")
+    parser.add_argument("--workers", type=int, default=1, help="processes for the random sequences")
     parser.add_argument("--repeats", type=int, default=3, help="runs per executor of --speed-only")
     a = parser.parse_args()
     if a.speed_only:
         print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
         speed(a.repeats)
     else:
-        main(seeds=a.seeds, sequences=a.sequences, sequence_s=a.sequence_s)
+        main(seeds=a.seeds, sequences=a.sequences, sequence_s=a.sequence_s, workers=a.workers)
