@@ -26,7 +26,8 @@ from typing import Protocol
 
 import numpy as np
 
-from pipeline.perception.geometry import CameraIntrinsics, camera_point_to_measurement, d455_depth_sigma_m, measurement_to_world
+from pipeline.perception.geometry import (CameraIntrinsics, add_camera_pose_covariance, camera_point_to_measurement,
+                                          d455_depth_sigma_m, measurement_to_world)  # fmt: skip
 from pipeline.frames import invert_transform
 from sim.ball_machine import SPIN_MODES, BallMachine, Launch
 from sim.court_surface import COURT_PROFILES
@@ -269,8 +270,15 @@ def run_trial(world, executor, pipeline: PipelineStep, launch: Launch, config: E
                     stamp = t + CAMERA_STAMP_DELAY_S
                     T_est = robot_state.T_world_camera(stamp)
                     t_meas = stamp + robot_state.config.odometry.camera_time_offset_s
-                meas = measure_ball(p_ball, world.head_camera_pose(), config.perception, rng, T_est)
+                T_true = world.head_camera_pose()
+                meas = measure_ball(p_ball, T_true, config.perception, rng, T_est)
                 if meas is not None:
+                    # The pipeline's covariance of the pose it back-projects with (its front end adds the same).
+                    pc = getattr(getattr(pipeline, "config", None), "perception", None)
+                    if pc is not None:
+                        c = (T_true if T_est is None else T_est)[:3, 3]
+                        meas = (meas[0], add_camera_pose_covariance(meas[0], meas[1], c, pc.camera_rotation_sigma_rad,
+                                                                    pc.camera_position_sigma_m))  # fmt: skip
                     pending.append((t + config.perception.latency_s, t_meas, meas[0], meas[1]))
             while pending and pending[0][0] <= t + 1e-9:
                 _, t_meas, p, R = pending.pop(0)

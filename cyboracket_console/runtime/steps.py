@@ -20,6 +20,7 @@ from cyboracket_console.runtime.backends import BackendError, RobotSample
 from cyboracket_console.runtime.plan_worker import PlanWorker, adopt
 from cyboracket_console.runtime.recording import g1_debug_payload
 from cyboracket_console.runtime.snapshot import SessionState
+from pipeline.perception.geometry import add_camera_pose_covariance
 from pipeline.planning.base_motion import BasePose
 from pipeline.sonic.safety import safe_hold_message
 from pipeline.sonic.state import RateLimitedLog
@@ -123,6 +124,11 @@ class LoopSteps:
                 rt.builder.note_camera(s, None)
                 meas, step = s.measurement, None
                 if meas is not None and np.all(np.isfinite(meas[0])) and np.all(np.isfinite(meas[1])):
+                    if s.T_world_camera is not None and np.all(np.isfinite(s.T_world_camera)):
+                        # The error of the camera pose it was back-projected with, as the front end adds it.
+                        pc = rt.config.perception
+                        meas = (meas[0], add_camera_pose_covariance(meas[0], meas[1], np.asarray(s.T_world_camera)[:3, 3],
+                                                                    pc.camera_rotation_sigma_rad, pc.camera_position_sigma_m))  # fmt: skip
                     step = rt.core.perceive(s.t_s, *meas)
             if meas is None:
                 rt.tracker.count("frames_without_measurement")

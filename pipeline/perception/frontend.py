@@ -22,7 +22,7 @@ import numpy as np
 from pipeline.perception.depth import DepthConfig, DepthEstimate, NoDepth, box_range, estimate_depth
 from pipeline.perception.detection import Detection
 from pipeline.perception.detector import DEFAULT_WEIGHTS, BallDetector, DetectorConfig
-from pipeline.perception.geometry import measurement_in_frame
+from pipeline.perception.geometry import add_camera_pose_covariance, measurement_in_frame
 from pipeline.perception.task_filter import TaskFilter, TaskFilterConfig, tennis_colour_mask
 from pipeline.perception.tracker import BallTracker2D, TrackedObservation, TrackerConfig
 from pipeline.sources.base import RgbdFrame
@@ -45,7 +45,13 @@ class PerceptionConfig:
     pixels (``acquisition``) instead of the letterboxed full frame; compensate_camera_motion: warp the 2D
     track by the camera's rotation between frames (the frame's T_world_camera) before predicting it;
     measure_extrapolated: also emit a 3D measurement for a frame the track only extrapolated through (off:
-    a frame without a supporting detection measures nothing, the EKF predicts better than the image track)."""
+    a frame without a supporting detection measures nothing, the EKF predicts better than the image track);
+    camera_rotation_sigma_rad / camera_position_sigma_m: the error of the camera pose a measurement is
+    back-projected with, per axis [rad] / [m], added to its covariance (geometry.add_camera_pose_covariance).
+    The defaults are the robot-state estimate's measured accuracy on the stepping executor (camera orientation
+    error median 0.24 deg, p95 0.47 deg; odometry 1-2 cm over a rally; docs/BENCHMARKS.md): 0.3 deg and 1 cm.
+    Without it a 0.3 deg error is 5 cm at 10 m, against a few mm of pixel noise across the ray, and the gate
+    rejects a third of the measurements of a bobbing head camera."""
 
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     task_filter: TaskFilterConfig = field(default_factory=TaskFilterConfig)
@@ -56,6 +62,8 @@ class PerceptionConfig:
     colour_gated_acquisition: bool = True
     compensate_camera_motion: bool = True
     measure_extrapolated: bool = False
+    camera_rotation_sigma_rad: float = 0.0052
+    camera_position_sigma_m: float = 0.01
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -168,6 +176,9 @@ class PerceptionFrontend:
                 u, v = tracked.center_uv
                 p_cam, R_cam = measurement_in_frame(u, v, depth.z_m, sig, frame.intrinsics, np.eye(4))
                 p_w, R_w = measurement_in_frame(u, v, depth.z_m, sig, frame.intrinsics, T_world_camera)
+                R_w = add_camera_pose_covariance(p_w, R_w, np.asarray(T_world_camera, dtype=float)[:3, 3],
+                                                 self.config.camera_rotation_sigma_rad,
+                                                 self.config.camera_position_sigma_m)  # fmt: skip
                 measurement = BallMeasurement(t_s=frame.t_s, p_world=p_w, R_world=R_w, p_camera=p_cam, R_camera=R_cam,
                                               uvz=(u, v, depth.z_m), sigma_uvz=sig, n_depth_samples=depth.n_valid,
                                               depth_source=depth.source)

@@ -137,6 +137,19 @@ def measurement_in_frame(
     return R_frame_camera @ p_camera + T[:3, 3], 0.5 * (cov + cov.T)
 
 
+def add_camera_pose_covariance(p_world: np.ndarray, R_world: np.ndarray, p_world_camera: np.ndarray,
+                               rotation_sigma_rad: float, position_sigma_m: float) -> np.ndarray:
+    """R_world (3, 3) [m^2] of a back-projected point p_world (3,) [m] plus the error of the camera pose it was
+    back-projected with: a small rotation dtheta (sigma rotation_sigma_rad per axis [rad]) of the camera about its
+    centre p_world_camera (3,) moves the point by dtheta x (p - c), J = -[p - c]x, so the term is
+    sigma^2 J J^T = sigma^2 (|r|^2 I - r r^T) across the ray r = p - c; a position error (sigma position_sigma_m
+    per axis [m]) moves it by the same vector. The paper's Jacobian covariance with the pose error terms."""
+    r = np.asarray(p_world, dtype=float) - np.asarray(p_world_camera, dtype=float)
+    s2 = float(rotation_sigma_rad) ** 2
+    pose = s2 * (float(r @ r) * np.eye(3) - np.outer(r, r)) + float(position_sigma_m) ** 2 * np.eye(3)
+    return np.asarray(R_world, dtype=float) + pose
+
+
 def measurement_to_world(
     u: float,
     v: float,
