@@ -18,7 +18,7 @@ def runtime(reach, tmp_path):
     rt = Runtime(SimBackend(SimBackendConfig(perception="noisy")), reach=reach, record_path=tmp_path / "f.mcap")
     rt.submit(C.Start())
     rt.submit(C.Launch(p_world=P0, v_world=V0))
-    rt.run_for(0.8)  # the ball is in flight (x ~ 8 m) and tracked
+    rt.run_for(0.6)  # the ball is in flight (x ~ 10.5 m, before its bounce at ~0.75 s) and tracked
     assert rt.core.filter.initialised
     yield rt
     rt.close()
