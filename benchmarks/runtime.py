@@ -43,9 +43,17 @@ class PlaybackBackend:
         self._ticks = ticks  # [(t_s, RobotSample | None, [CameraSample, ...]), ...] in time order
         self.kinematics = kinematics
         self._link = link
+        self.rewind()
+
+    @property
+    def ticks(self) -> int:
+        return len(self._ticks)
+
+    def rewind(self) -> None:
+        """Back to the recording's start, for another replay."""
         self._i = 0
-        self._t = ticks[0][0]
-        self._robot = ticks[0][1]
+        self._t = self._ticks[0][0]
+        self._robot = self._ticks[0][1]
         self._pending: list = []
         self.published = 0
 
@@ -113,8 +121,7 @@ def _record(reach, *, perception: str, seed: int, executor: str, duration_s: flo
 
 
 def _playback(label: str, reach, recorded: PlaybackBackend, *, realtime_s: float, replan_off_loop: bool) -> None:
-    recorded._i, recorded._pending = 0, []
-    recorded._t, recorded._robot = recorded._ticks[0][0], recorded._ticks[0][1]
+    recorded.rewind()
     with Runtime(recorded, reach=reach, realtime=True, replan_off_loop=replan_off_loop) as rt:
         rt.submit(C.Start())
         wall0 = time.perf_counter()
@@ -185,7 +192,7 @@ def main(*, launches: int = 4, realtime_s: float = 8.0, perception: str = "noisy
     if playback:
         recorded = _record(reach, perception=perception, seed=seed + 1, executor=executor, duration_s=realtime_s + 1.0,
                            launches=max(1, int(realtime_s / 2.0)))  # fmt: skip
-        print(f"recorded {len(recorded._ticks)} ticks over {realtime_s + 1.0:.1f} s of simulation ({executor} executor)")
+        print(f"recorded {recorded.ticks} ticks over {realtime_s + 1.0:.1f} s of simulation ({executor} executor)")
         for k in range(repeats):
             for off_loop in (False, True):
                 where = "planning on its own thread (after)" if off_loop else "planning inside the tick (before)"

@@ -416,6 +416,12 @@ def eval_config_from_meta(meta: dict) -> EvalConfig:
                       court=meta.get("court", "hard"), surface_spread=bool(meta.get("surface_spread", True)))  # fmt: skip
 
 
+def worker_setup_from_meta(meta: dict, config: EvalConfig) -> WorkerSetup:
+    """The workers' setup of a run's run.json settings (``eval`` and ``sweep`` write the same fields)."""
+    return WorkerSetup(g1_model=meta["g1_model"], executor=meta["executor"], executor_params=meta["executor_params"],
+                       perception=meta["perception"], seed=config.seed, render_roi_px=int(meta.get("render_roi_px", 224)))
+
+
 def make_tasks(launches: list[Launch], cells: Iterable[tuple[tuple[str, float], ...]]) -> list[TrialTask]:
     """Trial-major order (every cell's trial 0, then trial 1...), so a partial sweep is paired across cells."""
     cells = list(cells)

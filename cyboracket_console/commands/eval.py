@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
     from sim.ball_machine import PRESETS
     from sim.evaluation import EvaluationError, summarize, write_outputs
-    from sim.parallel import (EvalStore, check_setup, ParallelEvalError, WorkerSetup, eval_config_from_meta, make_backend, make_tasks,
+    from sim.parallel import (EvalStore, check_setup, ParallelEvalError, eval_config_from_meta, worker_setup_from_meta, make_backend, make_tasks,
                               run_tasks, sample_launches, trial_result_from_dict)  # fmt: skip
 
     if args.resume is not None:
@@ -75,9 +75,7 @@ def run(args: argparse.Namespace) -> int:
         out_dir = args.out
     try:
         config = eval_config_from_meta(meta)
-        setup = WorkerSetup(g1_model=meta["g1_model"], executor=meta["executor"], executor_params=meta["executor_params"],
-                            perception=meta["perception"], seed=config.seed,
-                            render_roi_px=int(meta.get("render_roi_px", 224)))  # fmt: skip
+        setup = worker_setup_from_meta(meta, config)
         check_setup(setup)
         backend = make_backend(args.workers, args.ray or None, args.ray is not None)
         store = EvalStore.create(out_dir, meta, resume=args.resume is not None) if out_dir is not None else None

@@ -49,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
 
     from sim.ball_machine import PRESETS
     from sim.evaluation import EvaluationError
-    from sim.parallel import EvalStore, check_setup, ParallelEvalError, WorkerSetup, eval_config_from_meta, make_backend, make_tasks, run_tasks, sample_launches
+    from sim.parallel import (EvalStore, ParallelEvalError, check_setup, eval_config_from_meta, make_backend, make_tasks,
+                              run_tasks, sample_launches, worker_setup_from_meta)  # fmt: skip
     from sim.sweep import SweepError, analyse, best_cell, format_cell, format_table, grid_cells, parse_sets, write_sweep_outputs
 
     try:
@@ -72,9 +73,7 @@ def run(args: argparse.Namespace) -> int:
                     "cells": [[list(pair) for pair in cell] for cell in cells]}  # fmt: skip
             out_dir = args.out
         config = eval_config_from_meta(meta)
-        setup = WorkerSetup(g1_model=meta["g1_model"], executor=meta["executor"], executor_params=meta["executor_params"],
-                            perception=meta["perception"], seed=config.seed,
-                            render_roi_px=int(meta.get("render_roi_px", 224)))  # fmt: skip
+        setup = worker_setup_from_meta(meta, config)
         check_setup(setup)
         backend = make_backend(args.workers, args.ray or None, args.ray is not None)
         store = EvalStore.create(out_dir, meta, resume=args.resume is not None)
